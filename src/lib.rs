@@ -1,0 +1,9 @@
+//! quadmesh: all-quad meshes of 2D CAD sections.
+pub mod budget;
+pub mod domain;
+pub mod geom;
+pub mod io;
+pub mod problem;
+pub mod quadmesh;
+pub mod request;
+pub mod trimesh;

@@ -1,0 +1,51 @@
+//! `QuadMesh`: the output of every mesher, with each vertex's origin in the triangulation so that positions at
+//! every simulation step are exact barycentric interpolations.
+
+use crate::geom::{self, P2};
+
+#[derive(Debug, Clone)]
+pub struct QuadMesh {
+    /// Vertex positions (internal coordinates).
+    pub verts: Vec<P2>,
+    /// Counter-clockwise quads.
+    pub quads: Vec<[u32; 4]>,
+    /// Per vertex: (triangle, barycentric coordinates) in the triangulation it was built on.
+    pub origin: Vec<(u32, [f64; 3])>,
+    /// For each input loop the closed chain of quad vertices on it (user order, first not repeated).
+    pub loops: Vec<Vec<u32>>,
+    /// For each feature the open chain of quad vertices.
+    pub features: Vec<Vec<u32>>,
+    /// Quad vertex of each input corner (input order).
+    pub corners: Vec<u32>,
+    /// Per quad vertex, whether it lies on the boundary of the domain.
+    pub on_boundary: Vec<bool>,
+}
+
+impl QuadMesh {
+    /// Signed area of quad q (shoelace).
+    pub fn quad_area(&self, q: usize) -> f64 {
+        let p: Vec<P2> = self.quads[q].iter().map(|&i| self.verts[i as usize]).collect();
+        geom::loop_area(&p)
+    }
+    /// Checks that the mesh is an all-quad, manifold mesh with every quad strictly convex-cornered and CCW, and
+    /// that every quad edge is used at most twice with opposite orientation.
+    pub fn check(&self) -> Result<(), String> {
+        let mut seen = std::collections::HashSet::with_capacity(self.quads.len() * 4);
+        for (q, quad) in self.quads.iter().enumerate() {
+            for i in 0..4 {
+                if quad[i] as usize >= self.verts.len() {
+                    return Err(format!("quad {q} has a vertex out of range"));
+                }
+                let (a, b, c) = (quad[(i + 3) % 4], quad[i], quad[(i + 1) % 4]);
+                let cr = geom::orient(self.verts[a as usize], self.verts[b as usize], self.verts[c as usize]);
+                if cr <= 0.0 {
+                    return Err(format!("quad {q} has a corner that is not strictly convex or is clockwise"));
+                }
+                if !seen.insert((quad[i], quad[(i + 1) % 4])) {
+                    return Err(format!("directed edge of quad {q} appears twice (non-manifold)"));
+                }
+            }
+        }
+        Ok(())
+    }
+}
