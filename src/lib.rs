@@ -6,4 +6,5 @@ pub mod io;
 pub mod problem;
 pub mod quadmesh;
 pub mod request;
+pub mod triangulate;
 pub mod trimesh;
