@@ -1,10 +1,16 @@
 //! quadmesh: all-quad meshes of 2D CAD sections.
+pub mod api;
+pub mod bench;
 pub mod budget;
 pub mod domain;
 pub mod geom;
 pub mod io;
+pub mod meshinput;
+pub mod pipeline;
 pub mod problem;
 pub mod quadmesh;
+pub mod quality;
 pub mod request;
+pub mod tri_split;
 pub mod triangulate;
 pub mod trimesh;

@@ -1,1 +1,271 @@
-fn main() {}
+//! quadmesh CLI: serve | mesh | openapi | health | bench.
+
+use clap::{Parser, Subcommand};
+use quadmesh::api::{self, AppState, Config};
+use quadmesh::budget::Budget;
+use quadmesh::pipeline::{self, Limits};
+use quadmesh::request::Format;
+use std::path::PathBuf;
+use std::process::ExitCode;
+use std::time::Duration;
+
+#[derive(Parser)]
+#[command(name = "quadmesh", version, about = "All-quad meshes of 2D CAD sections: HTTP service and CLI")]
+struct Cli {
+    /// Log format: text or json.
+    #[arg(long, global = true, env = "QUADMESH_LOG_FORMAT", default_value = "text")]
+    log_format: String,
+    #[command(subcommand)]
+    cmd: Cmd,
+}
+
+#[derive(Subcommand)]
+enum Cmd {
+    /// Run the HTTP service.
+    Serve {
+        #[arg(long, env = "QUADMESH_LISTEN", default_value = "127.0.0.1:8080")]
+        listen: String,
+        /// Worker threads for meshing jobs (default: available cores).
+        #[arg(long, env = "QUADMESH_WORKERS")]
+        workers: Option<usize>,
+        /// Queue length (default: 4 x workers).
+        #[arg(long, env = "QUADMESH_QUEUE")]
+        queue: Option<usize>,
+        /// Queue timeout, milliseconds.
+        #[arg(long, env = "QUADMESH_QUEUE_TIMEOUT_MS", default_value_t = 30_000)]
+        queue_timeout_ms: u64,
+        /// Default job deadline, milliseconds.
+        #[arg(long, env = "QUADMESH_DEADLINE_MS", default_value_t = 60_000)]
+        deadline_ms: u64,
+        /// Largest deadline a request may ask for, milliseconds.
+        #[arg(long, env = "QUADMESH_MAX_DEADLINE_MS", default_value_t = 300_000)]
+        max_deadline_ms: u64,
+        /// Request body limit, bytes.
+        #[arg(long, env = "QUADMESH_MAX_BODY_BYTES", default_value_t = 32 * 1024 * 1024)]
+        max_body_bytes: usize,
+        /// Input vertex limit.
+        #[arg(long, env = "QUADMESH_MAX_VERTICES", default_value_t = 250_000)]
+        max_vertices: usize,
+        /// Output quad limit (server cap of options.max_quads).
+        #[arg(long, env = "QUADMESH_MAX_QUADS", default_value_t = 250_000)]
+        max_quads: u64,
+    },
+    /// Mesh a request file (the POST /quadmesh body) with the same library call as the service.
+    Mesh {
+        input: PathBuf,
+        /// Output file; the format follows the extension (.json .msh .vtu .vtk .svg). Default: JSON on stdout.
+        #[arg(short, long)]
+        output: Option<PathBuf>,
+    },
+    /// Print the OpenAPI spec.
+    Openapi {
+        /// Write to this file instead of stdout.
+        #[arg(long)]
+        out: Option<PathBuf>,
+    },
+    /// Exit 0 when a running service answers /healthz.
+    Health {
+        #[arg(long, env = "QUADMESH_LISTEN", default_value = "127.0.0.1:8080")]
+        listen: String,
+    },
+    /// Mesh every case file in a directory and print per-case stage times and quad counts.
+    Bench {
+        dir: PathBuf,
+        /// Repetitions per case (the median is reported).
+        #[arg(long, default_value_t = 3)]
+        repeat: usize,
+    },
+}
+
+fn init_logs(format: &str) {
+    let filter = tracing_subscriber::EnvFilter::try_from_default_env().unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("info"));
+    let b = tracing_subscriber::fmt().with_env_filter(filter).with_writer(std::io::stderr);
+    if format == "json" {
+        b.json().init();
+    } else {
+        b.init();
+    }
+}
+
+fn main() -> ExitCode {
+    let cli = Cli::parse();
+    init_logs(&cli.log_format);
+    match cli.cmd {
+        Cmd::Serve {
+            listen,
+            workers,
+            queue,
+            queue_timeout_ms,
+            deadline_ms,
+            max_deadline_ms,
+            max_body_bytes,
+            max_vertices,
+            max_quads,
+        } => {
+            let mut cfg = Config::default();
+            if let Some(w) = workers {
+                cfg.workers = w.max(1);
+                cfg.queue = 4 * cfg.workers;
+            }
+            if let Some(q) = queue {
+                cfg.queue = q.max(1);
+            }
+            cfg.queue_timeout = Duration::from_millis(queue_timeout_ms);
+            cfg.default_deadline = Duration::from_millis(deadline_ms);
+            cfg.max_deadline = Duration::from_millis(max_deadline_ms);
+            cfg.max_body_bytes = max_body_bytes;
+            cfg.limits = Limits { max_vertices, max_quads };
+            match serve(&listen, cfg) {
+                Ok(()) => ExitCode::SUCCESS,
+                Err(e) => {
+                    eprintln!("quadmesh serve: {e}");
+                    ExitCode::FAILURE
+                }
+            }
+        }
+        Cmd::Mesh { input, output } => mesh_file(&input, output.as_deref()),
+        Cmd::Openapi { out } => {
+            let s = api::openapi_json();
+            match out {
+                Some(p) => match std::fs::write(&p, s) {
+                    Ok(()) => ExitCode::SUCCESS,
+                    Err(e) => {
+                        eprintln!("quadmesh openapi: {}: {e}", p.display());
+                        ExitCode::FAILURE
+                    }
+                },
+                None => {
+                    print!("{s}");
+                    ExitCode::SUCCESS
+                }
+            }
+        }
+        Cmd::Health { listen } => health(&listen),
+        Cmd::Bench { dir, repeat } => match quadmesh::bench::run(&dir, repeat.max(1)) {
+            Ok(s) => {
+                print!("{s}");
+                ExitCode::SUCCESS
+            }
+            Err(e) => {
+                eprintln!("quadmesh bench: {e}");
+                ExitCode::FAILURE
+            }
+        },
+    }
+}
+
+fn serve(listen: &str, cfg: Config) -> anyhow::Result<()> {
+    let rt = tokio::runtime::Builder::new_multi_thread().enable_all().build()?;
+    rt.block_on(async move {
+        let st = AppState::new(cfg);
+        let app = api::router(st.clone());
+        let listener = tokio::net::TcpListener::bind(listen).await?;
+        tracing::info!(listen = %listener.local_addr()?, workers = st.pool.workers(), "quadmesh serving");
+        let pool = st.pool.clone();
+        axum::serve(listener, app)
+            .with_graceful_shutdown(async move {
+                shutdown_signal().await;
+                tracing::info!("shutdown signal: draining (running jobs finish, queued jobs get 503)");
+                pool.drain();
+            })
+            .await?;
+        tracing::info!("stopped");
+        Ok(())
+    })
+}
+
+async fn shutdown_signal() {
+    let ctrl_c = async {
+        let _ = tokio::signal::ctrl_c().await;
+    };
+    #[cfg(unix)]
+    let term = async {
+        match tokio::signal::unix::signal(tokio::signal::unix::SignalKind::terminate()) {
+            Ok(mut s) => {
+                s.recv().await;
+            }
+            Err(_) => std::future::pending::<()>().await,
+        }
+    };
+    #[cfg(not(unix))]
+    let term = std::future::pending::<()>();
+    tokio::select! { _ = ctrl_c => {}, _ = term => {} }
+}
+
+fn mesh_file(input: &std::path::Path, output: Option<&std::path::Path>) -> ExitCode {
+    let body = match std::fs::read(input) {
+        Ok(b) => b,
+        Err(e) => {
+            eprintln!("quadmesh mesh: {}: {e}", input.display());
+            return ExitCode::FAILURE;
+        }
+    };
+    let fmt = match output.and_then(|p| p.extension()).and_then(|e| e.to_str()) {
+        None => Format::Json,
+        Some(ext) => match Format::parse(ext) {
+            Some(f) => f,
+            None => {
+                eprintln!("quadmesh mesh: unknown output extension '.{ext}' (json, msh, vtu, vtk, svg)");
+                return ExitCode::FAILURE;
+            }
+        },
+    };
+    let res = pipeline::parse_request(&body).and_then(|req| {
+        let deadline = req.options.as_ref().and_then(|o| o.deadline_ms).unwrap_or(300_000);
+        pipeline::mesh(&req, &Limits::default(), &Budget::new(Duration::from_millis(deadline)))
+    });
+    match res {
+        Ok(m) => {
+            let (_, bytes) = api::render(&m, fmt, &quadmesh::io::svg::Layers::mesh_only());
+            let written = match output {
+                Some(p) => std::fs::write(p, &bytes).map_err(|e| format!("{}: {e}", p.display())),
+                None => {
+                    use std::io::Write;
+                    std::io::stdout().write_all(&bytes).map_err(|e| e.to_string())
+                }
+            };
+            match written {
+                Ok(()) => {
+                    let d = &m.answer.diagnostics;
+                    eprintln!(
+                        "{}: {} quads, algorithm {}{}",
+                        m.answer.name.as_deref().unwrap_or("mesh"),
+                        m.answer.quads.len(),
+                        d.algorithm,
+                        d.fallback_reason.as_ref().map(|r| format!(" (fallback: {r})")).unwrap_or_default()
+                    );
+                    ExitCode::SUCCESS
+                }
+                Err(e) => {
+                    eprintln!("quadmesh mesh: {e}");
+                    ExitCode::FAILURE
+                }
+            }
+        }
+        Err(p) => {
+            eprintln!("{}", serde_json::to_string_pretty(&p.body()).unwrap_or_else(|_| p.to_string()));
+            ExitCode::from(2)
+        }
+    }
+}
+
+fn health(listen: &str) -> ExitCode {
+    use std::io::{Read, Write};
+    let addr = listen.replace("0.0.0.0", "127.0.0.1");
+    let Ok(mut s) = std::net::TcpStream::connect(&addr) else {
+        eprintln!("quadmesh health: cannot connect to {addr}");
+        return ExitCode::FAILURE;
+    };
+    let _ = s.set_read_timeout(Some(Duration::from_secs(5)));
+    if s.write_all(format!("GET /healthz HTTP/1.1\r\nHost: {addr}\r\nConnection: close\r\n\r\n").as_bytes()).is_err() {
+        return ExitCode::FAILURE;
+    }
+    let mut buf = String::new();
+    let _ = s.read_to_string(&mut buf);
+    if buf.starts_with("HTTP/1.1 200") {
+        ExitCode::SUCCESS
+    } else {
+        eprintln!("quadmesh health: {}", buf.lines().next().unwrap_or("no answer"));
+        ExitCode::FAILURE
+    }
+}

@@ -1,0 +1,251 @@
+//! A bounded CPU pool: N worker threads, a bounded queue, back-pressure (503 + Retry-After when full), a
+//! queue timeout, a deadline per job counted from when it starts, cancellation, panic isolation, draining.
+
+use crate::budget::Budget;
+use crate::problem::{Problem, ProblemKind};
+use std::panic::{catch_unwind, AssertUnwindSafe};
+use std::sync::atomic::{AtomicBool, AtomicU64, AtomicUsize, Ordering};
+use std::sync::mpsc::{sync_channel, Receiver, SyncSender, TrySendError};
+use std::sync::{Arc, Mutex};
+use std::time::{Duration, Instant};
+use tokio::sync::oneshot;
+
+type Task = Box<dyn FnOnce(Option<Problem>) + Send>;
+
+struct Job {
+    task: Task,
+    enqueued: Instant,
+}
+
+#[derive(Debug, Clone)]
+pub struct PoolConfig {
+    pub workers: usize,
+    pub queue: usize,
+    pub queue_timeout: Duration,
+}
+
+struct Shared {
+    queued: AtomicUsize,
+    running: AtomicUsize,
+    /// Exponential moving average of job run time, microseconds.
+    avg_us: AtomicU64,
+    draining: AtomicBool,
+    cfg: PoolConfig,
+}
+
+/// Cheap to clone; all clones share the workers.
+#[derive(Clone)]
+pub struct Pool {
+    tx: SyncSender<Job>,
+    shared: Arc<Shared>,
+}
+
+impl Pool {
+    pub fn new(cfg: PoolConfig) -> Pool {
+        let workers = cfg.workers.max(1);
+        let (tx, rx) = sync_channel::<Job>(cfg.queue.max(1));
+        let rx = Arc::new(Mutex::new(rx));
+        let shared = Arc::new(Shared {
+            queued: AtomicUsize::new(0),
+            running: AtomicUsize::new(0),
+            avg_us: AtomicU64::new(200_000),
+            draining: AtomicBool::new(false),
+            cfg: PoolConfig { workers, ..cfg },
+        });
+        for i in 0..workers {
+            let rx = rx.clone();
+            let sh = shared.clone();
+            let spawned = std::thread::Builder::new().name(format!("quadmesh-worker-{i}")).spawn(move || worker(rx, sh));
+            if let Err(e) = spawned {
+                tracing::error!(error = %e, "could not start a worker thread");
+            }
+        }
+        Pool { tx, shared }
+    }
+
+    pub fn queued(&self) -> usize {
+        self.shared.queued.load(Ordering::Relaxed)
+    }
+    pub fn running(&self) -> usize {
+        self.shared.running.load(Ordering::Relaxed)
+    }
+    pub fn workers(&self) -> usize {
+        self.shared.cfg.workers
+    }
+    pub fn is_draining(&self) -> bool {
+        self.shared.draining.load(Ordering::Relaxed)
+    }
+    /// Stop accepting jobs: queued ones are answered 503, running ones finish.
+    pub fn drain(&self) {
+        self.shared.draining.store(true, Ordering::Relaxed);
+    }
+
+    fn retry_after(&self) -> u64 {
+        let avg = self.shared.avg_us.load(Ordering::Relaxed) as f64 / 1e6;
+        let ahead = (self.queued() + self.running()) as f64;
+        ((ahead * avg / self.workers() as f64).ceil() as u64).max(1)
+    }
+
+    /// Submits `f`, run on a worker with a budget of `deadline` counted from its start and the given cancel flag.
+    /// Err at once (503) when the queue is full or the pool drains.
+    pub fn submit<R, F>(&self, deadline: Duration, cancel: Arc<AtomicBool>, f: F) -> Result<oneshot::Receiver<Result<R, Problem>>, Problem>
+    where
+        R: Send + 'static,
+        F: FnOnce(&Budget) -> Result<R, Problem> + Send + 'static,
+    {
+        if self.is_draining() {
+            return Err(shutting_down());
+        }
+        let (otx, orx) = oneshot::channel();
+        let sh = self.shared.clone();
+        let task: Task = Box::new(move |refused: Option<Problem>| {
+            if let Some(p) = refused {
+                let _ = otx.send(Err(p));
+                return;
+            }
+            if cancel.load(Ordering::Relaxed) {
+                let _ = otx.send(Err(Problem::new(ProblemKind::Cancelled, "the client went away before the job started")));
+                return;
+            }
+            let budget = Budget::with_cancel(deadline, cancel);
+            let start = Instant::now();
+            let out = catch_unwind(AssertUnwindSafe(|| f(&budget)));
+            let us = start.elapsed().as_micros() as u64;
+            let old = sh.avg_us.load(Ordering::Relaxed);
+            sh.avg_us.store((old * 7 + us) / 8, Ordering::Relaxed);
+            let res = match out {
+                Ok(r) => r,
+                Err(payload) => {
+                    let msg = payload
+                        .downcast_ref::<&str>()
+                        .map(|s| s.to_string())
+                        .or_else(|| payload.downcast_ref::<String>().cloned())
+                        .unwrap_or_else(|| "unknown panic".into());
+                    tracing::error!(panic = %msg, "a meshing job panicked; the worker keeps serving");
+                    Err(Problem::new(ProblemKind::Internal, "the meshing job failed unexpectedly (a bug); it has been logged"))
+                }
+            };
+            let _ = otx.send(res);
+        });
+        self.shared.queued.fetch_add(1, Ordering::Relaxed);
+        match self.tx.try_send(Job {
+            task,
+            enqueued: Instant::now(),
+        }) {
+            Ok(()) => {
+                metrics::gauge!("quadmesh_queue_depth").set(self.queued() as f64);
+                Ok(orx)
+            }
+            Err(TrySendError::Full(_)) | Err(TrySendError::Disconnected(_)) => {
+                self.shared.queued.fetch_sub(1, Ordering::Relaxed);
+                let mut p = Problem::new(
+                    ProblemKind::Overloaded,
+                    format!("all {} workers are busy and the queue of {} is full; retry later", self.workers(), self.shared.cfg.queue),
+                );
+                p.retry_after = Some(self.retry_after());
+                Err(p)
+            }
+        }
+    }
+}
+
+fn shutting_down() -> Problem {
+    let mut p = Problem::new(ProblemKind::ShuttingDown, "the service is shutting down and takes no new jobs");
+    p.retry_after = Some(1);
+    p
+}
+
+fn worker(rx: Arc<Mutex<Receiver<Job>>>, sh: Arc<Shared>) {
+    loop {
+        let job = {
+            let Ok(guard) = rx.lock() else { return };
+            match guard.recv() {
+                Ok(j) => j,
+                Err(_) => return,
+            }
+        };
+        sh.queued.fetch_sub(1, Ordering::Relaxed);
+        metrics::gauge!("quadmesh_queue_depth").set(sh.queued.load(Ordering::Relaxed) as f64);
+        if sh.draining.load(Ordering::Relaxed) {
+            (job.task)(Some(shutting_down()));
+            continue;
+        }
+        let waited = job.enqueued.elapsed();
+        if waited > sh.cfg.queue_timeout {
+            let mut p = Problem::new(
+                ProblemKind::Overloaded,
+                format!("the job waited {} ms in the queue, past the queue timeout of {} ms", waited.as_millis(), sh.cfg.queue_timeout.as_millis()),
+            );
+            p.retry_after = Some(1);
+            (job.task)(Some(p));
+            continue;
+        }
+        sh.running.fetch_add(1, Ordering::Relaxed);
+        metrics::gauge!("quadmesh_jobs_in_flight").set(sh.running.load(Ordering::Relaxed) as f64);
+        (job.task)(None);
+        sh.running.fetch_sub(1, Ordering::Relaxed);
+        metrics::gauge!("quadmesh_jobs_in_flight").set(sh.running.load(Ordering::Relaxed) as f64);
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    fn cfg(w: usize, q: usize) -> PoolConfig {
+        PoolConfig {
+            workers: w,
+            queue: q,
+            queue_timeout: Duration::from_secs(30),
+        }
+    }
+    #[tokio::test]
+    async fn full_queue_is_refused_with_retry_after() {
+        let pool = Pool::new(cfg(1, 1));
+        let gate = Arc::new(AtomicBool::new(false));
+        let mut rxs = Vec::new();
+        let mut refused = 0;
+        for _ in 0..4 {
+            let g = gate.clone();
+            match pool.submit(Duration::from_secs(5), Arc::new(AtomicBool::new(false)), move |_| {
+                while !g.load(Ordering::Relaxed) {
+                    std::thread::sleep(Duration::from_millis(2));
+                }
+                Ok(1)
+            }) {
+                Ok(rx) => rxs.push(rx),
+                Err(p) => {
+                    assert_eq!(p.kind, ProblemKind::Overloaded);
+                    assert!(p.retry_after.unwrap_or(0) >= 1);
+                    refused += 1;
+                }
+            }
+            tokio::time::sleep(Duration::from_millis(20)).await;
+        }
+        assert_eq!(refused, 2);
+        gate.store(true, Ordering::Relaxed);
+        for rx in rxs {
+            assert_eq!(rx.await.ok().and_then(|r| r.ok()), Some(1));
+        }
+    }
+    #[tokio::test]
+    async fn panic_is_contained() {
+        let pool = Pool::new(cfg(1, 4));
+        let rx = pool.submit(Duration::from_secs(5), Arc::new(AtomicBool::new(false)), |_| -> Result<u32, Problem> { panic!("boom") });
+        let r = rx.ok().expect("queued").await.expect("answered");
+        assert_eq!(r.err().map(|p| p.kind), Some(ProblemKind::Internal));
+        let rx = pool.submit(Duration::from_secs(5), Arc::new(AtomicBool::new(false)), |_| Ok(7u32));
+        assert_eq!(rx.ok().expect("queued").await.ok().and_then(|r| r.ok()), Some(7));
+    }
+    #[tokio::test]
+    async fn deadline_is_cooperative() {
+        let pool = Pool::new(cfg(1, 4));
+        let rx = pool.submit(Duration::from_millis(50), Arc::new(AtomicBool::new(false)), |b| -> Result<(), Problem> {
+            loop {
+                b.check("spin")?;
+                std::thread::sleep(Duration::from_millis(1));
+            }
+        });
+        let r = rx.ok().expect("queued").await.expect("answered");
+        assert_eq!(r.err().map(|p| p.kind), Some(ProblemKind::DeadlineExceeded));
+    }
+}

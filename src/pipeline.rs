@@ -1,0 +1,386 @@
+//! The one library call the CLI and the service share: request -> validated, meshed, checked answer.
+
+use crate::budget::Budget;
+use crate::domain::{self, Transform};
+use crate::geom::P2;
+use crate::io::{Export, NamedChain};
+use crate::meshinput;
+use crate::problem::{Problem, ProblemKind, Result};
+use crate::quadmesh::QuadMesh;
+use crate::quality;
+use crate::request::{Algorithm, Diagnostics, Geometry, MeshAnswer, MeshRequest, Pt};
+use crate::tri_split::tri_split;
+use crate::triangulate::triangulate;
+use crate::trimesh::TriMesh;
+use std::collections::BTreeMap;
+use std::time::Instant;
+
+/// Triangle size of tri-split relative to h: three quads per triangle of edge ~3h give about area/h² quads.
+const TRI_SPLIT_SIZE: f64 = 3.0;
+
+/// Server-side limits applied before any work.
+#[derive(Debug, Clone)]
+pub struct Limits {
+    pub max_vertices: usize,
+    pub max_quads: u64,
+}
+
+impl Default for Limits {
+    fn default() -> Self {
+        Limits {
+            max_vertices: 250_000,
+            max_quads: 250_000,
+        }
+    }
+}
+
+/// Parses a JSON request body. Syntax errors (including numbers out of range and nesting too deep) are 400;
+/// well-formed JSON that does not match the schema is 422 with a pointer to the offending field.
+pub fn parse_request(body: &[u8]) -> Result<MeshRequest> {
+    let de = &mut serde_json::Deserializer::from_slice(body);
+    match serde_path_to_error::deserialize::<_, MeshRequest>(de) {
+        Ok(r) => Ok(r),
+        Err(e) => {
+            let pointer = pointer_of_path(e.path());
+            let inner = e.into_inner();
+            match inner.classify() {
+                serde_json::error::Category::Data => Err(Problem::at(ProblemKind::InvalidRequest, pointer, inner.to_string())),
+                _ => Err(Problem::at(ProblemKind::MalformedJson, pointer, inner.to_string())),
+            }
+        }
+    }
+}
+
+fn pointer_of_path(p: &serde_path_to_error::Path) -> String {
+    use serde_path_to_error::Segment;
+    let mut s = String::new();
+    for seg in p.iter() {
+        match seg {
+            Segment::Seq { index } => s.push_str(&format!("/{index}")),
+            Segment::Map { key } => s.push_str(&format!("/{}", key.replace('~', "~0").replace('/', "~1"))),
+            Segment::Enum { .. } | Segment::Unknown => {}
+        }
+    }
+    s
+}
+
+/// A meshed, validated answer plus what the writers need.
+#[derive(Debug, Clone)]
+pub struct Meshed {
+    pub answer: MeshAnswer,
+    pub chains: Vec<NamedChain>,
+    pub corners: Vec<u32>,
+    pub scaled_jacobian: Vec<f64>,
+    pub irregular: Vec<(u32, u32)>,
+}
+
+impl Meshed {
+    pub fn export(&self) -> Export<'_> {
+        Export {
+            answer: &self.answer,
+            chains: self.chains.clone(),
+            corners: self.corners.clone(),
+            scaled_jacobian: self.scaled_jacobian.clone(),
+            irregular: self.irregular.clone(),
+        }
+    }
+}
+
+struct Timer(BTreeMap<String, f64>, Instant);
+impl Timer {
+    fn new() -> Self {
+        Timer(BTreeMap::new(), Instant::now())
+    }
+    fn lap(&mut self, stage: &str) {
+        let ms = self.1.elapsed().as_secs_f64() * 1e3;
+        metrics::histogram!("quadmesh_stage_seconds", "stage" => stage.to_string()).record(ms / 1e3);
+        *self.0.entry(stage.to_string()).or_insert(0.0) += ms;
+        self.1 = Instant::now();
+    }
+}
+
+/// The prepared input: a triangulation, its transform, steps in internal coordinates, input polylines.
+struct Prepared {
+    tm: TriMesh,
+    transform: Transform,
+    steps: Vec<Vec<P2>>, // per step, per TriMesh vertex
+    chains_input: Vec<(String, bool, Vec<Pt>)>,
+    input_boundary: Vec<(P2, P2)>,
+    h_user: f64,
+}
+
+fn check_options(req: &MeshRequest) -> Result<(Option<f64>, f64)> {
+    let o = req.options.clone().unwrap_or_default();
+    if let Some(h) = o.target_edge_length {
+        if !(h.is_finite() && h > 0.0) {
+            return Err(Problem::at(ProblemKind::InvalidRequest, "/options/target_edge_length", "must be a positive number"));
+        }
+    }
+    let ca = o.corner_angle_deg.unwrap_or(30.0);
+    if !(ca.is_finite() && ca > 0.0 && ca < 180.0) {
+        return Err(Problem::at(ProblemKind::InvalidRequest, "/options/corner_angle_deg", "must lie strictly between 0 and 180 degrees"));
+    }
+    if o.deadline_ms == Some(0) {
+        return Err(Problem::at(ProblemKind::InvalidRequest, "/options/deadline_ms", "must be at least 1"));
+    }
+    if o.max_quads == Some(0) {
+        return Err(Problem::at(ProblemKind::InvalidRequest, "/options/max_quads", "must be at least 1"));
+    }
+    Ok((o.target_edge_length, ca))
+}
+
+fn too_large(area: f64, h: f64, max_quads: u64) -> Result<()> {
+    let est = area / (h * h);
+    if !(est <= max_quads as f64) {
+        let hmin = (area / max_quads as f64).sqrt();
+        return Err(Problem::at(
+            ProblemKind::TooLarge,
+            "/options/target_edge_length",
+            format!("the estimated output (area/h² ≈ {est:.0} quads) exceeds max_quads = {max_quads}; use target_edge_length ≥ {hmin:.4e}"),
+        ));
+    }
+    Ok(())
+}
+
+fn prepare(req: &MeshRequest, limits: &Limits, budget: &Budget, tri_size_factor: f64) -> Result<Prepared> {
+    let (h_opt, corner_deg) = check_options(req)?;
+    let max_quads = req.options.as_ref().and_then(|o| o.max_quads).map_or(limits.max_quads, |m| m.min(limits.max_quads));
+    let steps_in: &[Vec<Pt>] = req.steps.as_deref().unwrap_or(&[]);
+    match &req.geometry {
+        Geometry::Polygon { outer, holes, features } => {
+            let n = domain::polygon_point_count(outer, holes, features);
+            if n > limits.max_vertices {
+                return Err(Problem::at(
+                    ProblemKind::TooLarge,
+                    "/geometry",
+                    format!("{n} input vertices exceed the limit of {}", limits.max_vertices),
+                ));
+            }
+            let d = domain::validate_polygon(outer, holes, features, corner_deg)?;
+            if !steps_in.is_empty() {
+                return Err(Problem::at(
+                    ProblemKind::Unsupported,
+                    "/steps",
+                    "steps with polygon input need the interior motion (multi-geometry), which this build does not provide yet; give the steps on a triangle mesh instead",
+                ));
+            }
+            let s = d.transform.scale;
+            let area_user = d.area * s * s;
+            let h_user = h_opt.unwrap_or((area_user / 1000.0).sqrt());
+            too_large(area_user, h_user, max_quads)?;
+            let h = h_user / s;
+            let tm = triangulate(&d, h * tri_size_factor, h, budget)?;
+            let mut chains_input = Vec::new();
+            let strip = |p: &Vec<Pt>| -> Vec<Pt> {
+                if p.len() >= 2 && p[0] == p[p.len() - 1] {
+                    p[..p.len() - 1].to_vec()
+                } else {
+                    p.clone()
+                }
+            };
+            chains_input.push(("outer".to_string(), true, strip(outer)));
+            for (k, hl) in holes.iter().enumerate() {
+                chains_input.push((format!("hole_{}", k + 1), true, strip(hl)));
+            }
+            for (k, f) in features.iter().enumerate() {
+                chains_input.push((format!("feature_{}", k + 1), false, f.clone()));
+            }
+            let mut input_boundary = Vec::new();
+            for ring in &d.rings {
+                for i in 0..ring.len() {
+                    input_boundary.push((d.points[ring[i]], d.points[ring[(i + 1) % ring.len()]]));
+                }
+            }
+            Ok(Prepared {
+                tm,
+                transform: d.transform,
+                steps: Vec::new(),
+                chains_input,
+                input_boundary,
+                h_user,
+            })
+        }
+        g => {
+            let n = match g {
+                Geometry::Triangles { vertices, .. } | Geometry::Quads { vertices, .. } => vertices.len(),
+                Geometry::Polygon { .. } => 0,
+            };
+            if n > limits.max_vertices {
+                return Err(Problem::at(
+                    ProblemKind::TooLarge,
+                    "/geometry/vertices",
+                    format!("{n} input vertices exceed the limit of {}", limits.max_vertices),
+                ));
+            }
+            let (mut tm, transform, steps_int) = match g {
+                Geometry::Triangles { vertices, triangles, features } => meshinput::from_triangles(vertices, triangles, features, corner_deg, steps_in)?,
+                Geometry::Quads { vertices, quads, features } => meshinput::from_quads(vertices, quads, features, corner_deg, steps_in)?,
+                Geometry::Polygon { .. } => return Err(Problem::new(ProblemKind::Internal, "unreachable geometry branch")),
+            };
+            let s = transform.scale;
+            let area_user = tm.area() * s * s;
+            // h: given, or the mean boundary edge length of the input mesh
+            let mut blen = 0.0;
+            let mut bcount = 0usize;
+            for l in &tm.loops {
+                for i in 0..l.len() {
+                    blen += crate::geom::dist(tm.verts[l[i] as usize], tm.verts[l[(i + 1) % l.len()] as usize]);
+                    bcount += 1;
+                }
+            }
+            let h_user = h_opt.unwrap_or(blen / bcount.max(1) as f64 * s);
+            let est_quads = tm.n_tris() as u64 * 3;
+            if est_quads > max_quads {
+                return Err(Problem::at(
+                    ProblemKind::TooLarge,
+                    "/geometry",
+                    format!("the mesh gives about {est_quads} quads, above max_quads = {max_quads}"),
+                ));
+            }
+            let _ = area_user;
+            tm.h = h_user / s;
+            // steps per TriMesh vertex
+            let mut inv = vec![u32::MAX; tm.n_verts()];
+            for (i, &v) in tm.point_vertex.iter().enumerate() {
+                if v != u32::MAX {
+                    inv[v as usize] = i as u32;
+                }
+            }
+            let steps: Vec<Vec<P2>> = steps_int.iter().map(|s| inv.iter().map(|&i| s[i as usize]).collect()).collect();
+            let mut chains_input = Vec::new();
+            let mut input_boundary = Vec::new();
+            for (k, l) in tm.loops.iter().enumerate() {
+                let name = if k == 0 { "outer".to_string() } else { format!("hole_{k}") };
+                chains_input.push((name, true, l.iter().map(|&v| transform.to_user(tm.verts[v as usize])).collect()));
+                for i in 0..l.len() {
+                    input_boundary.push((tm.verts[l[i] as usize], tm.verts[l[(i + 1) % l.len()] as usize]));
+                }
+            }
+            for (k, f) in tm.features.iter().enumerate() {
+                chains_input.push((format!("feature_{}", k + 1), false, f.iter().map(|&v| transform.to_user(tm.verts[v as usize])).collect()));
+            }
+            Ok(Prepared {
+                tm,
+                transform,
+                steps,
+                chains_input,
+                input_boundary,
+                h_user,
+            })
+        }
+    }
+}
+
+/// Checks a quad mesh before it may be returned; Err says what failed.
+pub fn validate_quads(q: &QuadMesh, tm: &TriMesh, input_boundary: &[(P2, P2)], hausdorff_rel_max: f64) -> std::result::Result<f64, String> {
+    q.check()?;
+    let topo = quality::topology(q.verts.len(), &q.quads);
+    for &c in &q.corners {
+        if c as usize >= q.verts.len() || topo.incident[c as usize] == 0 {
+            return Err("an input corner is not a quad vertex".into());
+        }
+    }
+    for &c in &tm.corners {
+        if !q.corners.contains(&c) && !q.verts.iter().any(|&p| p == tm.verts[c as usize]) {
+            return Err("an input corner is missing from the quad mesh".into());
+        }
+    }
+    let mesh_b: Vec<(P2, P2)> = topo.boundary_edges.iter().map(|&(a, b)| (q.verts[a as usize], q.verts[b as usize])).collect();
+    let hd = quality::hausdorff(&mesh_b, input_boundary, tm.h / 20.0) / tm.h;
+    if hd > hausdorff_rel_max {
+        return Err(format!("the quad boundary is {hd:.3} h from the input boundary"));
+    }
+    Ok(hd)
+}
+
+/// Meshes a request: validation, triangulation, meshing, checks, quality, answer in user coordinates.
+pub fn mesh(req: &MeshRequest, limits: &Limits, budget: &Budget) -> Result<Meshed> {
+    let mut timer = Timer::new();
+    let requested = req.options.as_ref().and_then(|o| o.algorithm).unwrap_or_default();
+    let p = prepare(req, limits, budget, TRI_SPLIT_SIZE)?;
+    timer.lap("triangulate");
+    budget.check("tri_split")?;
+    let mut diag = Diagnostics {
+        requested_algorithm: requested.as_str().to_string(),
+        algorithm: Algorithm::TriSplit.as_str().to_string(),
+        triangles: p.tm.n_tris(),
+        target_edge_length: p.h_user,
+        corners: p.tm.corners.len(),
+        ..Default::default()
+    };
+    if requested == Algorithm::Quadcover {
+        diag.fallback_reason = Some(
+            "quadcover is not available yet in this build (quantization and extraction are not implemented); the mesh is tri-split".into(),
+        );
+    }
+    let q = tri_split(&p.tm);
+    timer.lap("tri_split");
+    budget.check("validate")?;
+    validate_quads(&q, &p.tm, &p.input_boundary, 1e-9)
+        .map_err(|e| Problem::new(ProblemKind::Internal, format!("the tri-split mesh failed its check: {e}")))?;
+    timer.lap("validate");
+    finish(req, p, q, diag, timer, budget)
+}
+
+fn finish(req: &MeshRequest, p: Prepared, q: QuadMesh, diag: Diagnostics, mut timer: Timer, budget: &Budget) -> Result<Meshed> {
+    // positions of every quad vertex at every step (barycentric in the triangulation)
+    let steps: Vec<Vec<P2>> = p
+        .steps
+        .iter()
+        .map(|s| {
+            q.origin
+                .iter()
+                .map(|&(t, b)| {
+                    let tri = p.tm.tris[t as usize];
+                    let mut x = [0.0, 0.0];
+                    for k in 0..3 {
+                        let v = s[tri[k] as usize];
+                        x[0] += b[k] * v[0];
+                        x[1] += b[k] * v[1];
+                    }
+                    x
+                })
+                .collect()
+        })
+        .collect();
+    budget.check("quality")?;
+    let (mut qual, irregular) = quality::quality(&q.verts, &q.quads, &p.input_boundary, p.tm.h);
+    if !steps.is_empty() {
+        let (per, worst) = quality::per_step(&steps, &q.quads);
+        qual.per_step = Some(per);
+        qual.worst_step = worst;
+    }
+    let sj = quality::scaled_jacobians(&q.verts, &q.quads);
+    timer.lap("quality");
+    let t = p.transform;
+    let mut boundary: Vec<Vec<u32>> = q.loops.clone();
+    boundary.extend(q.features.iter().cloned());
+    let chains = p
+        .chains_input
+        .iter()
+        .zip(boundary.iter())
+        .map(|((name, closed, input), verts)| NamedChain {
+            name: name.clone(),
+            closed: *closed,
+            vertices: verts.clone(),
+            input: input.clone(),
+        })
+        .collect();
+    let answer = MeshAnswer {
+        name: req.name.clone(),
+        vertices: q.verts.iter().map(|&v| t.to_user(v)).collect(),
+        quads: q.quads.clone(),
+        boundary,
+        steps: steps.iter().map(|s| s.iter().map(|&v| t.to_user(v)).collect()).collect(),
+        quality: qual,
+        diagnostics: diag,
+        timings_ms: timer.0,
+    };
+    Ok(Meshed {
+        answer,
+        chains,
+        corners: q.corners.clone(),
+        scaled_jacobian: sj,
+        irregular,
+    })
+}
