@@ -3,7 +3,7 @@
 
 use crate::budget::Budget;
 use crate::pipeline::{self, Limits};
-use crate::request::{Algorithm, MeshRequest, Options};
+use crate::request::{Algorithm, MeshRequest};
 use std::fmt::Write;
 use std::path::Path;
 use std::time::{Duration, Instant};
@@ -25,15 +25,36 @@ pub fn run(dir: &Path, repeat: usize) -> Result<String, String> {
     let mut files: Vec<_> = std::fs::read_dir(dir)
         .map_err(|e| format!("{}: {e}", dir.display()))?
         .filter_map(|e| e.ok().map(|e| e.path()))
-        .filter(|p| p.extension().is_some_and(|x| x == "json") && !p.to_string_lossy().ends_with(".meta.json"))
+        .filter(|p| {
+            p.extension().is_some_and(|x| x == "json")
+                && !p.to_string_lossy().ends_with(".meta.json")
+        })
         .collect();
     files.sort();
     let mut out = String::new();
-    let _ = writeln!(out, "# quadmesh bench: {} cases in {}, median of {repeat} runs, this machine ({} cores)", files.len(), dir.display(), std::thread::available_parallelism().map(|n| n.get()).unwrap_or(1));
+    let _ = writeln!(
+        out,
+        "# quadmesh bench: {} cases in {}, median of {repeat} runs, this machine ({} cores)",
+        files.len(),
+        dir.display(),
+        std::thread::available_parallelism()
+            .map(|n| n.get())
+            .unwrap_or(1)
+    );
     let _ = writeln!(
         out,
         "{:<22} {:<10} {:>7} {:>7} {:>7} {:>6} {:>7} {:>6} {:>9} {:>9} {:>9}",
-        "case", "algorithm", "tris", "quads", "q/(A/h2)", "minSJ", "meanSJ", "irreg", "tri_ms", "mesh_ms", "total_ms"
+        "case",
+        "algorithm",
+        "tris",
+        "quads",
+        "q/(A/h2)",
+        "minSJ",
+        "meanSJ",
+        "irreg",
+        "tri_ms",
+        "mesh_ms",
+        "total_ms"
     );
     let mut totals = Vec::new();
     let mut sjs = Vec::new();
@@ -48,8 +69,12 @@ pub fn run(dir: &Path, repeat: usize) -> Result<String, String> {
                 continue;
             }
         };
-        let name = req.name.clone().unwrap_or_else(|| f.file_stem().map(|s| s.to_string_lossy().into_owned()).unwrap_or_default());
-        let mut o = req.options.clone().unwrap_or_else(Options::default);
+        let name = req.name.clone().unwrap_or_else(|| {
+            f.file_stem()
+                .map(|s| s.to_string_lossy().into_owned())
+                .unwrap_or_default()
+        });
+        let mut o = req.options.clone().unwrap_or_default();
         o.algorithm = Some(Algorithm::TriSplit);
         req.options = Some(o);
         let mut tri = Vec::new();
@@ -58,10 +83,20 @@ pub fn run(dir: &Path, repeat: usize) -> Result<String, String> {
         let mut last = None;
         for _ in 0..repeat {
             let t0 = Instant::now();
-            match pipeline::mesh(&req, &Limits::default(), &Budget::new(Duration::from_secs(300))) {
+            match pipeline::mesh(
+                &req,
+                &Limits::default(),
+                &Budget::new(Duration::from_secs(300)),
+            ) {
                 Ok(m) => {
                     total.push(t0.elapsed().as_secs_f64() * 1e3);
-                    tri.push(m.answer.timings_ms.get("triangulate").copied().unwrap_or(0.0));
+                    tri.push(
+                        m.answer
+                            .timings_ms
+                            .get("triangulate")
+                            .copied()
+                            .unwrap_or(0.0),
+                    );
                     meshms.push(m.answer.timings_ms.get("tri_split").copied().unwrap_or(0.0));
                     last = Some(m);
                 }
@@ -75,7 +110,11 @@ pub fn run(dir: &Path, repeat: usize) -> Result<String, String> {
         ok += 1;
         let a = &m.answer;
         let hq = a.diagnostics.target_edge_length;
-        let area: f64 = a.quads.iter().map(|q| crate::geom::loop_area(&q.map(|i| a.vertices[i as usize]))).sum();
+        let area: f64 = a
+            .quads
+            .iter()
+            .map(|q| crate::geom::loop_area(&q.map(|i| a.vertices[i as usize])))
+            .sum();
         let irr = a.quality.irregular_interior + a.quality.irregular_boundary;
         let tm = median(&mut total);
         totals.push(tm);

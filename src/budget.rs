@@ -46,7 +46,10 @@ impl Budget {
                 ProblemKind::DeadlineExceeded,
                 format!("the deadline passed during stage '{stage}'"),
             )
-            .with_error("/options/deadline_ms", format!("deadline reached in stage '{stage}'")));
+            .with_error(
+                "/options/deadline_ms",
+                format!("deadline reached in stage '{stage}'"),
+            ));
         }
         Ok(())
     }

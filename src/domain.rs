@@ -37,10 +37,16 @@ impl Transform {
         Ok(Transform { center, scale: ext })
     }
     pub fn to_internal(&self, p: Pt) -> P2 {
-        [(p[0] - self.center[0]) / self.scale, (p[1] - self.center[1]) / self.scale]
+        [
+            (p[0] - self.center[0]) / self.scale,
+            (p[1] - self.center[1]) / self.scale,
+        ]
     }
     pub fn to_user(&self, p: P2) -> Pt {
-        [p[0] * self.scale + self.center[0], p[1] * self.scale + self.center[1]]
+        [
+            p[0] * self.scale + self.center[0],
+            p[1] * self.scale + self.center[1],
+        ]
     }
 }
 
@@ -138,28 +144,45 @@ fn turning(a: P2, b: P2, c: P2) -> f64 {
 
 /// Number of input vertices of a polygon geometry after closing points are dropped.
 pub fn polygon_point_count(outer: &[Pt], holes: &[Vec<Pt>], features: &[Vec<Pt>]) -> usize {
-    strip_closing(outer).len() + holes.iter().map(|h| strip_closing(h).len()).sum::<usize>() + features.iter().map(|f| f.len()).sum::<usize>()
+    strip_closing(outer).len()
+        + holes.iter().map(|h| strip_closing(h).len()).sum::<usize>()
+        + features.iter().map(|f| f.len()).sum::<usize>()
 }
 
-pub fn validate_polygon(outer: &[Pt], holes: &[Vec<Pt>], features: &[Vec<Pt>], corner_angle_deg: f64) -> Result<PolygonDomain> {
+pub fn validate_polygon(
+    outer: &[Pt],
+    holes: &[Vec<Pt>],
+    features: &[Vec<Pt>],
+    corner_angle_deg: f64,
+) -> Result<PolygonDomain> {
     // 1. finite numbers, counts
     let mut raw: Vec<Pt> = Vec::new();
     let mut loops = Vec::new();
-    let mut loop_src: Vec<(String, &[Pt])> = vec![("/geometry/outer".to_string(), strip_closing(outer))];
+    let mut loop_src: Vec<(String, &[Pt])> =
+        vec![("/geometry/outer".to_string(), strip_closing(outer))];
     for (k, h) in holes.iter().enumerate() {
         loop_src.push((format!("/geometry/holes/{k}"), strip_closing(h)));
     }
     for (ptr, pts) in &loop_src {
         for (i, p) in pts.iter().enumerate() {
             if !p[0].is_finite() || !p[1].is_finite() {
-                return Err(geo(&format!("{ptr}/{i}"), "coordinates must be finite numbers".into()));
+                return Err(geo(
+                    &format!("{ptr}/{i}"),
+                    "coordinates must be finite numbers".into(),
+                ));
             }
         }
         let mut distinct: Vec<Pt> = pts.to_vec();
         distinct.sort_by(|a, b| a.partial_cmp(b).unwrap_or(std::cmp::Ordering::Equal));
         distinct.dedup();
         if distinct.len() < 3 {
-            return Err(geo(ptr, format!("a loop needs at least 3 distinct points, it has {}", distinct.len())));
+            return Err(geo(
+                ptr,
+                format!(
+                    "a loop needs at least 3 distinct points, it has {}",
+                    distinct.len()
+                ),
+            ));
         }
         let start = raw.len();
         raw.extend_from_slice(pts);
@@ -174,11 +197,20 @@ pub fn validate_polygon(outer: &[Pt], holes: &[Vec<Pt>], features: &[Vec<Pt>], c
         let ptr = format!("/geometry/features/{k}");
         for (i, p) in f.iter().enumerate() {
             if !p[0].is_finite() || !p[1].is_finite() {
-                return Err(geo(&format!("{ptr}/{i}"), "coordinates must be finite numbers".into()));
+                return Err(geo(
+                    &format!("{ptr}/{i}"),
+                    "coordinates must be finite numbers".into(),
+                ));
             }
         }
         if f.len() < 2 {
-            return Err(geo(&ptr, format!("a feature polyline needs at least 2 points, it has {}", f.len())));
+            return Err(geo(
+                &ptr,
+                format!(
+                    "a feature polyline needs at least 2 points, it has {}",
+                    f.len()
+                ),
+            ));
         }
         let start = raw.len();
         raw.extend_from_slice(f);
@@ -196,18 +228,28 @@ pub fn validate_polygon(outer: &[Pt], holes: &[Vec<Pt>], features: &[Vec<Pt>], c
     // 2. repeated points in a loop or feature, zero-length segments
     for l in &loops {
         let mut idx: Vec<usize> = l.user_order.clone();
-        idx.sort_by(|&a, &b| points[a].partial_cmp(&points[b]).unwrap_or(std::cmp::Ordering::Equal));
+        idx.sort_by(|&a, &b| {
+            points[a]
+                .partial_cmp(&points[b])
+                .unwrap_or(std::cmp::Ordering::Equal)
+        });
         for w in idx.windows(2) {
             if points[w[0]] == points[w[1]] {
                 let (a, b) = (w[0].min(w[1]), w[0].max(w[1]));
-                return Err(geo(&pointer_of(b), format!("repeats the point {} of the same loop", pointer_of(a))));
+                return Err(geo(
+                    &pointer_of(b),
+                    format!("repeats the point {} of the same loop", pointer_of(a)),
+                ));
             }
         }
     }
     for f in &feats {
         for w in f.points.windows(2) {
             if points[w[0]] == points[w[1]] {
-                return Err(geo(&pointer_of(w[1]), "repeats the previous point (zero-length segment)".into()));
+                return Err(geo(
+                    &pointer_of(w[1]),
+                    "repeats the previous point (zero-length segment)".into(),
+                ));
             }
         }
     }
@@ -217,8 +259,13 @@ pub fn validate_polygon(outer: &[Pt], holes: &[Vec<Pt>], features: &[Vec<Pt>], c
     let mut area = 0.0;
     let mut reversed = vec![false; loops.len()];
     for (k, l) in loops.iter().enumerate() {
-        let a = geom::loop_area(&loop_pts(l));
-        if a.abs() <= 1e-14 {
+        let lp = loop_pts(l);
+        let a = geom::loop_area(&lp);
+        // zero area: every fan triangle is flat (a bow tie has zero signed area but crosses itself: step 5)
+        let fan: f64 = (1..lp.len() - 1)
+            .map(|i| geom::orient(lp[0], lp[i], lp[i + 1]).abs())
+            .sum();
+        if fan <= 1e-14 {
             return Err(geo(&l.pointer, "the loop encloses zero area".into()));
         }
         // outer counter-clockwise, holes clockwise: domain on the left
@@ -296,14 +343,12 @@ pub fn validate_polygon(outer: &[Pt], holes: &[Vec<Pt>], features: &[Vec<Pt>], c
     }
     // insert feature ends into rings, several on one segment sorted along it
     inserts.sort_by(|x, y| {
-        (x.0, x.1)
-            .cmp(&(y.0, y.1))
-            .then_with(|| {
-                let a = points[rings[x.0][x.1]];
-                geom::dist(points[x.2], a)
-                    .partial_cmp(&geom::dist(points[y.2], a))
-                    .unwrap_or(std::cmp::Ordering::Equal)
-            })
+        (x.0, x.1).cmp(&(y.0, y.1)).then_with(|| {
+            let a = points[rings[x.0][x.1]];
+            geom::dist(points[x.2], a)
+                .partial_cmp(&geom::dist(points[y.2], a))
+                .unwrap_or(std::cmp::Ordering::Equal)
+        })
     });
     for r in 0..rings.len() {
         let mine: Vec<&(usize, usize, usize)> = inserts.iter().filter(|x| x.0 == r).collect();
@@ -379,7 +424,10 @@ pub fn validate_polygon(outer: &[Pt], holes: &[Vec<Pt>], features: &[Vec<Pt>], c
         if c == Contact::None {
             return true;
         }
-        let shared: Vec<usize> = [rep(s.a), rep(s.b)].into_iter().filter(|&x| x == rep(t.a) || x == rep(t.b)).collect();
+        let shared: Vec<usize> = [rep(s.a), rep(s.b)]
+            .into_iter()
+            .filter(|&x| x == rep(t.a) || x == rep(t.b))
+            .collect();
         let (ps, pt) = (seg_pointer(&s), seg_pointer(&t));
         let what = |c: Contact| match c {
             Contact::Proper => "crosses",
@@ -390,7 +438,11 @@ pub fn validate_polygon(outer: &[Pt], holes: &[Vec<Pt>], features: &[Vec<Pt>], c
             // contact at a shared vertex: adjacent segments of one polyline, or a feature end on the boundary
             // or on another feature's end; a contact at any other shared point is impossible for a touch
             let v = shared[0];
-            let is_feature_end = |x: usize| feats.iter().any(|f| rep(f.points[0]) == x || rep(f.points[f.points.len() - 1]) == x);
+            let is_feature_end = |x: usize| {
+                feats
+                    .iter()
+                    .any(|f| rep(f.points[0]) == x || rep(f.points[f.points.len() - 1]) == x)
+            };
             let same_owner = s.owner == t.owner;
             if same_owner || is_feature_end(v) || on_boundary[v] {
                 // two different loops may not share a vertex
@@ -424,7 +476,10 @@ pub fn validate_polygon(outer: &[Pt], holes: &[Vec<Pt>], features: &[Vec<Pt>], c
         } else {
             "a feature may meet the boundary only at its end points"
         };
-        err = Some(geo(&ps, format!("{kind}: segment {} {}", what(c), pt)).with_error(pt.clone(), format!("{} segment {ps}", what(c))));
+        err = Some(
+            geo(&ps, format!("{kind}: segment {} {}", what(c), pt))
+                .with_error(pt.clone(), format!("{} segment {ps}", what(c))),
+        );
         false
     });
     if let Some(e) = err {
@@ -432,26 +487,40 @@ pub fn validate_polygon(outer: &[Pt], holes: &[Vec<Pt>], features: &[Vec<Pt>], c
     }
 
     // 6. nesting: holes inside the outer loop and outside each other; features inside the domain
-    let ring_pts: Vec<Vec<P2>> = rings.iter().map(|r| r.iter().map(|&i| points[i]).collect()).collect();
+    let ring_pts: Vec<Vec<P2>> = rings
+        .iter()
+        .map(|r| r.iter().map(|&i| points[i]).collect())
+        .collect();
     for k in 1..nr {
         let p = points[loops[k].user_order[0]];
         if !geom::point_in_loop(p, &ring_pts[0]) {
-            return Err(geo(&loops[k].pointer, "the hole lies outside the outer loop".into()));
+            return Err(geo(
+                &loops[k].pointer,
+                "the hole lies outside the outer loop".into(),
+            ));
         }
         for m in 1..nr {
             if m != k && geom::point_in_loop(p, &ring_pts[m]) {
-                return Err(geo(&loops[k].pointer, format!("the hole lies inside {}", loops[m].pointer)));
+                return Err(geo(
+                    &loops[k].pointer,
+                    format!("the hole lies inside {}", loops[m].pointer),
+                ));
             }
         }
     }
     let inside_domain = |p: P2| -> bool {
-        geom::point_in_loop(p, &ring_pts[0]) && !(1..nr).any(|m| geom::point_in_loop(p, &ring_pts[m]))
+        geom::point_in_loop(p, &ring_pts[0])
+            && !(1..nr).any(|m| geom::point_in_loop(p, &ring_pts[m]))
     };
     for f in &feats {
         for w in f.points.windows(2) {
             let mid = geom::lerp(points[w[0]], points[w[1]], 0.5);
             if !inside_domain(mid) {
-                return Err(geo(&pointer_of(w[0]), "the feature leaves the domain (outside the outer loop or inside a hole)".into()));
+                return Err(geo(
+                    &pointer_of(w[0]),
+                    "the feature leaves the domain (outside the outer loop or inside a hole)"
+                        .into(),
+                ));
             }
         }
     }
@@ -463,7 +532,11 @@ pub fn validate_polygon(outer: &[Pt], holes: &[Vec<Pt>], features: &[Vec<Pt>], c
     for ring in &rings {
         let m = ring.len();
         for s in 0..m {
-            let (a, b, c) = (points[ring[(s + m - 1) % m]], points[ring[s]], points[ring[(s + 1) % m]]);
+            let (a, b, c) = (
+                points[ring[(s + m - 1) % m]],
+                points[ring[s]],
+                points[ring[(s + 1) % m]],
+            );
             let t = turning(a, b, c);
             angle[ring[s]] = std::f64::consts::PI - t;
             if t.abs() > thr {
@@ -476,7 +549,11 @@ pub fn validate_polygon(outer: &[Pt], holes: &[Vec<Pt>], features: &[Vec<Pt>], c
         corner[f.points[0]] = true;
         corner[f.points[m - 1]] = true;
         for s in 1..m - 1 {
-            let t = turning(points[f.points[s - 1]], points[f.points[s]], points[f.points[s + 1]]);
+            let t = turning(
+                points[f.points[s - 1]],
+                points[f.points[s]],
+                points[f.points[s + 1]],
+            );
             if t.abs() > thr {
                 corner[f.points[s]] = true;
             }
@@ -497,7 +574,6 @@ pub fn validate_polygon(outer: &[Pt], holes: &[Vec<Pt>], features: &[Vec<Pt>], c
         }
     }
 
-    let mut loops = loops;
     for (l, r) in loops.iter_mut().zip(reversed) {
         l.reversed = r;
     }
@@ -532,7 +608,9 @@ mod tests {
         o.reverse();
         let d = validate_polygon(&o, &[], &[], 30.0).expect("valid");
         assert!(d.loops[0].reversed);
-        assert!(geom::loop_area(&d.rings[0].iter().map(|&i| d.points[i]).collect::<Vec<_>>()) > 0.0);
+        assert!(
+            geom::loop_area(&d.rings[0].iter().map(|&i| d.points[i]).collect::<Vec<_>>()) > 0.0
+        );
     }
     #[test]
     fn bowtie_is_refused_with_pointer() {
@@ -559,10 +637,12 @@ mod tests {
     }
     #[test]
     fn arc_steps_of_30_deg_are_not_corners() {
-        let pts: Vec<Pt> = (0..12).map(|k| {
-            let a = (k as f64) * std::f64::consts::PI / 6.0;
-            [a.cos(), a.sin()]
-        }).collect();
+        let pts: Vec<Pt> = (0..12)
+            .map(|k| {
+                let a = (k as f64) * std::f64::consts::PI / 6.0;
+                [a.cos(), a.sin()]
+            })
+            .collect();
         let d = validate_polygon(&pts, &[], &[], 30.0).expect("valid");
         assert_eq!(d.corner_points().len(), 0);
     }

@@ -91,7 +91,10 @@ pub enum Contact {
 
 fn on_segment(a: P2, b: P2, p: P2) -> bool {
     // p collinear with ab assumed
-    p[0] >= a[0].min(b[0]) && p[0] <= a[0].max(b[0]) && p[1] >= a[1].min(b[1]) && p[1] <= a[1].max(b[1])
+    p[0] >= a[0].min(b[0])
+        && p[0] <= a[0].max(b[0])
+        && p[1] >= a[1].min(b[1])
+        && p[1] <= a[1].max(b[1])
 }
 
 pub fn segment_contact(a: P2, b: P2, c: P2, d: P2) -> Contact {
@@ -101,7 +104,11 @@ pub fn segment_contact(a: P2, b: P2, c: P2, d: P2) -> Contact {
     let o4 = orient(c, d, b);
     if o1 == 0.0 && o2 == 0.0 {
         // collinear: project on the dominant axis
-        let ax = if (b[0] - a[0]).abs() >= (b[1] - a[1]).abs() { 0 } else { 1 };
+        let ax = if (b[0] - a[0]).abs() >= (b[1] - a[1]).abs() {
+            0
+        } else {
+            1
+        };
         let (s0, s1) = (a[ax].min(b[ax]), a[ax].max(b[ax]));
         let (t0, t1) = (c[ax].min(d[ax]), c[ax].max(d[ax]));
         let lo = s0.max(t0);
@@ -114,7 +121,9 @@ pub fn segment_contact(a: P2, b: P2, c: P2, d: P2) -> Contact {
             Contact::None
         };
     }
-    if ((o1 > 0.0 && o2 < 0.0) || (o1 < 0.0 && o2 > 0.0)) && ((o3 > 0.0 && o4 < 0.0) || (o3 < 0.0 && o4 > 0.0)) {
+    if ((o1 > 0.0 && o2 < 0.0) || (o1 < 0.0 && o2 > 0.0))
+        && ((o3 > 0.0 && o4 < 0.0) || (o3 < 0.0 && o4 > 0.0))
+    {
         return Contact::Proper;
     }
     if (o1 == 0.0 && on_segment(a, b, c))
@@ -151,7 +160,9 @@ pub fn candidate_pairs(segs: &[(P2, P2)], mut visit: impl FnMut(usize, usize) ->
     let w = (hi[0] - lo[0]).max(1e-300);
     let hgt = (hi[1] - lo[1]).max(1e-300);
     let mean_len = segs.iter().map(|s| dist(s.0, s.1)).sum::<f64>() / n as f64;
-    let cell = mean_len.max((w * hgt / (4.0 * n as f64)).sqrt()).max(w.max(hgt) / 4096.0);
+    let cell = mean_len
+        .max((w * hgt / (4.0 * n as f64)).sqrt())
+        .max(w.max(hgt) / 4096.0);
     let nx = ((w / cell).ceil() as usize).clamp(1, 4096);
     let ny = ((hgt / cell).ceil() as usize).clamp(1, 4096);
     let cell_of = |x: f64, k: usize, m: usize| -> usize {
@@ -160,8 +171,14 @@ pub fn candidate_pairs(segs: &[(P2, P2)], mut visit: impl FnMut(usize, usize) ->
     };
     let mut buckets: std::collections::HashMap<usize, Vec<u32>> = std::collections::HashMap::new();
     for (i, s) in segs.iter().enumerate() {
-        let (x0, x1) = (cell_of(s.0[0].min(s.1[0]), 0, nx), cell_of(s.0[0].max(s.1[0]), 0, nx));
-        let (y0, y1) = (cell_of(s.0[1].min(s.1[1]), 1, ny), cell_of(s.0[1].max(s.1[1]), 1, ny));
+        let (x0, x1) = (
+            cell_of(s.0[0].min(s.1[0]), 0, nx),
+            cell_of(s.0[0].max(s.1[0]), 0, nx),
+        );
+        let (y0, y1) = (
+            cell_of(s.0[1].min(s.1[1]), 1, ny),
+            cell_of(s.0[1].max(s.1[1]), 1, ny),
+        );
         for cx in x0..=x1 {
             for cy in y0..=y1 {
                 buckets.entry(cy * nx + cx).or_default().push(i as u32);
@@ -178,7 +195,8 @@ pub fn candidate_pairs(segs: &[(P2, P2)], mut visit: impl FnMut(usize, usize) ->
                 let (i, j) = (b[x].min(b[y]) as usize, b[x].max(b[y]) as usize);
                 let (si, sj) = (segs[i], segs[j]);
                 let (bi, bj) = (bbox([si.0, si.1]), bbox([sj.0, sj.1]));
-                if bi.1[0] < bj.0[0] || bj.1[0] < bi.0[0] || bi.1[1] < bj.0[1] || bj.1[1] < bi.0[1] {
+                if bi.1[0] < bj.0[0] || bj.1[0] < bi.0[0] || bi.1[1] < bj.0[1] || bj.1[1] < bi.0[1]
+                {
                     continue;
                 }
                 if seen.insert((i, j)) && !visit(i, j) {
@@ -194,11 +212,26 @@ mod tests {
     use super::*;
     #[test]
     fn contacts() {
-        assert_eq!(segment_contact([0., 0.], [2., 2.], [0., 2.], [2., 0.]), Contact::Proper);
-        assert_eq!(segment_contact([0., 0.], [2., 0.], [1., 0.], [1., 1.]), Contact::Touch);
-        assert_eq!(segment_contact([0., 0.], [2., 0.], [1., 0.], [3., 0.]), Contact::Overlap);
-        assert_eq!(segment_contact([0., 0.], [1., 0.], [1., 0.], [3., 0.]), Contact::Touch);
-        assert_eq!(segment_contact([0., 0.], [1., 0.], [2., 1.], [3., 0.]), Contact::None);
+        assert_eq!(
+            segment_contact([0., 0.], [2., 2.], [0., 2.], [2., 0.]),
+            Contact::Proper
+        );
+        assert_eq!(
+            segment_contact([0., 0.], [2., 0.], [1., 0.], [1., 1.]),
+            Contact::Touch
+        );
+        assert_eq!(
+            segment_contact([0., 0.], [2., 0.], [1., 0.], [3., 0.]),
+            Contact::Overlap
+        );
+        assert_eq!(
+            segment_contact([0., 0.], [1., 0.], [1., 0.], [3., 0.]),
+            Contact::Touch
+        );
+        assert_eq!(
+            segment_contact([0., 0.], [1., 0.], [2., 1.], [3., 0.]),
+            Contact::None
+        );
     }
     #[test]
     fn pip_and_area() {
@@ -209,7 +242,11 @@ mod tests {
     }
     #[test]
     fn grid_finds_crossing() {
-        let segs = vec![([0., 0.], [1., 1.]), ([0., 1.], [1., 0.]), ([5., 5.], [6., 6.])];
+        let segs = vec![
+            ([0., 0.], [1., 1.]),
+            ([0., 1.], [1., 0.]),
+            ([5., 5.], [6., 6.]),
+        ];
         let mut found = vec![];
         candidate_pairs(&segs, |i, j| {
             found.push((i, j));

@@ -1,4 +1,5 @@
 //! quadmesh: all-quad meshes of 2D CAD sections.
+#![allow(clippy::needless_range_loop)]
 pub mod api;
 pub mod bench;
 pub mod budget;

@@ -10,10 +10,19 @@ use std::process::ExitCode;
 use std::time::Duration;
 
 #[derive(Parser)]
-#[command(name = "quadmesh", version, about = "All-quad meshes of 2D CAD sections: HTTP service and CLI")]
+#[command(
+    name = "quadmesh",
+    version,
+    about = "All-quad meshes of 2D CAD sections: HTTP service and CLI"
+)]
 struct Cli {
     /// Log format: text or json.
-    #[arg(long, global = true, env = "QUADMESH_LOG_FORMAT", default_value = "text")]
+    #[arg(
+        long,
+        global = true,
+        env = "QUADMESH_LOG_FORMAT",
+        default_value = "text"
+    )]
     log_format: String,
     #[command(subcommand)]
     cmd: Cmd,
@@ -78,8 +87,11 @@ enum Cmd {
 }
 
 fn init_logs(format: &str) {
-    let filter = tracing_subscriber::EnvFilter::try_from_default_env().unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("info"));
-    let b = tracing_subscriber::fmt().with_env_filter(filter).with_writer(std::io::stderr);
+    let filter = tracing_subscriber::EnvFilter::try_from_default_env()
+        .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("info"));
+    let b = tracing_subscriber::fmt()
+        .with_env_filter(filter)
+        .with_writer(std::io::stderr);
     if format == "json" {
         b.json().init();
     } else {
@@ -114,7 +126,10 @@ fn main() -> ExitCode {
             cfg.default_deadline = Duration::from_millis(deadline_ms);
             cfg.max_deadline = Duration::from_millis(max_deadline_ms);
             cfg.max_body_bytes = max_body_bytes;
-            cfg.limits = Limits { max_vertices, max_quads };
+            cfg.limits = Limits {
+                max_vertices,
+                max_quads,
+            };
             match serve(&listen, cfg) {
                 Ok(()) => ExitCode::SUCCESS,
                 Err(e) => {
@@ -155,7 +170,9 @@ fn main() -> ExitCode {
 }
 
 fn serve(listen: &str, cfg: Config) -> anyhow::Result<()> {
-    let rt = tokio::runtime::Builder::new_multi_thread().enable_all().build()?;
+    let rt = tokio::runtime::Builder::new_multi_thread()
+        .enable_all()
+        .build()?;
     rt.block_on(async move {
         let st = AppState::new(cfg);
         let app = api::router(st.clone());
@@ -202,17 +219,27 @@ fn mesh_file(input: &std::path::Path, output: Option<&std::path::Path>) -> ExitC
     };
     let fmt = match output.and_then(|p| p.extension()).and_then(|e| e.to_str()) {
         None => Format::Json,
-        Some(ext) => match Format::parse(ext) {
-            Some(f) => f,
-            None => {
-                eprintln!("quadmesh mesh: unknown output extension '.{ext}' (json, msh, vtu, vtk, svg)");
-                return ExitCode::FAILURE;
+        Some(ext) => {
+            match Format::parse(ext) {
+                Some(f) => f,
+                None => {
+                    eprintln!("quadmesh mesh: unknown output extension '.{ext}' (json, msh, vtu, vtk, svg)");
+                    return ExitCode::FAILURE;
+                }
             }
-        },
+        }
     };
     let res = pipeline::parse_request(&body).and_then(|req| {
-        let deadline = req.options.as_ref().and_then(|o| o.deadline_ms).unwrap_or(300_000);
-        pipeline::mesh(&req, &Limits::default(), &Budget::new(Duration::from_millis(deadline)))
+        let deadline = req
+            .options
+            .as_ref()
+            .and_then(|o| o.deadline_ms)
+            .unwrap_or(300_000);
+        pipeline::mesh(
+            &req,
+            &Limits::default(),
+            &Budget::new(Duration::from_millis(deadline)),
+        )
     });
     match res {
         Ok(m) => {
@@ -221,7 +248,9 @@ fn mesh_file(input: &std::path::Path, output: Option<&std::path::Path>) -> ExitC
                 Some(p) => std::fs::write(p, &bytes).map_err(|e| format!("{}: {e}", p.display())),
                 None => {
                     use std::io::Write;
-                    std::io::stdout().write_all(&bytes).map_err(|e| e.to_string())
+                    std::io::stdout()
+                        .write_all(&bytes)
+                        .map_err(|e| e.to_string())
                 }
             };
             match written {
@@ -232,7 +261,10 @@ fn mesh_file(input: &std::path::Path, output: Option<&std::path::Path>) -> ExitC
                         m.answer.name.as_deref().unwrap_or("mesh"),
                         m.answer.quads.len(),
                         d.algorithm,
-                        d.fallback_reason.as_ref().map(|r| format!(" (fallback: {r})")).unwrap_or_default()
+                        d.fallback_reason
+                            .as_ref()
+                            .map(|r| format!(" (fallback: {r})"))
+                            .unwrap_or_default()
                     );
                     ExitCode::SUCCESS
                 }
@@ -243,7 +275,10 @@ fn mesh_file(input: &std::path::Path, output: Option<&std::path::Path>) -> ExitC
             }
         }
         Err(p) => {
-            eprintln!("{}", serde_json::to_string_pretty(&p.body()).unwrap_or_else(|_| p.to_string()));
+            eprintln!(
+                "{}",
+                serde_json::to_string_pretty(&p.body()).unwrap_or_else(|_| p.to_string())
+            );
             ExitCode::from(2)
         }
     }
@@ -257,7 +292,11 @@ fn health(listen: &str) -> ExitCode {
         return ExitCode::FAILURE;
     };
     let _ = s.set_read_timeout(Some(Duration::from_secs(5)));
-    if s.write_all(format!("GET /healthz HTTP/1.1\r\nHost: {addr}\r\nConnection: close\r\n\r\n").as_bytes()).is_err() {
+    if s.write_all(
+        format!("GET /healthz HTTP/1.1\r\nHost: {addr}\r\nConnection: close\r\n\r\n").as_bytes(),
+    )
+    .is_err()
+    {
         return ExitCode::FAILURE;
     }
     let mut buf = String::new();
@@ -265,7 +304,10 @@ fn health(listen: &str) -> ExitCode {
     if buf.starts_with("HTTP/1.1 200") {
         ExitCode::SUCCESS
     } else {
-        eprintln!("quadmesh health: {}", buf.lines().next().unwrap_or("no answer"));
+        eprintln!(
+            "quadmesh health: {}",
+            buf.lines().next().unwrap_or("no answer")
+        );
         ExitCode::FAILURE
     }
 }

@@ -16,18 +16,33 @@ fn bad(ptr: impl Into<String>, reason: impl Into<String>) -> Problem {
 fn check_vertices(vertices: &[Pt]) -> Result<Transform> {
     for (i, p) in vertices.iter().enumerate() {
         if !p[0].is_finite() || !p[1].is_finite() {
-            return Err(bad(format!("/geometry/vertices/{i}"), "coordinates must be finite numbers"));
+            return Err(bad(
+                format!("/geometry/vertices/{i}"),
+                "coordinates must be finite numbers",
+            ));
         }
     }
     if vertices.len() < 3 {
-        return Err(bad("/geometry/vertices", format!("a mesh needs at least 3 vertices, it has {}", vertices.len())));
+        return Err(bad(
+            "/geometry/vertices",
+            format!(
+                "a mesh needs at least 3 vertices, it has {}",
+                vertices.len()
+            ),
+        ));
     }
     Transform::fit(vertices).map_err(|r| bad("/geometry/vertices", r))
 }
 
 fn check_index(i: i64, n: usize, ptr: String) -> Result<u32> {
     if i < 0 || i as u64 >= n as u64 {
-        return Err(bad(ptr, format!("vertex index {i} is out of range 0..{}", n.saturating_sub(1))));
+        return Err(bad(
+            ptr,
+            format!(
+                "vertex index {i} is out of range 0..{}",
+                n.saturating_sub(1)
+            ),
+        ));
     }
     Ok(i as u32)
 }
@@ -40,12 +55,20 @@ pub fn check_steps(steps: &[Vec<Pt>], n: usize, t: &Transform) -> Result<Vec<Vec
             return Err(Problem::at(
                 ProblemKind::InvalidSteps,
                 format!("/steps/{k}"),
-                format!("step {} has {} positions, the input has {n} vertices", k + 1, s.len()),
+                format!(
+                    "step {} has {} positions, the input has {n} vertices",
+                    k + 1,
+                    s.len()
+                ),
             ));
         }
         for (i, p) in s.iter().enumerate() {
             if !p[0].is_finite() || !p[1].is_finite() {
-                return Err(Problem::at(ProblemKind::InvalidSteps, format!("/steps/{k}/{i}"), "coordinates must be finite numbers"));
+                return Err(Problem::at(
+                    ProblemKind::InvalidSteps,
+                    format!("/steps/{k}/{i}"),
+                    "coordinates must be finite numbers",
+                ));
             }
         }
         out.push(s.iter().map(|&p| t.to_internal(p)).collect());
@@ -77,22 +100,35 @@ fn build(
         if tri[0] == tri[1] || tri[1] == tri[2] || tri[0] == tri[2] {
             return Err(bad(format!("/geometry/{elem}/{e}"), "repeats a vertex"));
         }
-        let o = geom::orient(pts[tri[0] as usize], pts[tri[1] as usize], pts[tri[2] as usize]);
+        let o = geom::orient(
+            pts[tri[0] as usize],
+            pts[tri[1] as usize],
+            pts[tri[2] as usize],
+        );
         if o == 0.0 {
             return Err(bad(format!("/geometry/{elem}/{e}"), "has zero area"));
         }
         if sign == 0.0 {
             sign = o.signum();
         } else if o.signum() != sign {
-            return Err(bad(format!("/geometry/{elem}/{e}"), "is oriented against the others (mixed orientation)"));
+            return Err(bad(
+                format!("/geometry/{elem}/{e}"),
+                "is oriented against the others (mixed orientation)",
+            ));
         }
         let mut key = *tri;
         key.sort_unstable();
         if let Some(&first) = seen.get(&key) {
             if elem_of_tri[first] != e {
-                return Err(bad(format!("/geometry/{elem}/{e}"), format!("duplicates element {}", elem_of_tri[first])));
+                return Err(bad(
+                    format!("/geometry/{elem}/{e}"),
+                    format!("duplicates element {}", elem_of_tri[first]),
+                ));
             }
-            return Err(bad(format!("/geometry/{elem}/{e}"), "is degenerate (its split triangles coincide)"));
+            return Err(bad(
+                format!("/geometry/{elem}/{e}"),
+                "is degenerate (its split triangles coincide)",
+            ));
         }
         seen.insert(key, t);
     }
@@ -108,7 +144,12 @@ fn build(
                 return Err(Problem::at(
                     ProblemKind::InvalidSteps,
                     format!("/steps/{k}"),
-                    format!("{} {} is inverted or flat at step {}", elem.trim_end_matches('s'), elem_of_tri[t], k + 1),
+                    format!(
+                        "{} {} is inverted or flat at step {}",
+                        elem.trim_end_matches('s'),
+                        elem_of_tri[t],
+                        k + 1
+                    ),
                 ));
             }
         }
@@ -130,8 +171,12 @@ fn build(
         }
     }
     let tris: Vec<[u32; 3]> = tris.iter().map(|t| t.map(|v| remap[v as usize])).collect();
-    let opp = TriMesh::build_opp(&tris)
-        .map_err(|(t, _, why)| bad(format!("/geometry/{elem}/{}", elem_of_tri[t]), why.to_string()))?;
+    let opp = TriMesh::build_opp(&tris).map_err(|(t, _, why)| {
+        bad(
+            format!("/geometry/{elem}/{}", elem_of_tri[t]),
+            why.to_string(),
+        )
+    })?;
     // one boundary fan per vertex
     let nv = verts.len();
     let mut out_b = vec![NONE; nv];
@@ -141,7 +186,10 @@ fn build(
             let a = t[h % 3] as usize;
             if out_b[a] != NONE {
                 let orig = remap.iter().position(|&r| r == a as u32).unwrap_or(0);
-                return Err(bad(format!("/geometry/vertices/{orig}"), "non-manifold vertex: two boundary fans meet here"));
+                return Err(bad(
+                    format!("/geometry/vertices/{orig}"),
+                    "non-manifold vertex: two boundary fans meet here",
+                ));
             }
             out_b[a] = h as u32;
         }
@@ -159,9 +207,19 @@ fn build(
         let a = check_index(f[0], n, format!("/geometry/features/{k}/0"))?;
         let b = check_index(f[1], n, format!("/geometry/features/{k}/1"))?;
         let (ra, rb) = (remap[a as usize], remap[b as usize]);
-        let h1 = if ra == u32::MAX || rb == u32::MAX { None } else { edge_he.get(&(ra, rb)).or_else(|| edge_he.get(&(rb, ra))).copied() };
+        let h1 = if ra == u32::MAX || rb == u32::MAX {
+            None
+        } else {
+            edge_he
+                .get(&(ra, rb))
+                .or_else(|| edge_he.get(&(rb, ra)))
+                .copied()
+        };
         let Some(h) = h1 else {
-            return Err(bad(format!("/geometry/features/{k}"), format!("[{a}, {b}] is not an edge of the mesh")));
+            return Err(bad(
+                format!("/geometry/features/{k}"),
+                format!("[{a}, {b}] is not an edge of the mesh"),
+            ));
         };
         constrained[h as usize] = true;
         if opp[h as usize] != NONE {
@@ -191,12 +249,18 @@ fn build(
                 return Err(bad("/geometry", "the boundary is not closed"));
             }
         }
-        if let Some(pos) = chain.iter().enumerate().min_by_key(|(_, &v)| v).map(|(i, _)| i) {
+        if let Some(pos) = chain
+            .iter()
+            .enumerate()
+            .min_by_key(|(_, &v)| v)
+            .map(|(i, _)| i)
+        {
             chain.rotate_left(pos);
         }
         loops.push(chain);
     }
-    let area_of = |c: &Vec<u32>| geom::loop_area(&c.iter().map(|&v| verts[v as usize]).collect::<Vec<_>>());
+    let area_of =
+        |c: &Vec<u32>| geom::loop_area(&c.iter().map(|&v| verts[v as usize]).collect::<Vec<_>>());
     loops.sort_by(|a, b| area_of(b).total_cmp(&area_of(a)).then(a[0].cmp(&b[0])));
     // corners: boundary turning angle, feature ends / kinks / junctions
     let thr = (corner_angle_deg + 1e-3).to_radians();
@@ -204,7 +268,11 @@ fn build(
     for l in &loops {
         let m = l.len();
         for i in 0..m {
-            let (a, b, c) = (verts[l[(i + m - 1) % m] as usize], verts[l[i] as usize], verts[l[(i + 1) % m] as usize]);
+            let (a, b, c) = (
+                verts[l[(i + m - 1) % m] as usize],
+                verts[l[i] as usize],
+                verts[l[(i + 1) % m] as usize],
+            );
             let (u, w) = (geom::sub(b, a), geom::sub(c, b));
             if geom::cross(u, w).atan2(geom::dot(u, w)).abs() > thr {
                 corner[l[i] as usize] = true;
@@ -216,7 +284,11 @@ fn build(
         if adj.len() != 2 || is_bv[v as usize] {
             corner[v as usize] = true;
         } else {
-            let (a, b, c) = (verts[adj[0] as usize], verts[v as usize], verts[adj[1] as usize]);
+            let (a, b, c) = (
+                verts[adj[0] as usize],
+                verts[v as usize],
+                verts[adj[1] as usize],
+            );
             let (u, w) = (geom::sub(b, a), geom::sub(c, b));
             if geom::cross(u, w).atan2(geom::dot(u, w)).abs() > thr {
                 corner[v as usize] = true;
@@ -226,7 +298,11 @@ fn build(
     // feature chains between corners
     let mut used: HashSet<(u32, u32)> = HashSet::new();
     let mut fchains: Vec<Vec<u32>> = Vec::new();
-    let mut starts: Vec<u32> = fadj.keys().copied().filter(|&v| corner[v as usize]).collect();
+    let mut starts: Vec<u32> = fadj
+        .keys()
+        .copied()
+        .filter(|&v| corner[v as usize])
+        .collect();
     starts.sort_unstable();
     let mut rest: Vec<u32> = fadj.keys().copied().collect();
     rest.sort_unstable();
@@ -246,7 +322,10 @@ fn build(
                 if corner[cur as usize] || cur == s {
                     break;
                 }
-                let next = fadj[&cur].iter().copied().find(|&x| x != prev && !used.contains(&(cur.min(x), cur.max(x))));
+                let next = fadj[&cur]
+                    .iter()
+                    .copied()
+                    .find(|&x| x != prev && !used.contains(&(cur.min(x), cur.max(x))));
                 match next {
                     Some(x) => {
                         prev = cur;
@@ -273,7 +352,8 @@ fn build(
         corners,
         h: 0.0,
     };
-    m.check().map_err(|e| Problem::new(ProblemKind::Internal, format!("mesh invariant: {e}")))?;
+    m.check()
+        .map_err(|e| Problem::new(ProblemKind::Internal, format!("mesh invariant: {e}")))?;
     Ok(m)
 }
 
@@ -300,7 +380,16 @@ pub fn from_triangles(
     }
     let st = check_steps(steps, n, &t)?;
     let elem: Vec<usize> = (0..tris.len()).collect();
-    let m = build(vertices, tris, "triangles", &elem, features, corner_angle_deg, t, &st)?;
+    let m = build(
+        vertices,
+        tris,
+        "triangles",
+        &elem,
+        features,
+        corner_angle_deg,
+        t,
+        &st,
+    )?;
     Ok((m, t, st))
 }
 
@@ -352,7 +441,10 @@ pub fn from_quads(
     let mut elem = Vec::with_capacity(2 * qs.len());
     let geoms: Vec<&Vec<P2>> = std::iter::once(&pts).chain(st.iter()).collect();
     for (k, q) in qs.iter().enumerate() {
-        let splits = [[[q[0], q[1], q[2]], [q[0], q[2], q[3]]], [[q[1], q[2], q[3]], [q[1], q[3], q[0]]]];
+        let splits = [
+            [[q[0], q[1], q[2]], [q[0], q[2], q[3]]],
+            [[q[1], q[2], q[3]], [q[1], q[3], q[0]]],
+        ];
         let mut score = [(0usize, f64::INFINITY); 2];
         for (d, sp) in splits.iter().enumerate() {
             for g in &geoms {
@@ -369,23 +461,45 @@ pub fn from_quads(
         }
         // a step where both splits invert
         for (kk, g) in st.iter().enumerate() {
-            let inv = |sp: &[[u32; 3]; 2]| sp.iter().any(|tri| geom::orient(g[tri[0] as usize], g[tri[1] as usize], g[tri[2] as usize]) * sign <= 0.0);
+            let inv = |sp: &[[u32; 3]; 2]| {
+                sp.iter().any(|tri| {
+                    geom::orient(g[tri[0] as usize], g[tri[1] as usize], g[tri[2] as usize]) * sign
+                        <= 0.0
+                })
+            };
             if inv(&splits[0]) && inv(&splits[1]) {
                 return Err(Problem::at(
                     ProblemKind::InvalidSteps,
                     format!("/steps/{kk}"),
-                    format!("quad {k} is inverted at step {} whichever diagonal splits it", kk + 1),
+                    format!(
+                        "quad {k} is inverted at step {} whichever diagonal splits it",
+                        kk + 1
+                    ),
                 ));
             }
         }
-        let d = if score[0].0 < score[1].0 || (score[0].0 == score[1].0 && score[0].1 >= score[1].1) { 0 } else { 1 };
+        let d = if score[0].0 < score[1].0 || (score[0].0 == score[1].0 && score[0].1 >= score[1].1)
+        {
+            0
+        } else {
+            1
+        };
         for tri in splits[d] {
             tris.push(tri);
             elem.push(k);
         }
     }
     // inverted-at-step triangles of the chosen split are reported in quality, not refused
-    let m = build(vertices, tris, "quads", &elem, features, corner_angle_deg, t, &[])?;
+    let m = build(
+        vertices,
+        tris,
+        "quads",
+        &elem,
+        features,
+        corner_angle_deg,
+        t,
+        &[],
+    )?;
     Ok((m, t, st))
 }
 

@@ -44,11 +44,87 @@ pub fn parse_request(body: &[u8]) -> Result<MeshRequest> {
             let pointer = pointer_of_path(e.path());
             let inner = e.into_inner();
             match inner.classify() {
-                serde_json::error::Category::Data => Err(Problem::at(ProblemKind::InvalidRequest, pointer, inner.to_string())),
-                _ => Err(Problem::at(ProblemKind::MalformedJson, pointer, inner.to_string())),
+                serde_json::error::Category::Data => {
+                    // internally tagged enums buffer their content and lose the path: find it again
+                    if pointer == "/geometry" {
+                        if let Some((p, why)) = locate_geometry_error(body) {
+                            return Err(Problem::at(ProblemKind::InvalidRequest, p, why));
+                        }
+                    }
+                    Err(Problem::at(
+                        ProblemKind::InvalidRequest,
+                        pointer,
+                        inner.to_string(),
+                    ))
+                }
+                _ => Err(Problem::at(
+                    ProblemKind::MalformedJson,
+                    pointer,
+                    inner.to_string(),
+                )),
             }
         }
     }
+}
+
+/// Re-reads `/geometry` as the struct its `type` names, to point at the offending field.
+fn locate_geometry_error(body: &[u8]) -> Option<(String, String)> {
+    #[derive(serde::Deserialize)]
+    #[serde(deny_unknown_fields)]
+    #[allow(dead_code)]
+    struct PolygonG {
+        #[serde(rename = "type")]
+        t: String,
+        outer: Vec<Pt>,
+        #[serde(default)]
+        holes: Vec<Vec<Pt>>,
+        #[serde(default)]
+        features: Vec<Vec<Pt>>,
+    }
+    #[derive(serde::Deserialize)]
+    #[serde(deny_unknown_fields)]
+    #[allow(dead_code)]
+    struct TrianglesG {
+        #[serde(rename = "type")]
+        t: String,
+        vertices: Vec<Pt>,
+        triangles: Vec<[i64; 3]>,
+        #[serde(default)]
+        features: Vec<[i64; 2]>,
+    }
+    #[derive(serde::Deserialize)]
+    #[serde(deny_unknown_fields)]
+    #[allow(dead_code)]
+    struct QuadsG {
+        #[serde(rename = "type")]
+        t: String,
+        vertices: Vec<Pt>,
+        quads: Vec<[i64; 4]>,
+        #[serde(default)]
+        features: Vec<[i64; 2]>,
+    }
+    let v: serde_json::Value = serde_json::from_slice(body).ok()?;
+    let g = v.get("geometry")?;
+    let t = g.get("type").and_then(|t| t.as_str());
+    let err = match t {
+        Some("polygon") => serde_path_to_error::deserialize::<_, PolygonG>(g).err(),
+        Some("triangles") => serde_path_to_error::deserialize::<_, TrianglesG>(g).err(),
+        Some("quads") => serde_path_to_error::deserialize::<_, QuadsG>(g).err(),
+        Some(other) => {
+            return Some((
+                "/geometry/type".into(),
+                format!("unknown geometry type '{other}' (polygon, triangles, quads)"),
+            ))
+        }
+        None => {
+            return Some((
+                "/geometry/type".into(),
+                "missing geometry type (polygon, triangles, quads)".into(),
+            ))
+        }
+    }?;
+    let p = format!("/geometry{}", pointer_of_path(err.path()));
+    Some((p, err.into_inner().to_string()))
 }
 
 fn pointer_of_path(p: &serde_path_to_error::Path) -> String {
@@ -57,7 +133,9 @@ fn pointer_of_path(p: &serde_path_to_error::Path) -> String {
     for seg in p.iter() {
         match seg {
             Segment::Seq { index } => s.push_str(&format!("/{index}")),
-            Segment::Map { key } => s.push_str(&format!("/{}", key.replace('~', "~0").replace('/', "~1"))),
+            Segment::Map { key } => {
+                s.push_str(&format!("/{}", key.replace('~', "~0").replace('/', "~1")))
+            }
             Segment::Enum { .. } | Segment::Unknown => {}
         }
     }
@@ -93,7 +171,8 @@ impl Timer {
     }
     fn lap(&mut self, stage: &str) {
         let ms = self.1.elapsed().as_secs_f64() * 1e3;
-        metrics::histogram!("quadmesh_stage_seconds", "stage" => stage.to_string()).record(ms / 1e3);
+        metrics::histogram!("quadmesh_stage_seconds", "stage" => stage.to_string())
+            .record(ms / 1e3);
         *self.0.entry(stage.to_string()).or_insert(0.0) += ms;
         self.1 = Instant::now();
     }
@@ -113,25 +192,41 @@ fn check_options(req: &MeshRequest) -> Result<(Option<f64>, f64)> {
     let o = req.options.clone().unwrap_or_default();
     if let Some(h) = o.target_edge_length {
         if !(h.is_finite() && h > 0.0) {
-            return Err(Problem::at(ProblemKind::InvalidRequest, "/options/target_edge_length", "must be a positive number"));
+            return Err(Problem::at(
+                ProblemKind::InvalidRequest,
+                "/options/target_edge_length",
+                "must be a positive number",
+            ));
         }
     }
     let ca = o.corner_angle_deg.unwrap_or(30.0);
     if !(ca.is_finite() && ca > 0.0 && ca < 180.0) {
-        return Err(Problem::at(ProblemKind::InvalidRequest, "/options/corner_angle_deg", "must lie strictly between 0 and 180 degrees"));
+        return Err(Problem::at(
+            ProblemKind::InvalidRequest,
+            "/options/corner_angle_deg",
+            "must lie strictly between 0 and 180 degrees",
+        ));
     }
     if o.deadline_ms == Some(0) {
-        return Err(Problem::at(ProblemKind::InvalidRequest, "/options/deadline_ms", "must be at least 1"));
+        return Err(Problem::at(
+            ProblemKind::InvalidRequest,
+            "/options/deadline_ms",
+            "must be at least 1",
+        ));
     }
     if o.max_quads == Some(0) {
-        return Err(Problem::at(ProblemKind::InvalidRequest, "/options/max_quads", "must be at least 1"));
+        return Err(Problem::at(
+            ProblemKind::InvalidRequest,
+            "/options/max_quads",
+            "must be at least 1",
+        ));
     }
     Ok((o.target_edge_length, ca))
 }
 
 fn too_large(area: f64, h: f64, max_quads: u64) -> Result<()> {
     let est = area / (h * h);
-    if !(est <= max_quads as f64) {
+    if est.is_nan() || est > max_quads as f64 {
         let hmin = (area / max_quads as f64).sqrt();
         return Err(Problem::at(
             ProblemKind::TooLarge,
@@ -142,18 +237,34 @@ fn too_large(area: f64, h: f64, max_quads: u64) -> Result<()> {
     Ok(())
 }
 
-fn prepare(req: &MeshRequest, limits: &Limits, budget: &Budget, tri_size_factor: f64) -> Result<Prepared> {
+fn prepare(
+    req: &MeshRequest,
+    limits: &Limits,
+    budget: &Budget,
+    tri_size_factor: f64,
+) -> Result<Prepared> {
     let (h_opt, corner_deg) = check_options(req)?;
-    let max_quads = req.options.as_ref().and_then(|o| o.max_quads).map_or(limits.max_quads, |m| m.min(limits.max_quads));
+    let max_quads = req
+        .options
+        .as_ref()
+        .and_then(|o| o.max_quads)
+        .map_or(limits.max_quads, |m| m.min(limits.max_quads));
     let steps_in: &[Vec<Pt>] = req.steps.as_deref().unwrap_or(&[]);
     match &req.geometry {
-        Geometry::Polygon { outer, holes, features } => {
+        Geometry::Polygon {
+            outer,
+            holes,
+            features,
+        } => {
             let n = domain::polygon_point_count(outer, holes, features);
             if n > limits.max_vertices {
                 return Err(Problem::at(
                     ProblemKind::TooLarge,
                     "/geometry",
-                    format!("{n} input vertices exceed the limit of {}", limits.max_vertices),
+                    format!(
+                        "{n} input vertices exceed the limit of {}",
+                        limits.max_vertices
+                    ),
                 ));
             }
             let d = domain::validate_polygon(outer, holes, features, corner_deg)?;
@@ -202,20 +313,40 @@ fn prepare(req: &MeshRequest, limits: &Limits, budget: &Budget, tri_size_factor:
         }
         g => {
             let n = match g {
-                Geometry::Triangles { vertices, .. } | Geometry::Quads { vertices, .. } => vertices.len(),
+                Geometry::Triangles { vertices, .. } | Geometry::Quads { vertices, .. } => {
+                    vertices.len()
+                }
                 Geometry::Polygon { .. } => 0,
             };
             if n > limits.max_vertices {
                 return Err(Problem::at(
                     ProblemKind::TooLarge,
                     "/geometry/vertices",
-                    format!("{n} input vertices exceed the limit of {}", limits.max_vertices),
+                    format!(
+                        "{n} input vertices exceed the limit of {}",
+                        limits.max_vertices
+                    ),
                 ));
             }
             let (mut tm, transform, steps_int) = match g {
-                Geometry::Triangles { vertices, triangles, features } => meshinput::from_triangles(vertices, triangles, features, corner_deg, steps_in)?,
-                Geometry::Quads { vertices, quads, features } => meshinput::from_quads(vertices, quads, features, corner_deg, steps_in)?,
-                Geometry::Polygon { .. } => return Err(Problem::new(ProblemKind::Internal, "unreachable geometry branch")),
+                Geometry::Triangles {
+                    vertices,
+                    triangles,
+                    features,
+                } => {
+                    meshinput::from_triangles(vertices, triangles, features, corner_deg, steps_in)?
+                }
+                Geometry::Quads {
+                    vertices,
+                    quads,
+                    features,
+                } => meshinput::from_quads(vertices, quads, features, corner_deg, steps_in)?,
+                Geometry::Polygon { .. } => {
+                    return Err(Problem::new(
+                        ProblemKind::Internal,
+                        "unreachable geometry branch",
+                    ))
+                }
             };
             let s = transform.scale;
             let area_user = tm.area() * s * s;
@@ -224,7 +355,10 @@ fn prepare(req: &MeshRequest, limits: &Limits, budget: &Budget, tri_size_factor:
             let mut bcount = 0usize;
             for l in &tm.loops {
                 for i in 0..l.len() {
-                    blen += crate::geom::dist(tm.verts[l[i] as usize], tm.verts[l[(i + 1) % l.len()] as usize]);
+                    blen += crate::geom::dist(
+                        tm.verts[l[i] as usize],
+                        tm.verts[l[(i + 1) % l.len()] as usize],
+                    );
                     bcount += 1;
                 }
             }
@@ -234,7 +368,9 @@ fn prepare(req: &MeshRequest, limits: &Limits, budget: &Budget, tri_size_factor:
                 return Err(Problem::at(
                     ProblemKind::TooLarge,
                     "/geometry",
-                    format!("the mesh gives about {est_quads} quads, above max_quads = {max_quads}"),
+                    format!(
+                        "the mesh gives about {est_quads} quads, above max_quads = {max_quads}"
+                    ),
                 ));
             }
             let _ = area_user;
@@ -246,18 +382,40 @@ fn prepare(req: &MeshRequest, limits: &Limits, budget: &Budget, tri_size_factor:
                     inv[v as usize] = i as u32;
                 }
             }
-            let steps: Vec<Vec<P2>> = steps_int.iter().map(|s| inv.iter().map(|&i| s[i as usize]).collect()).collect();
+            let steps: Vec<Vec<P2>> = steps_int
+                .iter()
+                .map(|s| inv.iter().map(|&i| s[i as usize]).collect())
+                .collect();
             let mut chains_input = Vec::new();
             let mut input_boundary = Vec::new();
             for (k, l) in tm.loops.iter().enumerate() {
-                let name = if k == 0 { "outer".to_string() } else { format!("hole_{k}") };
-                chains_input.push((name, true, l.iter().map(|&v| transform.to_user(tm.verts[v as usize])).collect()));
+                let name = if k == 0 {
+                    "outer".to_string()
+                } else {
+                    format!("hole_{k}")
+                };
+                chains_input.push((
+                    name,
+                    true,
+                    l.iter()
+                        .map(|&v| transform.to_user(tm.verts[v as usize]))
+                        .collect(),
+                ));
                 for i in 0..l.len() {
-                    input_boundary.push((tm.verts[l[i] as usize], tm.verts[l[(i + 1) % l.len()] as usize]));
+                    input_boundary.push((
+                        tm.verts[l[i] as usize],
+                        tm.verts[l[(i + 1) % l.len()] as usize],
+                    ));
                 }
             }
             for (k, f) in tm.features.iter().enumerate() {
-                chains_input.push((format!("feature_{}", k + 1), false, f.iter().map(|&v| transform.to_user(tm.verts[v as usize])).collect()));
+                chains_input.push((
+                    format!("feature_{}", k + 1),
+                    false,
+                    f.iter()
+                        .map(|&v| transform.to_user(tm.verts[v as usize]))
+                        .collect(),
+                ));
             }
             Ok(Prepared {
                 tm,
@@ -272,7 +430,12 @@ fn prepare(req: &MeshRequest, limits: &Limits, budget: &Budget, tri_size_factor:
 }
 
 /// Checks a quad mesh before it may be returned; Err says what failed.
-pub fn validate_quads(q: &QuadMesh, tm: &TriMesh, input_boundary: &[(P2, P2)], hausdorff_rel_max: f64) -> std::result::Result<f64, String> {
+pub fn validate_quads(
+    q: &QuadMesh,
+    tm: &TriMesh,
+    input_boundary: &[(P2, P2)],
+    hausdorff_rel_max: f64,
+) -> std::result::Result<f64, String> {
     q.check()?;
     let topo = quality::topology(q.verts.len(), &q.quads);
     for &c in &q.corners {
@@ -285,10 +448,16 @@ pub fn validate_quads(q: &QuadMesh, tm: &TriMesh, input_boundary: &[(P2, P2)], h
             return Err("an input corner is missing from the quad mesh".into());
         }
     }
-    let mesh_b: Vec<(P2, P2)> = topo.boundary_edges.iter().map(|&(a, b)| (q.verts[a as usize], q.verts[b as usize])).collect();
+    let mesh_b: Vec<(P2, P2)> = topo
+        .boundary_edges
+        .iter()
+        .map(|&(a, b)| (q.verts[a as usize], q.verts[b as usize]))
+        .collect();
     let hd = quality::hausdorff(&mesh_b, input_boundary, tm.h / 20.0) / tm.h;
     if hd > hausdorff_rel_max {
-        return Err(format!("the quad boundary is {hd:.3} h from the input boundary"));
+        return Err(format!(
+            "the quad boundary is {hd:.3} h from the input boundary"
+        ));
     }
     Ok(hd)
 }
@@ -296,7 +465,11 @@ pub fn validate_quads(q: &QuadMesh, tm: &TriMesh, input_boundary: &[(P2, P2)], h
 /// Meshes a request: validation, triangulation, meshing, checks, quality, answer in user coordinates.
 pub fn mesh(req: &MeshRequest, limits: &Limits, budget: &Budget) -> Result<Meshed> {
     let mut timer = Timer::new();
-    let requested = req.options.as_ref().and_then(|o| o.algorithm).unwrap_or_default();
+    let requested = req
+        .options
+        .as_ref()
+        .and_then(|o| o.algorithm)
+        .unwrap_or_default();
     let p = prepare(req, limits, budget, TRI_SPLIT_SIZE)?;
     timer.lap("triangulate");
     budget.check("tri_split")?;
@@ -316,13 +489,24 @@ pub fn mesh(req: &MeshRequest, limits: &Limits, budget: &Budget) -> Result<Meshe
     let q = tri_split(&p.tm);
     timer.lap("tri_split");
     budget.check("validate")?;
-    validate_quads(&q, &p.tm, &p.input_boundary, 1e-9)
-        .map_err(|e| Problem::new(ProblemKind::Internal, format!("the tri-split mesh failed its check: {e}")))?;
+    validate_quads(&q, &p.tm, &p.input_boundary, 1e-9).map_err(|e| {
+        Problem::new(
+            ProblemKind::Internal,
+            format!("the tri-split mesh failed its check: {e}"),
+        )
+    })?;
     timer.lap("validate");
     finish(req, p, q, diag, timer, budget)
 }
 
-fn finish(req: &MeshRequest, p: Prepared, q: QuadMesh, diag: Diagnostics, mut timer: Timer, budget: &Budget) -> Result<Meshed> {
+fn finish(
+    req: &MeshRequest,
+    p: Prepared,
+    q: QuadMesh,
+    diag: Diagnostics,
+    mut timer: Timer,
+    budget: &Budget,
+) -> Result<Meshed> {
     // positions of every quad vertex at every step (barycentric in the triangulation)
     let steps: Vec<Vec<P2>> = p
         .steps
@@ -371,7 +555,10 @@ fn finish(req: &MeshRequest, p: Prepared, q: QuadMesh, diag: Diagnostics, mut ti
         vertices: q.verts.iter().map(|&v| t.to_user(v)).collect(),
         quads: q.quads.clone(),
         boundary,
-        steps: steps.iter().map(|s| s.iter().map(|&v| t.to_user(v)).collect()).collect(),
+        steps: steps
+            .iter()
+            .map(|s| s.iter().map(|&v| t.to_user(v)).collect())
+            .collect(),
         quality: qual,
         diagnostics: diag,
         timings_ms: timer.0,

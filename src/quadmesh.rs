@@ -24,7 +24,10 @@ pub struct QuadMesh {
 impl QuadMesh {
     /// Signed area of quad q (shoelace).
     pub fn quad_area(&self, q: usize) -> f64 {
-        let p: Vec<P2> = self.quads[q].iter().map(|&i| self.verts[i as usize]).collect();
+        let p: Vec<P2> = self.quads[q]
+            .iter()
+            .map(|&i| self.verts[i as usize])
+            .collect();
         geom::loop_area(&p)
     }
     /// Checks that the mesh is an all-quad, manifold mesh with every quad strictly convex-cornered and CCW, and
@@ -37,12 +40,20 @@ impl QuadMesh {
                     return Err(format!("quad {q} has a vertex out of range"));
                 }
                 let (a, b, c) = (quad[(i + 3) % 4], quad[i], quad[(i + 1) % 4]);
-                let cr = geom::orient(self.verts[a as usize], self.verts[b as usize], self.verts[c as usize]);
+                let cr = geom::orient(
+                    self.verts[a as usize],
+                    self.verts[b as usize],
+                    self.verts[c as usize],
+                );
                 if cr <= 0.0 {
-                    return Err(format!("quad {q} has a corner that is not strictly convex or is clockwise"));
+                    return Err(format!(
+                        "quad {q} has a corner that is not strictly convex or is clockwise"
+                    ));
                 }
                 if !seen.insert((quad[i], quad[(i + 1) % 4])) {
-                    return Err(format!("directed edge of quad {q} appears twice (non-manifold)"));
+                    return Err(format!(
+                        "directed edge of quad {q} appears twice (non-manifold)"
+                    ));
                 }
             }
         }

@@ -18,8 +18,16 @@ pub fn quad_figures(p: [P2; 4]) -> (f64, f64, f64, f64, f64) {
         let b = geom::sub(p[(i + 3) % 4], p[i]);
         let (la, lb) = (geom::norm(a), geom::norm(b));
         let cr = geom::cross(a, b);
-        let s = if la > 0.0 && lb > 0.0 { cr / (la * lb) } else { 0.0 };
-        let sh = if la > 0.0 || lb > 0.0 { 2.0 * cr / (la * la + lb * lb) } else { 0.0 };
+        let s = if la > 0.0 && lb > 0.0 {
+            cr / (la * lb)
+        } else {
+            0.0
+        };
+        let sh = if la > 0.0 || lb > 0.0 {
+            2.0 * cr / (la * la + lb * lb)
+        } else {
+            0.0
+        };
         let ang = cr.atan2(geom::dot(a, b)).to_degrees().rem_euclid(360.0);
         sj = sj.min(s);
         shape = shape.min(sh);
@@ -28,13 +36,20 @@ pub fn quad_figures(p: [P2; 4]) -> (f64, f64, f64, f64, f64) {
         lmin = lmin.min(la);
         lmax = lmax.max(la);
     }
-    let ratio = if lmin > 0.0 { lmax / lmin } else { f64::INFINITY };
+    let ratio = if lmin > 0.0 {
+        lmax / lmin
+    } else {
+        f64::INFINITY
+    };
     (sj, shape, amin, amax, ratio)
 }
 
 /// Min scaled Jacobian of every quad at the given positions.
 pub fn scaled_jacobians(verts: &[P2], quads: &[[u32; 4]]) -> Vec<f64> {
-    quads.iter().map(|q| quad_figures(q.map(|i| verts[i as usize])).0).collect()
+    quads
+        .iter()
+        .map(|q| quad_figures(q.map(|i| verts[i as usize])).0)
+        .collect()
 }
 
 /// Shape figures of all quads at the given positions.
@@ -96,7 +111,11 @@ pub fn topology(n_verts: usize, quads: &[[u32; 4]]) -> QuadTopology {
             *count.entry((a, b)).or_insert(0) += 1;
         }
     }
-    let mut boundary_edges: Vec<(u32, u32)> = count.keys().filter(|&&(a, b)| !count.contains_key(&(b, a))).copied().collect();
+    let mut boundary_edges: Vec<(u32, u32)> = count
+        .keys()
+        .filter(|&&(a, b)| !count.contains_key(&(b, a)))
+        .copied()
+        .collect();
     boundary_edges.sort_unstable();
     let mut on_boundary = vec![false; n_verts];
     for &(a, b) in &boundary_edges {
@@ -111,7 +130,11 @@ pub fn topology(n_verts: usize, quads: &[[u32; 4]]) -> QuadTopology {
 }
 
 /// Irregular vertices: (vertex, valence or quad count) for interior valence != 4 and boundary count != ideal.
-pub fn irregular_vertices(verts: &[P2], quads: &[[u32; 4]], topo: &QuadTopology) -> (Vec<(u32, u32)>, usize, usize) {
+pub fn irregular_vertices(
+    verts: &[P2],
+    quads: &[[u32; 4]],
+    topo: &QuadTopology,
+) -> (Vec<(u32, u32)>, usize, usize) {
     let n = verts.len();
     let mut out = Vec::new();
     let (mut ni, mut nb) = (0, 0);
@@ -130,7 +153,9 @@ pub fn irregular_vertices(verts: &[P2], quads: &[[u32; 4]], topo: &QuadTopology)
             let p = verts[q[i] as usize];
             let a = geom::sub(verts[q[(i + 1) % 4] as usize], p);
             let b = geom::sub(verts[q[(i + 3) % 4] as usize], p);
-            corner_sum[q[i] as usize] += geom::cross(a, b).atan2(geom::dot(a, b)).rem_euclid(2.0 * std::f64::consts::PI);
+            corner_sum[q[i] as usize] += geom::cross(a, b)
+                .atan2(geom::dot(a, b))
+                .rem_euclid(2.0 * std::f64::consts::PI);
         }
     }
     for v in 0..n {
@@ -148,7 +173,9 @@ pub fn irregular_vertices(verts: &[P2], quads: &[[u32; 4]], topo: &QuadTopology)
         let ang = if bdeg[v] == 1 && nxt[v] != u32::MAX && prv[v] != u32::MAX {
             let a = geom::sub(verts[nxt[v] as usize], verts[v]);
             let b = geom::sub(verts[prv[v] as usize], verts[v]);
-            let t = geom::cross(a, b).atan2(geom::dot(a, b)).rem_euclid(2.0 * std::f64::consts::PI);
+            let t = geom::cross(a, b)
+                .atan2(geom::dot(a, b))
+                .rem_euclid(2.0 * std::f64::consts::PI);
             if t < 1e-9 || (t - 2.0 * std::f64::consts::PI).abs() < 1e-9 {
                 corner_sum[v]
             } else {
@@ -178,24 +205,42 @@ struct SegGrid {
 
 impl SegGrid {
     fn new(segs: Vec<(P2, P2)>, extra: &[P2]) -> SegGrid {
-        let (lo, hi) = geom::bbox(segs.iter().flat_map(|s| [s.0, s.1]).chain(extra.iter().copied()));
+        let (lo, hi) = geom::bbox(
+            segs.iter()
+                .flat_map(|s| [s.0, s.1])
+                .chain(extra.iter().copied()),
+        );
         let ext = (hi[0] - lo[0]).max(hi[1] - lo[1]).max(1e-300);
-        let mean = segs.iter().map(|s| geom::dist(s.0, s.1)).sum::<f64>() / segs.len().max(1) as f64;
+        let mean =
+            segs.iter().map(|s| geom::dist(s.0, s.1)).sum::<f64>() / segs.len().max(1) as f64;
         let cell = mean.max(ext / 2048.0).max(1e-300);
         let nx = ((hi[0] - lo[0]) / cell) as usize + 1;
         let ny = ((hi[1] - lo[1]) / cell) as usize + 1;
         let mut cells: HashMap<(usize, usize), Vec<u32>> = HashMap::new();
         for (i, s) in segs.iter().enumerate() {
             let (a, b) = geom::bbox([s.0, s.1]);
-            let (x0, y0) = (((a[0] - lo[0]) / cell) as usize, ((a[1] - lo[1]) / cell) as usize);
-            let (x1, y1) = (((b[0] - lo[0]) / cell) as usize, ((b[1] - lo[1]) / cell) as usize);
+            let (x0, y0) = (
+                ((a[0] - lo[0]) / cell) as usize,
+                ((a[1] - lo[1]) / cell) as usize,
+            );
+            let (x1, y1) = (
+                ((b[0] - lo[0]) / cell) as usize,
+                ((b[1] - lo[1]) / cell) as usize,
+            );
             for x in x0..=x1.min(nx - 1) {
                 for y in y0..=y1.min(ny - 1) {
                     cells.entry((x, y)).or_default().push(i as u32);
                 }
             }
         }
-        SegGrid { segs, lo, cell, nx, ny, cells }
+        SegGrid {
+            segs,
+            lo,
+            cell,
+            nx,
+            ny,
+            cells,
+        }
     }
     fn nearest(&self, p: P2) -> f64 {
         let cx = ((p[0] - self.lo[0]) / self.cell).floor().max(0.0) as usize;
@@ -248,10 +293,19 @@ pub fn hausdorff(a: &[(P2, P2)], b: &[(P2, P2)], step: f64) -> f64 {
 
 /// Everything but `per_step`: figures at the initial positions, topology, boundary fidelity against the input
 /// boundary segments (closed loops), relative to h.
-pub fn quality(verts: &[P2], quads: &[[u32; 4]], input_boundary: &[(P2, P2)], h: f64) -> (Quality, Vec<(u32, u32)>) {
+pub fn quality(
+    verts: &[P2],
+    quads: &[[u32; 4]],
+    input_boundary: &[(P2, P2)],
+    h: f64,
+) -> (Quality, Vec<(u32, u32)>) {
     let topo = topology(verts.len(), quads);
     let (irr, ni, nb) = irregular_vertices(verts, quads, &topo);
-    let mesh_b: Vec<(P2, P2)> = topo.boundary_edges.iter().map(|&(a, b)| (verts[a as usize], verts[b as usize])).collect();
+    let mesh_b: Vec<(P2, P2)> = topo
+        .boundary_edges
+        .iter()
+        .map(|&(a, b)| (verts[a as usize], verts[b as usize]))
+        .collect();
     let hd = hausdorff(&mesh_b, input_boundary, h / 20.0);
     let q = Quality {
         quads: quads.len(),
@@ -278,7 +332,11 @@ pub fn per_step(steps: &[Vec<P2>], quads: &[[u32; 4]]) -> (Vec<StepQuality>, Opt
         .collect();
     let worst = list
         .iter()
-        .min_by(|a, b| a.figures.min_scaled_jacobian.total_cmp(&b.figures.min_scaled_jacobian))
+        .min_by(|a, b| {
+            a.figures
+                .min_scaled_jacobian
+                .total_cmp(&b.figures.min_scaled_jacobian)
+        })
         .map(|s| s.step);
     (list, worst)
 }
@@ -291,7 +349,9 @@ mod tests {
     fn square() {
         let (sj, sh, amin, amax, r) = quad_figures(SQ);
         assert!((sj - 1.0).abs() < 1e-15 && (sh - 1.0).abs() < 1e-15);
-        assert!((amin - 90.0).abs() < 1e-12 && (amax - 90.0).abs() < 1e-12 && (r - 1.0).abs() < 1e-15);
+        assert!(
+            (amin - 90.0).abs() < 1e-12 && (amax - 90.0).abs() < 1e-12 && (r - 1.0).abs() < 1e-15
+        );
     }
     #[test]
     fn rhombus_60() {
@@ -323,13 +383,27 @@ mod tests {
     fn grid_2x2_is_regular_and_on_boundary() {
         let v: Vec<P2> = (0..9).map(|i| [(i % 3) as f64, (i / 3) as f64]).collect();
         let q = vec![[0, 1, 4, 3], [1, 2, 5, 4], [3, 4, 7, 6], [4, 5, 8, 7]];
-        let b = vec![([0., 0.], [2., 0.]), ([2., 0.], [2., 2.]), ([2., 2.], [0., 2.]), ([0., 2.], [0., 0.])];
+        let b = vec![
+            ([0., 0.], [2., 0.]),
+            ([2., 0.], [2., 2.]),
+            ([2., 2.], [0., 2.]),
+            ([0., 2.], [0., 0.]),
+        ];
         let (qq, irr) = quality(&v, &q, &b, 1.0);
         assert_eq!(qq.irregular_interior, 0);
         assert_eq!(qq.irregular_boundary, 0, "{irr:?}");
         assert!(qq.boundary_hausdorff_rel < 1e-12);
-        let shifted = vec![([0., 0.], [2., 0.]), ([2., 0.], [2.5, 2.]), ([2.5, 2.], [0., 2.]), ([0., 2.], [0., 0.])];
+        let shifted = vec![
+            ([0., 0.], [2., 0.]),
+            ([2., 0.], [2.5, 2.]),
+            ([2.5, 2.], [0., 2.]),
+            ([0., 2.], [0., 0.]),
+        ];
         let (qq, _) = quality(&v, &q, &shifted, 1.0);
-        assert!((qq.boundary_hausdorff_rel - 0.5).abs() < 0.05, "{}", qq.boundary_hausdorff_rel);
+        assert!(
+            (qq.boundary_hausdorff_rel - 0.5).abs() < 0.05,
+            "{}",
+            qq.boundary_hausdorff_rel
+        );
     }
 }

@@ -23,7 +23,10 @@ pub fn tri_split(tm: &TriMesh) -> QuadMesh {
         if mid[h] != NONE {
             continue;
         }
-        let (a, b) = (tm.verts[tm.from(h as u32) as usize], tm.verts[tm.to(h as u32) as usize]);
+        let (a, b) = (
+            tm.verts[tm.from(h as u32) as usize],
+            tm.verts[tm.to(h as u32) as usize],
+        );
         let id = verts.len() as u32;
         verts.push([0.5 * (a[0] + b[0]), 0.5 * (a[1] + b[1])]);
         let (t, i) = (h / 3, h % 3);
@@ -93,7 +96,8 @@ mod tests {
     #[test]
     fn two_triangles_give_six_valid_quads() {
         let v = vec![[0., 0.], [1., 0.], [1., 1.], [0., 1.]];
-        let (tm, _, _) = from_triangles(&v, &[[0, 1, 2], [0, 2, 3]], &[], 30.0, &[]).expect("valid");
+        let (tm, _, _) =
+            from_triangles(&v, &[[0, 1, 2], [0, 2, 3]], &[], 30.0, &[]).expect("valid");
         let q = tri_split(&tm);
         assert_eq!(q.quads.len(), 6);
         q.check().expect("valid quads");

@@ -7,7 +7,9 @@ use crate::domain::PolygonDomain;
 use crate::geom::{self, P2};
 use crate::problem::{Problem, ProblemKind, Result};
 use crate::trimesh::{TriMesh, NONE};
-use spade::{AngleLimit, ConstrainedDelaunayTriangulation, Point2, RefinementParameters, Triangulation};
+use spade::{
+    AngleLimit, ConstrainedDelaunayTriangulation, Point2, RefinementParameters, Triangulation,
+};
 use std::collections::HashSet;
 
 /// Triangulates the domain with triangles of edge length about `h_tri` (internal units); `h` is recorded as the
@@ -50,7 +52,10 @@ pub fn triangulate(d: &PolygonDomain, h_tri: f64, h: f64, budget: &Budget) -> Re
     for ring in &d.rings {
         let mut chain = Vec::new();
         for s in 0..ring.len() {
-            let (a, b) = (vert_of_point[ring[s]], vert_of_point[ring[(s + 1) % ring.len()]]);
+            let (a, b) = (
+                vert_of_point[ring[s]],
+                vert_of_point[ring[(s + 1) % ring.len()]],
+            );
             let c = split(&mut verts, a, b);
             chain.extend_from_slice(&c[..c.len() - 1]);
         }
@@ -70,8 +75,17 @@ pub fn triangulate(d: &PolygonDomain, h_tri: f64, h: f64, budget: &Budget) -> Re
 
     let pts: Vec<Point2<f64>> = verts.iter().map(|p| Point2::new(p[0], p[1])).collect();
     let mut conflict = false;
-    let mut cdt = ConstrainedDelaunayTriangulation::<Point2<f64>>::try_bulk_load_cdt(pts, constraints.clone(), |_| conflict = true)
-        .map_err(|e| Problem::new(ProblemKind::InvalidGeometry, format!("the triangulator refused the input: {e:?}")))?;
+    let mut cdt = ConstrainedDelaunayTriangulation::<Point2<f64>>::try_bulk_load_cdt(
+        pts,
+        constraints.clone(),
+        |_| conflict = true,
+    )
+    .map_err(|e| {
+        Problem::new(
+            ProblemKind::InvalidGeometry,
+            format!("the triangulator refused the input: {e:?}"),
+        )
+    })?;
     if conflict || cdt.num_vertices() != n_fixed {
         return Err(Problem::at(
             ProblemKind::InvalidGeometry,
@@ -93,8 +107,14 @@ pub fn triangulate(d: &PolygonDomain, h_tri: f64, h: f64, budget: &Budget) -> Re
     budget.check("triangulate")?;
     let excluded: HashSet<usize> = result.excluded_faces.iter().map(|f| f.index()).collect();
 
-    let ring_pts: Vec<Vec<P2>> = ring_chains.iter().map(|c| c.iter().map(|&v| verts[v as usize]).collect()).collect();
-    let all_verts: Vec<P2> = cdt.vertices().map(|v| [v.position().x, v.position().y]).collect();
+    let ring_pts: Vec<Vec<P2>> = ring_chains
+        .iter()
+        .map(|c| c.iter().map(|&v| verts[v as usize]).collect())
+        .collect();
+    let all_verts: Vec<P2> = cdt
+        .vertices()
+        .map(|v| [v.position().x, v.position().y])
+        .collect();
     let mut tris: Vec<[u32; 3]> = Vec::new();
     for f in cdt.inner_faces() {
         if excluded.contains(&f.fix().index()) {
@@ -104,7 +124,12 @@ pub fn triangulate(d: &PolygonDomain, h_tri: f64, h: f64, budget: &Budget) -> Re
         let c = f.center();
         let c = [c.x, c.y];
         if has_features {
-            let inside = ring_pts.iter().filter(|r| geom::point_in_loop(c, r)).count() % 2 == 1;
+            let inside = ring_pts
+                .iter()
+                .filter(|r| geom::point_in_loop(c, r))
+                .count()
+                % 2
+                == 1;
             if !inside {
                 continue;
             }
@@ -118,7 +143,11 @@ pub fn triangulate(d: &PolygonDomain, h_tri: f64, h: f64, budget: &Budget) -> Re
         }
     }
     if tris.is_empty() {
-        return Err(Problem::at(ProblemKind::InvalidGeometry, "/geometry", "the triangulation of the domain is empty"));
+        return Err(Problem::at(
+            ProblemKind::InvalidGeometry,
+            "/geometry",
+            "the triangulation of the domain is empty",
+        ));
     }
     // compact: drop vertices used by no kept triangle (Steiner points in holes or the hull), keep input order
     let mut used = vec![false; all_verts.len()];
@@ -133,7 +162,10 @@ pub fn triangulate(d: &PolygonDomain, h_tri: f64, h: f64, budget: &Budget) -> Re
             return Err(Problem::at(
                 ProblemKind::InvalidGeometry,
                 "/geometry",
-                format!("boundary vertex at {:?} lost in triangulation (segments too close)", d.transform.to_user(all_verts[v])),
+                format!(
+                    "boundary vertex at {:?} lost in triangulation (segments too close)",
+                    d.transform.to_user(all_verts[v])
+                ),
             ));
         }
         *u = true;
@@ -151,8 +183,12 @@ pub fn triangulate(d: &PolygonDomain, h_tri: f64, h: f64, budget: &Budget) -> Re
         .iter()
         .map(|c| (remap[c[0]].min(remap[c[1]]), remap[c[0]].max(remap[c[1]])))
         .collect();
-    let opp = TriMesh::build_opp(&tris)
-        .map_err(|(t, _, why)| Problem::new(ProblemKind::Internal, format!("triangulation triangle {t}: {why}")))?;
+    let opp = TriMesh::build_opp(&tris).map_err(|(t, _, why)| {
+        Problem::new(
+            ProblemKind::Internal,
+            format!("triangulation triangle {t}: {why}"),
+        )
+    })?;
     let mut constrained = vec![false; opp.len()];
     for (h, c) in constrained.iter_mut().enumerate() {
         let t = tris[h / 3];
@@ -174,7 +210,10 @@ pub fn triangulate(d: &PolygonDomain, h_tri: f64, h: f64, budget: &Budget) -> Re
         loops.push(chain);
         loop_reversed.push(l.reversed);
     }
-    let features: Vec<Vec<u32>> = feature_chains.iter().map(|c| c.iter().map(|&v| remap[v as usize]).collect()).collect();
+    let features: Vec<Vec<u32>> = feature_chains
+        .iter()
+        .map(|c| c.iter().map(|&v| remap[v as usize]).collect())
+        .collect();
     let point_vertex: Vec<u32> = vert_of_point.iter().map(|&v| remap[v as usize]).collect();
     let mut corner = vec![false; new_verts.len()];
     let mut corners = Vec::new();
@@ -198,7 +237,12 @@ pub fn triangulate(d: &PolygonDomain, h_tri: f64, h: f64, budget: &Budget) -> Re
         corners,
         h,
     };
-    m.check().map_err(|e| Problem::new(ProblemKind::Internal, format!("triangulation invariant: {e}")))?;
+    m.check().map_err(|e| {
+        Problem::new(
+            ProblemKind::Internal,
+            format!("triangulation invariant: {e}"),
+        )
+    })?;
     Ok(m)
 }
 

@@ -70,7 +70,11 @@ impl TriMesh {
     }
     pub fn tri_area(&self, t: usize) -> f64 {
         let [a, b, c] = self.tris[t];
-        0.5 * geom::orient(self.verts[a as usize], self.verts[b as usize], self.verts[c as usize])
+        0.5 * geom::orient(
+            self.verts[a as usize],
+            self.verts[b as usize],
+            self.verts[c as usize],
+        )
     }
     pub fn centroid(&self, t: usize) -> P2 {
         let [a, b, c] = self.tris[t].map(|i| self.verts[i as usize]);
@@ -78,7 +82,8 @@ impl TriMesh {
     }
     /// Builds `opp` from `tris`; Err names a non-manifold or inconsistently oriented edge as (triangle, local edge).
     pub fn build_opp(tris: &[[u32; 3]]) -> Result<Vec<u32>, (usize, usize, &'static str)> {
-        let mut map: std::collections::HashMap<(u32, u32), u32> = std::collections::HashMap::with_capacity(tris.len() * 3);
+        let mut map: std::collections::HashMap<(u32, u32), u32> =
+            std::collections::HashMap::with_capacity(tris.len() * 3);
         for (t, tri) in tris.iter().enumerate() {
             for i in 0..3 {
                 let (a, b) = (tri[i], tri[(i + 1) % 3]);
@@ -111,7 +116,10 @@ impl TriMesh {
         for h in 0..self.opp.len() as u32 {
             let o = self.opp[h as usize];
             if o != NONE {
-                if self.opp[o as usize] != h || self.from(o) != self.to(h) || self.to(o) != self.from(h) {
+                if self.opp[o as usize] != h
+                    || self.from(o) != self.to(h)
+                    || self.to(o) != self.from(h)
+                {
                     return Err(format!("halfedge {h} and its opposite disagree"));
                 }
             } else if !self.constrained[h as usize] {

@@ -41,7 +41,9 @@ pub struct Config {
 
 impl Default for Config {
     fn default() -> Self {
-        let workers = std::thread::available_parallelism().map(|n| n.get()).unwrap_or(2);
+        let workers = std::thread::available_parallelism()
+            .map(|n| n.get())
+            .unwrap_or(2);
         Config {
             workers,
             queue: 4 * workers,
@@ -67,7 +69,10 @@ static METRICS: OnceLock<PrometheusHandle> = OnceLock::new();
 pub fn metrics_handle() -> PrometheusHandle {
     METRICS
         .get_or_init(|| {
-            let buckets = [0.001, 0.005, 0.01, 0.025, 0.05, 0.1, 0.25, 0.5, 1.0, 2.5, 5.0, 10.0, 30.0, 60.0, 300.0];
+            let buckets = [
+                0.001, 0.005, 0.01, 0.025, 0.05, 0.1, 0.25, 0.5, 1.0, 2.5, 5.0, 10.0, 30.0, 60.0,
+                300.0,
+            ];
             let builder = PrometheusBuilder::new()
                 .set_buckets_for_metric(Matcher::Suffix("_seconds".into()), &buckets)
                 .unwrap_or_else(|_| PrometheusBuilder::new());
@@ -96,7 +101,10 @@ impl AppState {
 
 #[derive(OpenApi)]
 #[openapi(
-    info(title = "quadmesh", description = "All-quad meshes of 2D CAD sections (polygons with holes and features, or triangle/quad meshes), valid under large deformation."),
+    info(
+        title = "quadmesh",
+        description = "All-quad meshes of 2D CAD sections (polygons with holes and features, or triangle/quad meshes), valid under large deformation."
+    ),
     components(schemas(ProblemBody, MeshAnswer, MeshRequest))
 )]
 pub struct ApiDoc;
@@ -114,10 +122,13 @@ pub fn router_and_spec(st: AppState) -> (Router, utoipa::openapi::OpenApi) {
     let (router, api) = api_router().with_state(st.clone()).split_for_parts();
     let spec = api.clone();
     let router = router
-        .route("/openapi.json", get(move || {
-            let s = spec.clone();
-            async move { axum::Json(s) }
-        }))
+        .route(
+            "/openapi.json",
+            get(move || {
+                let s = spec.clone();
+                async move { axum::Json(s) }
+            }),
+        )
         .merge(SwaggerUi::new("/docs").url("/openapi-ui.json", api.clone()))
         .layer(DefaultBodyLimit::max(st.cfg.max_body_bytes))
         .layer(middleware::from_fn(count_requests))
@@ -137,13 +148,18 @@ pub fn openapi_json() -> String {
 }
 
 async fn count_requests(req: Request, next: Next) -> Response {
-    let route = req.extensions().get::<MatchedPath>().map(|m| m.as_str().to_string()).unwrap_or_else(|| "unmatched".into());
+    let route = req
+        .extensions()
+        .get::<MatchedPath>()
+        .map(|m| m.as_str().to_string())
+        .unwrap_or_else(|| "unmatched".into());
     let method = req.method().to_string();
     let start = Instant::now();
     let resp = next.run(req).await;
     let status = resp.status().as_u16().to_string();
     metrics::counter!("quadmesh_requests_total", "route" => route.clone(), "method" => method, "status" => status).increment(1);
-    metrics::histogram!("quadmesh_request_duration_seconds", "route" => route).record(start.elapsed().as_secs_f64());
+    metrics::histogram!("quadmesh_request_duration_seconds", "route" => route)
+        .record(start.elapsed().as_secs_f64());
     resp
 }
 
@@ -152,7 +168,10 @@ pub fn problem_response(p: &Problem) -> Response {
     let status = StatusCode::from_u16(p.status()).unwrap_or(StatusCode::INTERNAL_SERVER_ERROR);
     let body = serde_json::to_vec(&p.body()).unwrap_or_default();
     let mut r = (status, body).into_response();
-    r.headers_mut().insert(header::CONTENT_TYPE, HeaderValue::from_static("application/problem+json"));
+    r.headers_mut().insert(
+        header::CONTENT_TYPE,
+        HeaderValue::from_static("application/problem+json"),
+    );
     if let Some(s) = p.retry_after {
         if let Ok(v) = HeaderValue::from_str(&s.to_string()) {
             r.headers_mut().insert(header::RETRY_AFTER, v);
@@ -172,11 +191,18 @@ pub struct MeshQuery {
 fn format_from_accept(h: &HeaderMap) -> Option<Format> {
     let acc = h.get(header::ACCEPT)?.to_str().ok()?;
     for part in acc.split(',') {
-        let mt = part.split(';').next().unwrap_or("").trim().to_ascii_lowercase();
+        let mt = part
+            .split(';')
+            .next()
+            .unwrap_or("")
+            .trim()
+            .to_ascii_lowercase();
         let f = match mt.as_str() {
             "application/json" => Some(Format::Json),
             "model/x-gmsh" | "text/x-gmsh" | "application/x-gmsh" => Some(Format::Gmsh),
-            "application/vnd.vtk.vtu+xml" | "model/vnd.vtu" | "application/x-vtu" => Some(Format::Vtu),
+            "application/vnd.vtk.vtu+xml" | "model/vnd.vtu" | "application/x-vtu" => {
+                Some(Format::Vtu)
+            }
             "application/vnd.vtk" | "application/x-vtk" => Some(Format::Vtk),
             "image/svg+xml" => Some(Format::Svg),
             _ => None,
@@ -192,7 +218,12 @@ fn is_json_content_type(h: &HeaderMap) -> bool {
     let Some(ct) = h.get(header::CONTENT_TYPE).and_then(|v| v.to_str().ok()) else {
         return false;
     };
-    let mt = ct.split(';').next().unwrap_or("").trim().to_ascii_lowercase();
+    let mt = ct
+        .split(';')
+        .next()
+        .unwrap_or("")
+        .trim()
+        .to_ascii_lowercase();
     mt == "application/json" || (mt.starts_with("application/") && mt.ends_with("+json"))
 }
 
@@ -201,10 +232,20 @@ pub fn file_name(name: Option<&str>, ext: &str) -> String {
     let base: String = name
         .unwrap_or("quadmesh")
         .chars()
-        .map(|c| if c.is_ascii_alphanumeric() || c == '-' || c == '_' || c == '.' { c } else { '_' })
+        .map(|c| {
+            if c.is_ascii_alphanumeric() || c == '-' || c == '_' || c == '.' {
+                c
+            } else {
+                '_'
+            }
+        })
         .take(100)
         .collect();
-    let base = if base.trim_matches('.').is_empty() { "quadmesh".to_string() } else { base };
+    let base = if base.trim_matches('.').is_empty() {
+        "quadmesh".to_string()
+    } else {
+        base
+    };
     format!("{base}.{ext}")
 }
 
@@ -223,7 +264,11 @@ pub fn render(m: &Meshed, fmt: Format, layers: &Layers) -> (String, Vec<u8>) {
 
 /// Parses `?layers=`: a comma-separated list of mesh, field, uv.
 pub fn parse_layers(s: &str) -> Result<Layers, String> {
-    let mut l = Layers { mesh: false, field: None, uv: None };
+    let mut l = Layers {
+        mesh: false,
+        field: None,
+        uv: None,
+    };
     for part in s.split(',').map(str::trim).filter(|p| !p.is_empty()) {
         match part {
             "mesh" => l.mesh = true,
@@ -268,7 +313,12 @@ impl Drop for CancelOnDrop {
             headers(("Retry-After" = u64, description = "Seconds to wait"))),
     )
 )]
-async fn post_quadmesh(State(st): State<AppState>, Query(q): Query<MeshQuery>, headers: HeaderMap, body: Result<Bytes, BytesRejection>) -> Response {
+async fn post_quadmesh(
+    State(st): State<AppState>,
+    Query(q): Query<MeshQuery>,
+    headers: HeaderMap,
+    body: Result<Bytes, BytesRejection>,
+) -> Response {
     match mesh_request(st, q, headers, body).await {
         Ok(r) => r,
         Err(p) => {
@@ -282,25 +332,53 @@ async fn post_quadmesh(State(st): State<AppState>, Query(q): Query<MeshQuery>, h
     }
 }
 
-async fn mesh_request(st: AppState, q: MeshQuery, headers: HeaderMap, body: Result<Bytes, BytesRejection>) -> Result<Response, Problem> {
+async fn mesh_request(
+    st: AppState,
+    q: MeshQuery,
+    headers: HeaderMap,
+    body: Result<Bytes, BytesRejection>,
+) -> Result<Response, Problem> {
     let body = body.map_err(|e| {
         if e.status() == StatusCode::PAYLOAD_TOO_LARGE {
-            Problem::new(ProblemKind::PayloadTooLarge, format!("the body exceeds the limit of {} bytes", st.cfg.max_body_bytes))
+            Problem::new(
+                ProblemKind::PayloadTooLarge,
+                format!(
+                    "the body exceeds the limit of {} bytes",
+                    st.cfg.max_body_bytes
+                ),
+            )
         } else {
-            Problem::new(ProblemKind::MalformedJson, format!("the body could not be read: {e}"))
+            Problem::new(
+                ProblemKind::MalformedJson,
+                format!("the body could not be read: {e}"),
+            )
         }
     })?;
     if !is_json_content_type(&headers) {
-        return Err(Problem::at(ProblemKind::UnsupportedMediaType, "", "the Content-Type must be application/json"));
+        return Err(Problem::at(
+            ProblemKind::UnsupportedMediaType,
+            "",
+            "the Content-Type must be application/json",
+        ));
     }
     let req = pipeline::parse_request(&body)?;
     let fmt = match q.format.as_deref() {
         Some(s) => Format::parse(s).ok_or_else(|| {
-            Problem::at(ProblemKind::InvalidRequest, "/options/format", format!("unknown format '{s}' in ?format= (json, gmsh, vtu, vtk, svg)"))
+            Problem::at(
+                ProblemKind::InvalidRequest,
+                "/options/format",
+                format!("unknown format '{s}' in ?format= (json, gmsh, vtu, vtk, svg)"),
+            )
         })?,
-        None => req.options.as_ref().and_then(|o| o.format).or_else(|| format_from_accept(&headers)).unwrap_or(Format::Json),
+        None => req
+            .options
+            .as_ref()
+            .and_then(|o| o.format)
+            .or_else(|| format_from_accept(&headers))
+            .unwrap_or(Format::Json),
     };
-    let layers = parse_layers(q.layers.as_deref().unwrap_or("mesh")).map_err(|r| Problem::at(ProblemKind::InvalidRequest, "/options/format", r))?;
+    let layers = parse_layers(q.layers.as_deref().unwrap_or("mesh"))
+        .map_err(|r| Problem::at(ProblemKind::InvalidRequest, "/options/format", r))?;
     let deadline = req
         .options
         .as_ref()
@@ -309,7 +387,10 @@ async fn mesh_request(st: AppState, q: MeshQuery, headers: HeaderMap, body: Resu
         .unwrap_or(st.cfg.default_deadline)
         .min(st.cfg.max_deadline);
     let name = req.name.clone();
-    tracing::info!(name = name.as_deref().unwrap_or(""), "meshing request accepted");
+    tracing::info!(
+        name = name.as_deref().unwrap_or(""),
+        "meshing request accepted"
+    );
     let cancel = Arc::new(AtomicBool::new(false));
     let mut guard = CancelOnDrop(cancel.clone(), false);
     let limits = st.cfg.limits.clone();
@@ -319,7 +400,9 @@ async fn mesh_request(st: AppState, q: MeshQuery, headers: HeaderMap, body: Resu
         let (ct, bytes) = render(&m, fmt, &layers);
         Ok((m.answer.diagnostics.clone(), ct, bytes))
     })?;
-    let res = rx.await.map_err(|_| Problem::new(ProblemKind::Internal, "the worker dropped the job"))?;
+    let res = rx
+        .await
+        .map_err(|_| Problem::new(ProblemKind::Internal, "the worker dropped the job"))?;
     guard.1 = true;
     let (diag, ct, bytes) = res?;
     let mut r = Response::new(Body::from(bytes));
@@ -331,7 +414,11 @@ async fn mesh_request(st: AppState, q: MeshQuery, headers: HeaderMap, body: Resu
         h.insert("x-quadmesh-algorithm", v);
     }
     if let Some(f) = &diag.fallback_reason {
-        if let Ok(v) = HeaderValue::from_str(&f.chars().filter(|c| c.is_ascii() && !c.is_ascii_control()).collect::<String>()) {
+        if let Ok(v) = HeaderValue::from_str(
+            &f.chars()
+                .filter(|c| c.is_ascii() && !c.is_ascii_control())
+                .collect::<String>(),
+        ) {
             h.insert("x-quadmesh-fallback", v);
         }
     }
@@ -353,7 +440,10 @@ async fn healthz() -> &'static str {
 #[utoipa::path(get, path = "/readyz", responses((status = 200, description = "Accepting jobs", body = String), (status = 503, description = "Draining", body = ProblemBody, content_type = "application/problem+json")))]
 async fn readyz(State(st): State<AppState>) -> Response {
     if st.pool.is_draining() {
-        problem_response(&Problem::new(ProblemKind::ShuttingDown, "the service is draining"))
+        problem_response(&Problem::new(
+            ProblemKind::ShuttingDown,
+            "the service is draining",
+        ))
     } else {
         "ready".into_response()
     }
@@ -365,6 +455,9 @@ async fn metrics_route(State(st): State<AppState>) -> Response {
     metrics::gauge!("quadmesh_queue_depth").set(st.pool.queued() as f64);
     metrics::gauge!("quadmesh_jobs_in_flight").set(st.pool.running() as f64);
     let mut r = st.metrics.render().into_response();
-    r.headers_mut().insert(header::CONTENT_TYPE, HeaderValue::from_static("text/plain; version=0.0.4"));
+    r.headers_mut().insert(
+        header::CONTENT_TYPE,
+        HeaderValue::from_static("text/plain; version=0.0.4"),
+    );
     r
 }

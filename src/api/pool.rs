@@ -55,7 +55,9 @@ impl Pool {
         for i in 0..workers {
             let rx = rx.clone();
             let sh = shared.clone();
-            let spawned = std::thread::Builder::new().name(format!("quadmesh-worker-{i}")).spawn(move || worker(rx, sh));
+            let spawned = std::thread::Builder::new()
+                .name(format!("quadmesh-worker-{i}"))
+                .spawn(move || worker(rx, sh));
             if let Err(e) = spawned {
                 tracing::error!(error = %e, "could not start a worker thread");
             }
@@ -88,7 +90,12 @@ impl Pool {
 
     /// Submits `f`, run on a worker with a budget of `deadline` counted from its start and the given cancel flag.
     /// Err at once (503) when the queue is full or the pool drains.
-    pub fn submit<R, F>(&self, deadline: Duration, cancel: Arc<AtomicBool>, f: F) -> Result<oneshot::Receiver<Result<R, Problem>>, Problem>
+    pub fn submit<R, F>(
+        &self,
+        deadline: Duration,
+        cancel: Arc<AtomicBool>,
+        f: F,
+    ) -> Result<oneshot::Receiver<Result<R, Problem>>, Problem>
     where
         R: Send + 'static,
         F: FnOnce(&Budget) -> Result<R, Problem> + Send + 'static,
@@ -104,7 +111,10 @@ impl Pool {
                 return;
             }
             if cancel.load(Ordering::Relaxed) {
-                let _ = otx.send(Err(Problem::new(ProblemKind::Cancelled, "the client went away before the job started")));
+                let _ = otx.send(Err(Problem::new(
+                    ProblemKind::Cancelled,
+                    "the client went away before the job started",
+                )));
                 return;
             }
             let budget = Budget::with_cancel(deadline, cancel);
@@ -122,7 +132,10 @@ impl Pool {
                         .or_else(|| payload.downcast_ref::<String>().cloned())
                         .unwrap_or_else(|| "unknown panic".into());
                     tracing::error!(panic = %msg, "a meshing job panicked; the worker keeps serving");
-                    Err(Problem::new(ProblemKind::Internal, "the meshing job failed unexpectedly (a bug); it has been logged"))
+                    Err(Problem::new(
+                        ProblemKind::Internal,
+                        "the meshing job failed unexpectedly (a bug); it has been logged",
+                    ))
                 }
             };
             let _ = otx.send(res);
@@ -140,7 +153,11 @@ impl Pool {
                 self.shared.queued.fetch_sub(1, Ordering::Relaxed);
                 let mut p = Problem::new(
                     ProblemKind::Overloaded,
-                    format!("all {} workers are busy and the queue of {} is full; retry later", self.workers(), self.shared.cfg.queue),
+                    format!(
+                        "all {} workers are busy and the queue of {} is full; retry later",
+                        self.workers(),
+                        self.shared.cfg.queue
+                    ),
                 );
                 p.retry_after = Some(self.retry_after());
                 Err(p)
@@ -150,7 +167,10 @@ impl Pool {
 }
 
 fn shutting_down() -> Problem {
-    let mut p = Problem::new(ProblemKind::ShuttingDown, "the service is shutting down and takes no new jobs");
+    let mut p = Problem::new(
+        ProblemKind::ShuttingDown,
+        "the service is shutting down and takes no new jobs",
+    );
     p.retry_after = Some(1);
     p
 }
@@ -174,7 +194,11 @@ fn worker(rx: Arc<Mutex<Receiver<Job>>>, sh: Arc<Shared>) {
         if waited > sh.cfg.queue_timeout {
             let mut p = Problem::new(
                 ProblemKind::Overloaded,
-                format!("the job waited {} ms in the queue, past the queue timeout of {} ms", waited.as_millis(), sh.cfg.queue_timeout.as_millis()),
+                format!(
+                    "the job waited {} ms in the queue, past the queue timeout of {} ms",
+                    waited.as_millis(),
+                    sh.cfg.queue_timeout.as_millis()
+                ),
             );
             p.retry_after = Some(1);
             (job.task)(Some(p));
@@ -206,12 +230,16 @@ mod tests {
         let mut refused = 0;
         for _ in 0..4 {
             let g = gate.clone();
-            match pool.submit(Duration::from_secs(5), Arc::new(AtomicBool::new(false)), move |_| {
-                while !g.load(Ordering::Relaxed) {
-                    std::thread::sleep(Duration::from_millis(2));
-                }
-                Ok(1)
-            }) {
+            match pool.submit(
+                Duration::from_secs(5),
+                Arc::new(AtomicBool::new(false)),
+                move |_| {
+                    while !g.load(Ordering::Relaxed) {
+                        std::thread::sleep(Duration::from_millis(2));
+                    }
+                    Ok(1)
+                },
+            ) {
                 Ok(rx) => rxs.push(rx),
                 Err(p) => {
                     assert_eq!(p.kind, ProblemKind::Overloaded);
@@ -230,22 +258,34 @@ mod tests {
     #[tokio::test]
     async fn panic_is_contained() {
         let pool = Pool::new(cfg(1, 4));
-        let rx = pool.submit(Duration::from_secs(5), Arc::new(AtomicBool::new(false)), |_| -> Result<u32, Problem> { panic!("boom") });
-        let r = rx.ok().expect("queued").await.expect("answered");
+        let rx = pool.submit(
+            Duration::from_secs(5),
+            Arc::new(AtomicBool::new(false)),
+            |_| -> Result<u32, Problem> { panic!("boom") },
+        );
+        let r = rx.expect("queued").await.expect("answered");
         assert_eq!(r.err().map(|p| p.kind), Some(ProblemKind::Internal));
-        let rx = pool.submit(Duration::from_secs(5), Arc::new(AtomicBool::new(false)), |_| Ok(7u32));
-        assert_eq!(rx.ok().expect("queued").await.ok().and_then(|r| r.ok()), Some(7));
+        let rx = pool.submit(
+            Duration::from_secs(5),
+            Arc::new(AtomicBool::new(false)),
+            |_| Ok(7u32),
+        );
+        assert_eq!(rx.expect("queued").await.ok().and_then(|r| r.ok()), Some(7));
     }
     #[tokio::test]
     async fn deadline_is_cooperative() {
         let pool = Pool::new(cfg(1, 4));
-        let rx = pool.submit(Duration::from_millis(50), Arc::new(AtomicBool::new(false)), |b| -> Result<(), Problem> {
-            loop {
-                b.check("spin")?;
-                std::thread::sleep(Duration::from_millis(1));
-            }
-        });
-        let r = rx.ok().expect("queued").await.expect("answered");
+        let rx = pool.submit(
+            Duration::from_millis(50),
+            Arc::new(AtomicBool::new(false)),
+            |b| -> Result<(), Problem> {
+                loop {
+                    b.check("spin")?;
+                    std::thread::sleep(Duration::from_millis(1));
+                }
+            },
+        );
+        let r = rx.expect("queued").await.expect("answered");
         assert_eq!(r.err().map(|p| p.kind), Some(ProblemKind::DeadlineExceeded));
     }
 }

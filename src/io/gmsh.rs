@@ -19,7 +19,10 @@ use std::fmt::Write;
 
 /// A name as a MSH quoted string: no quotes or line breaks inside.
 fn quoted(name: &str) -> String {
-    let clean: String = name.chars().map(|c| if c == '"' || c.is_control() { '_' } else { c }).collect();
+    let clean: String = name
+        .chars()
+        .map(|c| if c == '"' || c.is_control() { '_' } else { c })
+        .collect();
     format!("\"{clean}\"")
 }
 
@@ -53,7 +56,11 @@ pub fn write_msh(e: &Export) -> String {
     out.push_str("$MeshFormat\n4.1 0 8\n$EndMeshFormat\n");
 
     // Physical names.
-    let _ = writeln!(out, "$PhysicalNames\n{}", 1 + e.chains.len() + e.corners.len());
+    let _ = writeln!(
+        out,
+        "$PhysicalNames\n{}",
+        1 + e.chains.len() + e.corners.len()
+    );
     for (i, _) in e.corners.iter().enumerate() {
         let _ = writeln!(out, "0 {} {}", i + 1, quoted(&format!("corner_{}", i + 1)));
     }
@@ -81,7 +88,9 @@ pub fn write_msh(e: &Export) -> String {
     }
     out.push_str("1 ");
     push_bbox(&mut out, bbox(&a.vertices));
-    let loops: Vec<usize> = (0..e.chains.len()).filter(|&j| e.chains[j].closed).collect();
+    let loops: Vec<usize> = (0..e.chains.len())
+        .filter(|&j| e.chains[j].closed)
+        .collect();
     let _ = write!(out, " 1 1 {}", loops.len());
     for j in loops {
         let _ = write!(out, " {}", j + 1);
@@ -106,7 +115,11 @@ pub fn write_msh(e: &Export) -> String {
     }
 
     // Elements.
-    let edges: Vec<Vec<[u32; 2]>> = e.chains.iter().map(|c| chain_edges(&c.vertices, c.closed)).collect();
+    let edges: Vec<Vec<[u32; 2]>> = e
+        .chains
+        .iter()
+        .map(|c| chain_edges(&c.vertices, c.closed))
+        .collect();
     let mut blocks = 0usize;
     let mut count = 0usize;
     if !a.quads.is_empty() {
@@ -127,7 +140,14 @@ pub fn write_msh(e: &Export) -> String {
         let _ = writeln!(out, "2 1 3 {}", a.quads.len());
         for q in &a.quads {
             tag += 1;
-            let _ = writeln!(out, "{tag} {} {} {} {}", q[0] + 1, q[1] + 1, q[2] + 1, q[3] + 1);
+            let _ = writeln!(
+                out,
+                "{tag} {} {} {} {}",
+                q[0] + 1,
+                q[1] + 1,
+                q[2] + 1,
+                q[3] + 1
+            );
         }
     }
     for (j, ed) in edges.iter().enumerate() {
@@ -165,7 +185,11 @@ pub fn write_msh(e: &Export) -> String {
             Some(&m) if m.is_finite() => m,
             _ => f64::NAN,
         };
-        let _ = writeln!(out, "$ElementData\n1\n{}\n1\n0\n3\n0\n1\n{count}", quoted("scaled_jacobian"));
+        let _ = writeln!(
+            out,
+            "$ElementData\n1\n{}\n1\n0\n3\n0\n1\n{count}",
+            quoted("scaled_jacobian")
+        );
         let mut tag = 0usize;
         let mut push = |out: &mut String, s: f64| {
             tag += 1;
@@ -194,7 +218,12 @@ pub fn write_msh(e: &Export) -> String {
     // Displacements, one time step per request step.
     if nv > 0 {
         for k in 1..=a.steps.len() {
-            let _ = writeln!(out, "$NodeData\n1\n{}\n1\n{k}\n3\n{}\n3\n{nv}", quoted("displacement"), k - 1);
+            let _ = writeln!(
+                out,
+                "$NodeData\n1\n{}\n1\n{k}\n3\n{}\n3\n{nv}",
+                quoted("displacement"),
+                k - 1
+            );
             for i in 0..nv {
                 let d = displacement(a, k - 1, i);
                 let _ = write!(out, "{} ", i + 1);
@@ -239,11 +268,28 @@ mod tests {
         let e = tiny_export(&a);
         let t = write_msh(&e);
         assert!(t.starts_with("$MeshFormat\n4.1 0 8\n$EndMeshFormat\n"));
-        for s in ["MeshFormat", "PhysicalNames", "Entities", "Nodes", "Elements", "ElementData", "NodeData"] {
+        for s in [
+            "MeshFormat",
+            "PhysicalNames",
+            "Entities",
+            "Nodes",
+            "Elements",
+            "ElementData",
+            "NodeData",
+        ] {
             assert_eq!(sections(&t, s).len(), 1, "{s}");
         }
         let names = &sections(&t, "PhysicalNames")[0];
-        assert_eq!(names, &vec!["4", "0 1 \"corner_1\"", "1 1 \"outer\"", "1 2 \"feature_1\"", "2 1 \"surface\""]);
+        assert_eq!(
+            names,
+            &vec![
+                "4",
+                "0 1 \"corner_1\"",
+                "1 1 \"outer\"",
+                "1 2 \"feature_1\"",
+                "2 1 \"surface\""
+            ]
+        );
         let ent = &sections(&t, "Entities")[0];
         assert_eq!(ent[0], "1 2 1 0");
         assert_eq!(ent[1], "1 0 0 0 1 1");
@@ -256,7 +302,10 @@ mod tests {
         assert_eq!(nodes[1], "2 1 0 6");
         for i in 0..6 {
             assert_eq!(nodes[2 + i], (i + 1).to_string());
-            let xyz: Vec<f64> = nodes[8 + i].split(' ').map(|s| s.parse().unwrap()).collect();
+            let xyz: Vec<f64> = nodes[8 + i]
+                .split(' ')
+                .map(|s| s.parse().unwrap())
+                .collect();
             assert_eq!(xyz, vec![a.vertices[i][0], a.vertices[i][1], 0.0]);
         }
 
@@ -267,13 +316,29 @@ mod tests {
         assert_eq!(el[2], "1 1 2 5 4");
         assert_eq!(el[3], "2 2 3 6 5");
         assert_eq!(el[4], "1 1 1 6");
-        assert_eq!(el[5..11], ["3 1 2", "4 2 3", "5 3 6", "6 6 5", "7 5 4", "8 4 1"]);
+        assert_eq!(
+            el[5..11],
+            ["3 1 2", "4 2 3", "5 3 6", "6 6 5", "7 5 4", "8 4 1"]
+        );
         assert_eq!(el[11..13], ["1 2 1 1", "9 2 5"]);
         assert_eq!(el[13..15], ["0 1 15 1", "10 1"]);
         assert_eq!(el.len(), 15);
 
         let ed = &sections(&t, "ElementData")[0];
-        assert_eq!(ed[..9], ["1", "\"scaled_jacobian\"", "1", "0", "3", "0", "1", "10", "1 1"]);
+        assert_eq!(
+            ed[..9],
+            [
+                "1",
+                "\"scaled_jacobian\"",
+                "1",
+                "0",
+                "3",
+                "0",
+                "1",
+                "10",
+                "1 1"
+            ]
+        );
         let sj = |i: usize| -> (&str, f64) {
             let (tag, v) = ed[8 + i].split_once(' ').unwrap();
             (tag, v.parse::<f64>().unwrap())
@@ -288,20 +353,40 @@ mod tests {
         assert_eq!(ed.len(), 8 + 10);
 
         let nd = &sections(&t, "NodeData")[0];
-        assert_eq!(nd[..8], ["1", "\"displacement\"", "1", "1", "3", "0", "3", "6"]);
+        assert_eq!(
+            nd[..8],
+            ["1", "\"displacement\"", "1", "1", "3", "0", "3", "6"]
+        );
         assert_eq!(nd.len(), 8 + 6);
         for i in 0..6 {
             let f: Vec<&str> = nd[8 + i].split(' ').collect();
             assert_eq!(f[0], (i + 1).to_string());
             let d = [f[1].parse::<f64>().unwrap(), f[2].parse::<f64>().unwrap()];
-            assert_eq!(d, [a.steps[0][i][0] - a.vertices[i][0], a.steps[0][i][1] - a.vertices[i][1]]);
+            assert_eq!(
+                d,
+                [
+                    a.steps[0][i][0] - a.vertices[i][0],
+                    a.steps[0][i][1] - a.vertices[i][1]
+                ]
+            );
             assert_eq!(f[3], "0");
         }
     }
 
     #[test]
     fn floats_round_trip() {
-        for x in [0.1, -0.0, 1e-300, 123456.789e200, 5e-324, f64::MAX, 1.0 / 3.0, 1e-5, 9.99e15, 1e16] {
+        for x in [
+            0.1,
+            -0.0,
+            1e-300,
+            123456.789e200,
+            5e-324,
+            f64::MAX,
+            1.0 / 3.0,
+            1e-5,
+            9.99e15,
+            1e16,
+        ] {
             let s = crate::io::fmt_f64(x);
             assert_eq!(s.parse::<f64>().unwrap().to_bits(), x.to_bits(), "{s}");
             assert!(s.len() <= 24, "{s}");
@@ -324,7 +409,10 @@ mod tests {
         let t = write_msh(&e);
         let nd = sections(&t, "NodeData");
         assert_eq!(nd.len(), 2);
-        assert_eq!(nd[1][..8], ["1", "\"displacement\"", "1", "2", "3", "1", "3", "16"]);
+        assert_eq!(
+            nd[1][..8],
+            ["1", "\"displacement\"", "1", "2", "3", "1", "3", "16"]
+        );
         let el = &sections(&t, "Elements")[0];
         // 9 quads, 12 outer edges, 3 feature edges, 4 corners.
         assert_eq!(el[0], "7 28 1 28");

@@ -85,7 +85,12 @@ pub fn bbox<'p>(pts: impl IntoIterator<Item = &'p Pt>) -> Option<[f64; 4]> {
         }
         b = Some(match b {
             None => [p[0], p[1], p[0], p[1]],
-            Some(b) => [b[0].min(p[0]), b[1].min(p[1]), b[2].max(p[0]), b[3].max(p[1])],
+            Some(b) => [
+                b[0].min(p[0]),
+                b[1].min(p[1]),
+                b[2].max(p[0]),
+                b[3].max(p[1]),
+            ],
         });
     }
     b
@@ -105,10 +110,20 @@ pub(crate) mod testutil {
     use super::*;
     use crate::request::{Diagnostics, Quality};
 
-    pub fn answer(name: &str, vertices: Vec<Pt>, quads: Vec<[u32; 4]>, boundary: Vec<Vec<u32>>, steps: Vec<Vec<Pt>>) -> MeshAnswer {
+    pub fn answer(
+        name: &str,
+        vertices: Vec<Pt>,
+        quads: Vec<[u32; 4]>,
+        boundary: Vec<Vec<u32>>,
+        steps: Vec<Vec<Pt>>,
+    ) -> MeshAnswer {
         MeshAnswer {
             name: Some(name.to_string()),
-            quality: Quality { quads: quads.len(), vertices: vertices.len(), ..Default::default() },
+            quality: Quality {
+                quads: quads.len(),
+                vertices: vertices.len(),
+                ..Default::default()
+            },
             diagnostics: Diagnostics {
                 algorithm: "tri-split".into(),
                 requested_algorithm: "quadcover".into(),
@@ -126,8 +141,18 @@ pub(crate) mod testutil {
     /// Two unit quads side by side (vertices 0 1 2 / 3 4 5), one step (shear), corner at vertex 0, outer loop
     /// and a feature along the middle edge. The name has XML specials.
     pub fn tiny_answer() -> MeshAnswer {
-        let vertices: Vec<Pt> = vec![[0.0, 0.0], [1.0, 0.0], [2.0, 0.0], [0.0, 1.0], [1.0, 1.0], [2.0, 1.0]];
-        let step: Vec<Pt> = vertices.iter().map(|p| [p[0] + 0.1 * p[1], p[1] * 1.0000000000000002]).collect();
+        let vertices: Vec<Pt> = vec![
+            [0.0, 0.0],
+            [1.0, 0.0],
+            [2.0, 0.0],
+            [0.0, 1.0],
+            [1.0, 1.0],
+            [2.0, 1.0],
+        ];
+        let step: Vec<Pt> = vertices
+            .iter()
+            .map(|p| [p[0] + 0.1 * p[1], p[1] * 1.0000000000000002])
+            .collect();
         answer(
             "a<b&c \"x\"",
             vertices,
@@ -147,7 +172,12 @@ pub(crate) mod testutil {
                     vertices: a.boundary[0].clone(),
                     input: vec![[0.0, 0.0], [2.0, 0.0], [2.0, 1.0], [0.0, 1.0]],
                 },
-                NamedChain { name: "feature_1".into(), closed: false, vertices: a.boundary[1].clone(), input: vec![[1.0, 0.0], [1.0, 1.0]] },
+                NamedChain {
+                    name: "feature_1".into(),
+                    closed: false,
+                    vertices: a.boundary[1].clone(),
+                    input: vec![[1.0, 0.0], [1.0, 1.0]],
+                },
             ],
             corners: vec![0],
             scaled_jacobian: vec![1.0, 0.1 + 0.2],
@@ -180,7 +210,10 @@ pub(crate) mod testutil {
         let steps = (1..=steps)
             .map(|k| {
                 let t = k as f64 / 7.0;
-                vertices.iter().map(|p: &Pt| [p[0] * (1.0 + t) + t * p[1] * p[1], p[1] - t * p[0].sin()]).collect()
+                vertices
+                    .iter()
+                    .map(|p: &Pt| [p[0] * (1.0 + t) + t * p[1] * p[1], p[1] - t * p[0].sin()])
+                    .collect()
             })
             .collect();
         answer("grid", vertices, quads, vec![outer, feature], steps)
@@ -188,16 +221,32 @@ pub(crate) mod testutil {
 
     pub fn grid_export(a: &MeshAnswer, n: u32) -> Export<'_> {
         let w = n + 1;
-        let input = |c: &[u32]| c.iter().map(|&v| a.vertices[v as usize]).collect::<Vec<Pt>>();
+        let input = |c: &[u32]| {
+            c.iter()
+                .map(|&v| a.vertices[v as usize])
+                .collect::<Vec<Pt>>()
+        };
         let corners = vec![0, n, w * n + n, w * n];
         Export {
             answer: a,
             chains: vec![
-                NamedChain { name: "outer".into(), closed: true, vertices: a.boundary[0].clone(), input: corners.iter().map(|&v| a.vertices[v as usize]).collect() },
-                NamedChain { name: "feature_1".into(), closed: false, vertices: a.boundary[1].clone(), input: input(&a.boundary[1]) },
+                NamedChain {
+                    name: "outer".into(),
+                    closed: true,
+                    vertices: a.boundary[0].clone(),
+                    input: corners.iter().map(|&v| a.vertices[v as usize]).collect(),
+                },
+                NamedChain {
+                    name: "feature_1".into(),
+                    closed: false,
+                    vertices: a.boundary[1].clone(),
+                    input: input(&a.boundary[1]),
+                },
             ],
             corners,
-            scaled_jacobian: (0..a.quads.len()).map(|q| 1.0 - q as f64 / a.quads.len() as f64).collect(),
+            scaled_jacobian: (0..a.quads.len())
+                .map(|q| 1.0 - q as f64 / a.quads.len() as f64)
+                .collect(),
             irregular: vec![(w + 1, 3), (2 * w + 2, 5)],
         }
     }
@@ -220,7 +269,10 @@ mod tests {
             ("msh", super::gmsh::write_msh(&e)),
             ("vtu", super::vtk::write_vtu(&e)),
             ("vtk", super::vtk::write_vtk(&e)),
-            ("svg", super::svg::write_svg(&e, &super::svg::Layers::mesh_only())),
+            (
+                "svg",
+                super::svg::write_svg(&e, &super::svg::Layers::mesh_only()),
+            ),
             ("json", serde_json::to_string_pretty(&json).unwrap()),
         ];
         for (ext, text) in &files {
@@ -235,14 +287,24 @@ mod tests {
             // A 20k-quad picture, to look at the SVG styling at scale.
             let big = grid_answer(141, 0);
             let e = grid_export(&big, 141);
-            std::fs::write(dir.join("sample_big.svg"), super::svg::write_svg(&e, &super::svg::Layers::mesh_only())).unwrap();
+            std::fs::write(
+                dir.join("sample_big.svg"),
+                super::svg::write_svg(&e, &super::svg::Layers::mesh_only()),
+            )
+            .unwrap();
         }
     }
 
     #[test]
     fn helpers() {
-        assert_eq!(super::xml_escape("a<b&'c\"\u{1}>"), "a&lt;b&amp;&apos;c&quot;&gt;");
-        assert_eq!(super::bbox(&[[1.0, 5.0], [f64::NAN, 0.0], [-1.0, 2.0]]), Some([-1.0, 2.0, 1.0, 5.0]));
+        assert_eq!(
+            super::xml_escape("a<b&'c\"\u{1}>"),
+            "a&lt;b&amp;&apos;c&quot;&gt;"
+        );
+        assert_eq!(
+            super::bbox(&[[1.0, 5.0], [f64::NAN, 0.0], [-1.0, 2.0]]),
+            Some([-1.0, 2.0, 1.0, 5.0])
+        );
         assert_eq!(super::fmt_f64(0.5), "0.5");
         assert_eq!(super::fmt_f64(1e-7), "1e-7");
         assert_eq!(super::fmt_f64(f64::NAN), "nan");

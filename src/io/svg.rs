@@ -28,7 +28,11 @@ pub struct Layers {
 
 impl Layers {
     pub fn mesh_only() -> Layers {
-        Layers { mesh: true, field: None, uv: None }
+        Layers {
+            mesh: true,
+            field: None,
+            uv: None,
+        }
     }
 }
 
@@ -50,7 +54,11 @@ pub fn ramp(s: f64) -> [u8; 3] {
     const YELLOW: [f64; 3] = [254.0, 224.0, 60.0];
     const GREEN: [f64; 3] = [26.0, 152.0, 80.0];
     let t = s.clamp(0.0, 1.0);
-    let (a, b, u) = if t < 0.5 { (RED, YELLOW, t / 0.5) } else { (YELLOW, GREEN, (t - 0.5) / 0.5) };
+    let (a, b, u) = if t < 0.5 {
+        (RED, YELLOW, t / 0.5)
+    } else {
+        (YELLOW, GREEN, (t - 0.5) / 0.5)
+    };
     let c = |i: usize| (a[i] + (b[i] - a[i]) * u).round() as u8;
     [c(0), c(1), c(2)]
 }
@@ -70,7 +78,10 @@ struct View {
 
 impl View {
     fn px(&self, p: Pt) -> (f64, f64) {
-        (self.x0 + (p[0] - self.min_x) * self.s, self.y0 + (self.max_y - p[1]) * self.s)
+        (
+            self.x0 + (p[0] - self.min_x) * self.s,
+            self.y0 + (self.max_y - p[1]) * self.s,
+        )
     }
 }
 
@@ -118,7 +129,7 @@ pub fn write_svg(e: &Export, layers: &Layers) -> String {
     let b = bbox(a.vertices.iter().chain(inputs)).unwrap_or([0.0, 0.0, 1.0, 1.0]);
     let (mut w, mut h) = (b[2] - b[0], b[3] - b[1]);
     let (mut min_x, mut max_y) = (b[0], b[3]);
-    if !(w > 0.0) && !(h > 0.0) {
+    if w <= 0.0 && h <= 0.0 {
         // A single point: a unit box around it.
         min_x -= 0.5;
         max_y += 0.5;
@@ -126,10 +137,20 @@ pub fn write_svg(e: &Export, layers: &Layers) -> String {
         h = 1.0;
     }
     let avail_w = WIDTH - 2.0 * MARGIN;
-    let s = (if w > 0.0 { avail_w / w } else { f64::INFINITY }).min(if h > 0.0 { MAX_DRAW_H / h } else { f64::INFINITY });
+    let s = (if w > 0.0 { avail_w / w } else { f64::INFINITY }).min(if h > 0.0 {
+        MAX_DRAW_H / h
+    } else {
+        f64::INFINITY
+    });
     let (draw_w, draw_h) = (w * s, h * s);
     let height = (TITLE_BAND + draw_h + LEGEND_BAND + MARGIN).ceil();
-    let view = View { min_x, max_y, s, x0: MARGIN + (avail_w - draw_w) / 2.0, y0: TITLE_BAND };
+    let view = View {
+        min_x,
+        max_y,
+        s,
+        x0: MARGIN + (avail_w - draw_w) / 2.0,
+        y0: TITLE_BAND,
+    };
 
     // Mean edge length on screen, for the stroke widths and marker sizes.
     let mut edges: HashSet<(u32, u32)> = HashSet::new();
@@ -149,7 +170,11 @@ pub fn write_svg(e: &Export, layers: &Layers) -> String {
             len_n += 1;
         }
     }
-    let edge_px = if len_n > 0 && len_sum > 0.0 { len_sum / len_n as f64 } else { 50.0 };
+    let edge_px = if len_n > 0 && len_sum > 0.0 {
+        len_sum / len_n as f64
+    } else {
+        50.0
+    };
     let stroke = (0.08 * edge_px).clamp(0.05, 1.0);
     let boundary_stroke = (2.5 * stroke).clamp(1.0, 2.0);
     let radius = (0.35 * edge_px).clamp(2.0, 5.0);
@@ -159,11 +184,18 @@ pub fn write_svg(e: &Export, layers: &Layers) -> String {
         out,
         "<svg xmlns=\"http://www.w3.org/2000/svg\" version=\"1.1\" width=\"{WIDTH}\" height=\"{height}\" viewBox=\"0 0 {WIDTH} {height}\">"
     );
-    let _ = writeln!(out, "<rect x=\"0\" y=\"0\" width=\"{WIDTH}\" height=\"{height}\" fill=\"#ffffff\"/>");
+    let _ = writeln!(
+        out,
+        "<rect x=\"0\" y=\"0\" width=\"{WIDTH}\" height=\"{height}\" fill=\"#ffffff\"/>"
+    );
 
     // Title.
     let name = a.name.as_deref().unwrap_or("(unnamed)");
-    let mut title = format!("{name} \u{2014} {} \u{2014} {} quads", a.diagnostics.algorithm, a.quads.len());
+    let mut title = format!(
+        "{name} \u{2014} {} \u{2014} {} quads",
+        a.diagnostics.algorithm,
+        a.quads.len()
+    );
     if let Some(r) = &a.diagnostics.fallback_reason {
         let _ = write!(title, " (fallback: {r})");
     }
@@ -177,9 +209,15 @@ pub fn write_svg(e: &Export, layers: &Layers) -> String {
         // Quads, grouped by (quantized) colour.
         let mut by_colour: BTreeMap<[u8; 3], String> = BTreeMap::new();
         for (qi, q) in a.quads.iter().enumerate() {
-            let Some(pts) = q.iter().map(|&v| vert(v)).collect::<Option<Vec<Pt>>>() else { continue };
+            let Some(pts) = q.iter().map(|&v| vert(v)).collect::<Option<Vec<Pt>>>() else {
+                continue;
+            };
             let sj = e.scaled_jacobian.get(qi).copied().unwrap_or(f64::NAN);
-            let sj = if sj.is_nan() { sj } else { (sj * 100.0).round() / 100.0 };
+            let sj = if sj.is_nan() {
+                sj
+            } else {
+                (sj * 100.0).round() / 100.0
+            };
             let d = by_colour.entry(ramp(sj)).or_default();
             for (i, p) in pts.iter().enumerate() {
                 d.push(if i == 0 { 'M' } else { 'L' });
@@ -226,47 +264,85 @@ pub fn write_svg(e: &Export, layers: &Layers) -> String {
             let _ = write!(pts, "{x:.2},{y:.2}");
         }
         let tag = if c.closed { "polygon" } else { "polyline" };
-        let _ = writeln!(out, "<{tag} points=\"{pts}\"><title>{}</title></{tag}>", xml_escape(&c.name));
+        let _ = writeln!(
+            out,
+            "<{tag} points=\"{pts}\"><title>{}</title></{tag}>",
+            xml_escape(&c.name)
+        );
     }
     out.push_str("</g>\n");
 
     // Irregular vertices, above the boundary so that boundary ones show.
     if layers.mesh && !e.irregular.is_empty() {
-        out.push_str(&format!("<g id=\"irregular\" stroke=\"#ffffff\" stroke-width=\"{:.2}\">\n", (radius * 0.25).min(1.0)));
+        out.push_str(&format!(
+            "<g id=\"irregular\" stroke=\"#ffffff\" stroke-width=\"{:.2}\">\n",
+            (radius * 0.25).min(1.0)
+        ));
         for ((v, above), &(_, val)) in irregular_above(e).into_iter().zip(&e.irregular) {
             let Some(p) = vert(v) else { continue };
             let (x, y) = view.px(p);
             let colour = if above { ABOVE_COLOUR } else { BELOW_COLOUR };
-            let _ = writeln!(out, "<circle cx=\"{x:.2}\" cy=\"{y:.2}\" r=\"{radius:.2}\" fill=\"{colour}\"><title>{val}</title></circle>");
+            let _ = writeln!(
+                out,
+                "<circle cx=\"{x:.2}\" cy=\"{y:.2}\" r=\"{radius:.2}\" fill=\"{colour}\"><title>{val}</title></circle>"
+            );
         }
         out.push_str("</g>\n");
     }
 
     // Legend.
     let ly = TITLE_BAND + draw_h + 22.0;
-    out.push_str("<g id=\"legend\" font-family=\"sans-serif\" font-size=\"12\" fill=\"#111111\">\n");
+    out.push_str(
+        "<g id=\"legend\" font-family=\"sans-serif\" font-size=\"12\" fill=\"#111111\">\n",
+    );
     if layers.mesh {
         out.push_str("<defs><linearGradient id=\"sj-ramp\" x1=\"0\" x2=\"1\" y1=\"0\" y2=\"0\">");
         for t in [0.0, 0.25, 0.5, 0.75, 1.0] {
-            let _ = write!(out, "<stop offset=\"{t}\" stop-color=\"{}\"/>", hex(ramp(t)));
+            let _ = write!(
+                out,
+                "<stop offset=\"{t}\" stop-color=\"{}\"/>",
+                hex(ramp(t))
+            );
         }
         out.push_str("</linearGradient></defs>\n");
         let (gx, gw) = (MARGIN + 110.0, 200.0);
-        let _ = writeln!(out, "<text x=\"{MARGIN}\" y=\"{:.1}\">scaled Jacobian</text>", ly + 10.0);
+        let _ = writeln!(
+            out,
+            "<text x=\"{MARGIN}\" y=\"{:.1}\">scaled Jacobian</text>",
+            ly + 10.0
+        );
         let _ = writeln!(
             out,
             "<rect x=\"{gx}\" y=\"{ly:.1}\" width=\"{gw}\" height=\"12\" fill=\"url(#sj-ramp)\" stroke=\"#2b2b2b\" stroke-width=\"0.5\"/>"
         );
         for (t, label) in [(0.0, "\u{2264}0"), (0.5, "0.5"), (1.0, "1")] {
-            let _ = writeln!(out, "<text x=\"{:.1}\" y=\"{:.1}\" text-anchor=\"middle\">{label}</text>", gx + t * gw, ly + 26.0);
+            let _ = writeln!(
+                out,
+                "<text x=\"{:.1}\" y=\"{:.1}\" text-anchor=\"middle\">{label}</text>",
+                gx + t * gw,
+                ly + 26.0
+            );
         }
         let cx = gx + gw + 40.0;
-        for (i, (colour, label)) in
-            [(BELOW_COLOUR, "valence below ideal (3)"), (ABOVE_COLOUR, "valence above ideal (5+)")].into_iter().enumerate()
+        for (i, (colour, label)) in [
+            (BELOW_COLOUR, "valence below ideal (3)"),
+            (ABOVE_COLOUR, "valence above ideal (5+)"),
+        ]
+        .into_iter()
+        .enumerate()
         {
             let x = cx + i as f64 * 200.0;
-            let _ = writeln!(out, "<circle cx=\"{x:.1}\" cy=\"{:.1}\" r=\"5\" fill=\"{colour}\"/>", ly + 6.0);
-            let _ = writeln!(out, "<text x=\"{:.1}\" y=\"{:.1}\">{label}</text>", x + 10.0, ly + 10.0);
+            let _ = writeln!(
+                out,
+                "<circle cx=\"{x:.1}\" cy=\"{:.1}\" r=\"5\" fill=\"{colour}\"/>",
+                ly + 6.0
+            );
+            let _ = writeln!(
+                out,
+                "<text x=\"{:.1}\" y=\"{:.1}\">{label}</text>",
+                x + 10.0,
+                ly + 10.0
+            );
         }
     }
     let bx = WIDTH - MARGIN - 110.0;
@@ -309,12 +385,22 @@ mod tests {
         assert!(s.contains("field &lt;failed&gt; &amp; fell back"));
         // Two colours (1.0 and 0.3), 7 unique edges, outer closed + feature open.
         assert_eq!(s.matches("<path fill=").count(), 2);
-        let edges = s.split("id=\"edges\"").nth(1).unwrap().split("/>").next().unwrap();
+        let edges = s
+            .split("id=\"edges\"")
+            .nth(1)
+            .unwrap()
+            .split("/>")
+            .next()
+            .unwrap();
         assert_eq!(edges.matches('M').count(), 7);
         assert_eq!(s.matches("<polygon ").count(), 1);
         assert_eq!(s.matches("<polyline ").count(), 1);
         // Vertex 1 is on the straight boundary (ideal 2), count 3 -> above.
-        assert_eq!(s.matches(&format!("fill=\"{ABOVE_COLOUR}\"><title>3</title>")).count(), 1);
+        assert_eq!(
+            s.matches(&format!("fill=\"{ABOVE_COLOUR}\"><title>3</title>"))
+                .count(),
+            1
+        );
         // 1000 px wide, a 2:1 part -> 480 px drawing.
         assert!(s.contains("width=\"1000\" height=\"592\""), "{}", &s[..200]);
         // y up: vertex (0,1) is above (smaller y than) vertex (0,0).
@@ -341,7 +427,13 @@ mod tests {
         let s = write_svg(&e, &Layers::default());
         assert!(!s.contains("id=\"quads\"") && s.contains("<polygon "));
         let empty = answer("e", vec![], vec![], vec![], vec![]);
-        let e = Export { answer: &empty, chains: vec![], corners: vec![], scaled_jacobian: vec![], irregular: vec![] };
+        let e = Export {
+            answer: &empty,
+            chains: vec![],
+            corners: vec![],
+            scaled_jacobian: vec![],
+            irregular: vec![],
+        };
         let s = write_svg(&e, &Layers::mesh_only());
         assert!(s.ends_with("</svg>\n") && !s.contains("NaN") && !s.contains("inf"));
     }

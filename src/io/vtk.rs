@@ -28,7 +28,10 @@ fn metadata(e: &Export) -> [(&'static str, String); 3] {
     [
         ("name", a.name.clone().unwrap_or_default()),
         ("algorithm", a.diagnostics.algorithm.clone()),
-        ("fallback_reason", a.diagnostics.fallback_reason.clone().unwrap_or_default()),
+        (
+            "fallback_reason",
+            a.diagnostics.fallback_reason.clone().unwrap_or_default(),
+        ),
     ]
 }
 
@@ -38,7 +41,9 @@ pub fn write_vtu(e: &Export) -> String {
     let (nv, nq) = (a.vertices.len(), a.quads.len());
     let mut out = String::with_capacity(64 * nv * (1 + a.steps.len()) + 64 * nq + 2048);
     out.push_str("<?xml version=\"1.0\"?>\n");
-    out.push_str("<VTKFile type=\"UnstructuredGrid\" version=\"1.0\" byte_order=\"LittleEndian\" header_type=\"UInt64\">\n");
+    out.push_str(
+        "<VTKFile type=\"UnstructuredGrid\" version=\"1.0\" byte_order=\"LittleEndian\" header_type=\"UInt64\">\n",
+    );
     out.push_str("  <UnstructuredGrid>\n    <FieldData>\n");
     for (key, value) in metadata(e) {
         let bytes = value.as_bytes();
@@ -53,7 +58,10 @@ pub fn write_vtu(e: &Export) -> String {
         out.push_str("0\n      </DataArray>\n");
     }
     out.push_str("    </FieldData>\n");
-    let _ = writeln!(out, "    <Piece NumberOfPoints=\"{nv}\" NumberOfCells=\"{nq}\">");
+    let _ = writeln!(
+        out,
+        "    <Piece NumberOfPoints=\"{nv}\" NumberOfCells=\"{nq}\">"
+    );
 
     // Point data.
     if a.steps.is_empty() {
@@ -78,7 +86,9 @@ pub fn write_vtu(e: &Export) -> String {
     // Cell data (only when it covers every quad: readers expect NumberOfCells values).
     if nq > 0 && e.scaled_jacobian.len() == nq {
         out.push_str("      <CellData Scalars=\"scaled_jacobian\">\n");
-        out.push_str("        <DataArray type=\"Float64\" Name=\"scaled_jacobian\" format=\"ascii\">\n");
+        out.push_str(
+            "        <DataArray type=\"Float64\" Name=\"scaled_jacobian\" format=\"ascii\">\n",
+        );
         for &s in &e.scaled_jacobian {
             out.push_str("          ");
             push_f64(&mut out, s);
@@ -117,8 +127,21 @@ pub fn write_vtu(e: &Export) -> String {
 /// The legacy title line: printable ASCII, at most 255 bytes.
 fn title(e: &Export) -> String {
     let [(_, name), (_, algorithm), _] = metadata(e);
-    let raw = format!("quadmesh name={} algorithm={}", if name.is_empty() { "-" } else { &name }, algorithm);
-    let mut t: String = raw.chars().map(|c| if c.is_ascii_graphic() || c == ' ' { c } else { '_' }).collect();
+    let raw = format!(
+        "quadmesh name={} algorithm={}",
+        if name.is_empty() { "-" } else { &name },
+        algorithm
+    );
+    let mut t: String = raw
+        .chars()
+        .map(|c| {
+            if c.is_ascii_graphic() || c == ' ' {
+                c
+            } else {
+                '_'
+            }
+        })
+        .collect();
     t.truncate(255);
     t
 }
@@ -128,7 +151,11 @@ pub fn write_vtk(e: &Export) -> String {
     let a = e.answer;
     let (nv, nq) = (a.vertices.len(), a.quads.len());
     let mut out = String::with_capacity(48 * nv * (1 + a.steps.len()) + 48 * nq + 512);
-    let _ = writeln!(out, "# vtk DataFile Version 4.2\n{}\nASCII\nDATASET UNSTRUCTURED_GRID", title(e));
+    let _ = writeln!(
+        out,
+        "# vtk DataFile Version 4.2\n{}\nASCII\nDATASET UNSTRUCTURED_GRID",
+        title(e)
+    );
     let _ = writeln!(out, "POINTS {nv} double");
     for p in &a.vertices {
         push_point(&mut out, *p);
@@ -143,7 +170,10 @@ pub fn write_vtk(e: &Export) -> String {
         let _ = writeln!(out, "{VTK_QUAD}");
     }
     if nq > 0 && e.scaled_jacobian.len() == nq {
-        let _ = writeln!(out, "CELL_DATA {nq}\nSCALARS scaled_jacobian double 1\nLOOKUP_TABLE default");
+        let _ = writeln!(
+            out,
+            "CELL_DATA {nq}\nSCALARS scaled_jacobian double 1\nLOOKUP_TABLE default"
+        );
         for &s in &e.scaled_jacobian {
             push_f64(&mut out, s);
             out.push('\n');
@@ -190,33 +220,57 @@ mod tests {
         // Raw names must not leak into the XML unescaped.
         assert!(!x.contains("a<b"));
         let (_, name) = element(&x, "Name=\"name\"");
-        let bytes: Vec<u8> = name.split_whitespace().map(|t| t.parse().unwrap()).collect();
+        let bytes: Vec<u8> = name
+            .split_whitespace()
+            .map(|t| t.parse().unwrap())
+            .collect();
         assert_eq!(bytes, b"a<b&c \"x\"\0");
         let (attr, fr) = element(&x, "Name=\"fallback_reason\"");
         assert!(attr.contains("NumberOfTuples=\"27\""), "{attr}");
         assert_eq!(fr.split_whitespace().count(), 27);
         let (_, alg) = element(&x, "Name=\"algorithm\"");
-        assert_eq!(alg.split_whitespace().map(|t| t.parse::<u8>().unwrap()).collect::<Vec<_>>(), b"tri-split\0");
+        assert_eq!(
+            alg.split_whitespace()
+                .map(|t| t.parse::<u8>().unwrap())
+                .collect::<Vec<_>>(),
+            b"tri-split\0"
+        );
 
         let (_, pts) = element(&x, "Name=\"Points\"");
         let p = numbers(pts);
         assert_eq!(p.len(), 18);
         for i in 0..6 {
-            assert_eq!(p[3 * i..3 * i + 3], [a.vertices[i][0], a.vertices[i][1], 0.0]);
+            assert_eq!(
+                p[3 * i..3 * i + 3],
+                [a.vertices[i][0], a.vertices[i][1], 0.0]
+            );
         }
-        assert_eq!(numbers(element(&x, "Name=\"connectivity\"").1), [0., 1., 4., 3., 1., 2., 5., 4.]);
+        assert_eq!(
+            numbers(element(&x, "Name=\"connectivity\"").1),
+            [0., 1., 4., 3., 1., 2., 5., 4.]
+        );
         assert_eq!(numbers(element(&x, "Name=\"offsets\"").1), [4., 8.]);
         assert_eq!(numbers(element(&x, "Name=\"types\"").1), [9., 9.]);
-        assert_eq!(numbers(element(&x, "Name=\"scaled_jacobian\"").1), [1.0, 0.1 + 0.2]);
+        assert_eq!(
+            numbers(element(&x, "Name=\"scaled_jacobian\"").1),
+            [1.0, 0.1 + 0.2]
+        );
         let d = numbers(element(&x, "Name=\"displacement_step_1\"").1);
         assert_eq!(d.len(), 18);
         for i in 0..6 {
-            let want = [a.steps[0][i][0] - a.vertices[i][0], a.steps[0][i][1] - a.vertices[i][1], 0.0];
+            let want = [
+                a.steps[0][i][0] - a.vertices[i][0],
+                a.steps[0][i][1] - a.vertices[i][1],
+                0.0,
+            ];
             assert_eq!(d[3 * i..3 * i + 3], want);
         }
         assert!(!x.contains("displacement_step_2"));
         // Balanced DataArray tags.
-        assert_eq!(x.matches("<DataArray").count(), x.matches("</DataArray>").count());
+        assert_eq!(
+            x.matches("<DataArray").count(),
+            x.matches("</DataArray>").count()
+        );
         assert_eq!(x.matches("<DataArray").count(), 3 + 1 + 1 + 1 + 3);
     }
 
@@ -242,17 +296,37 @@ mod tests {
         let lines: Vec<&str> = t.lines().collect();
         assert_eq!(lines[0], "# vtk DataFile Version 4.2");
         assert_eq!(lines[1], "quadmesh name=a<b&c \"x\" algorithm=tri-split");
-        assert_eq!(lines[2..5], ["ASCII", "DATASET UNSTRUCTURED_GRID", "POINTS 6 double"]);
+        assert_eq!(
+            lines[2..5],
+            ["ASCII", "DATASET UNSTRUCTURED_GRID", "POINTS 6 double"]
+        );
         for i in 0..6 {
-            assert_eq!(numbers(lines[5 + i]), [a.vertices[i][0], a.vertices[i][1], 0.0]);
+            assert_eq!(
+                numbers(lines[5 + i]),
+                [a.vertices[i][0], a.vertices[i][1], 0.0]
+            );
         }
         assert_eq!(lines[11..14], ["CELLS 2 10", "4 0 1 4 3", "4 1 2 5 4"]);
         assert_eq!(lines[14..17], ["CELL_TYPES 2", "9", "9"]);
-        assert_eq!(lines[17..20], ["CELL_DATA 2", "SCALARS scaled_jacobian double 1", "LOOKUP_TABLE default"]);
+        assert_eq!(
+            lines[17..20],
+            [
+                "CELL_DATA 2",
+                "SCALARS scaled_jacobian double 1",
+                "LOOKUP_TABLE default"
+            ]
+        );
         assert_eq!(numbers(lines[21])[0], 0.1 + 0.2);
-        assert_eq!(lines[22..24], ["POINT_DATA 6", "VECTORS displacement_step_1 double"]);
+        assert_eq!(
+            lines[22..24],
+            ["POINT_DATA 6", "VECTORS displacement_step_1 double"]
+        );
         for i in 0..6 {
-            let want = [a.steps[0][i][0] - a.vertices[i][0], a.steps[0][i][1] - a.vertices[i][1], 0.0];
+            let want = [
+                a.steps[0][i][0] - a.vertices[i][0],
+                a.steps[0][i][1] - a.vertices[i][1],
+                0.0,
+            ];
             assert_eq!(numbers(lines[24 + i]), want);
         }
         assert_eq!(lines.len(), 30);

@@ -1,0 +1,359 @@
+//! HTTP tests on the real router: contract, formats, headers, bad-input table, every shared shape.
+
+mod common;
+use axum::body::Body;
+use axum::http::{Request, StatusCode};
+use common::*;
+use serde_json::{json, Value};
+
+fn square_req() -> Value {
+    json!({"name": "sq", "geometry": {"type": "polygon", "outer": [[0,0],[10,0],[10,10],[0,10]]}, "options": {"target_edge_length": 1.0}})
+}
+
+#[tokio::test]
+async fn square_meshes_with_fallback_reported() {
+    let app = app();
+    let a = post(&app, "/quadmesh", square_req().to_string()).await;
+    assert_eq!(
+        a.status,
+        StatusCode::OK,
+        "{}",
+        String::from_utf8_lossy(&a.body)
+    );
+    let j = a.json();
+    assert_eq!(j["name"], "sq");
+    assert_eq!(j["diagnostics"]["algorithm"], "tri-split");
+    assert_eq!(j["diagnostics"]["requested_algorithm"], "quadcover");
+    assert!(j["diagnostics"]["fallback_reason"]
+        .as_str()
+        .unwrap_or("")
+        .contains("quadcover"));
+    assert_eq!(
+        a.header("x-quadmesh-algorithm").as_deref(),
+        Some("tri-split")
+    );
+    assert!(a.header("x-quadmesh-fallback").is_some());
+    assert!(a.header("x-request-id").is_some());
+    assert_eq!(
+        a.header("content-disposition").as_deref(),
+        Some("attachment; filename=\"sq.json\"")
+    );
+    let q = &j["quality"];
+    assert_eq!(q["inverted"], 0);
+    assert_eq!(q["flat"], 0);
+    assert!(q["min_scaled_jacobian"].as_f64().unwrap_or(-1.0) > 0.0);
+    assert_eq!(
+        q["quads"].as_u64(),
+        Some(j["quads"].as_array().map_or(0, |v| v.len()) as u64)
+    );
+    assert_eq!(j["boundary"].as_array().map(|v| v.len()), Some(1));
+    assert_eq!(j["steps"].as_array().map(|v| v.len()), Some(0));
+    for k in ["triangulate", "tri_split", "quality"] {
+        assert!(j["timings_ms"][k].is_number(), "timing {k}");
+    }
+}
+
+#[tokio::test]
+async fn explicit_tri_split_has_no_fallback() {
+    let app = app();
+    let mut r = square_req();
+    r["options"]["algorithm"] = json!("tri-split");
+    let a = post(&app, "/quadmesh", r.to_string()).await;
+    assert_eq!(a.status, StatusCode::OK);
+    assert!(a.json()["diagnostics"].get("fallback_reason").is_none());
+    assert!(a.header("x-quadmesh-fallback").is_none());
+}
+
+#[tokio::test]
+async fn formats_by_query_option_and_accept() {
+    let app = app();
+    let a = post(&app, "/quadmesh?format=gmsh", square_req().to_string()).await;
+    assert_eq!(a.status, StatusCode::OK);
+    assert!(String::from_utf8_lossy(&a.body).starts_with("$MeshFormat"));
+    assert_eq!(
+        a.header("content-disposition").as_deref(),
+        Some("attachment; filename=\"sq.msh\"")
+    );
+    let mut r = square_req();
+    r["options"]["format"] = json!("vtu");
+    let a = post(&app, "/quadmesh", r.to_string()).await;
+    assert!(String::from_utf8_lossy(&a.body).contains("UnstructuredGrid"));
+    let req = Request::post("/quadmesh")
+        .header("content-type", "application/json")
+        .header("accept", "image/svg+xml")
+        .body(Body::from(square_req().to_string()))
+        .expect("req");
+    let a = send(&app, req).await;
+    assert_eq!(a.header("content-type").as_deref(), Some("image/svg+xml"));
+    assert!(String::from_utf8_lossy(&a.body).contains("<svg"));
+    let a = post(&app, "/quadmesh?format=vtk", square_req().to_string()).await;
+    assert!(String::from_utf8_lossy(&a.body).starts_with("# vtk DataFile"));
+    let a = post(&app, "/quadmesh?format=stl", square_req().to_string()).await;
+    assert_eq!(a.status, StatusCode::UNPROCESSABLE_ENTITY);
+}
+
+#[tokio::test]
+async fn reversed_loop_keeps_user_order_in_boundary() {
+    let app = app();
+    let r = json!({"geometry": {"type": "polygon", "outer": [[0,0],[0,10],[10,10],[10,0]]}, "options": {"target_edge_length": 2.0}});
+    let a = post(&app, "/quadmesh", r.to_string()).await;
+    assert_eq!(a.status, StatusCode::OK);
+    let j = a.json();
+    let b: Vec<u64> = j["boundary"][0]
+        .as_array()
+        .expect("chain")
+        .iter()
+        .filter_map(|v| v.as_u64())
+        .collect();
+    let v = |i: u64| {
+        (
+            j["vertices"][i as usize][0].as_f64().unwrap_or(f64::NAN),
+            j["vertices"][i as usize][1].as_f64().unwrap_or(f64::NAN),
+        )
+    };
+    assert_eq!(v(b[0]), (0.0, 0.0));
+    // user order goes up the y axis first
+    assert!(v(b[1]).0.abs() < 1e-12 && v(b[1]).1 > 0.0);
+}
+
+#[tokio::test]
+async fn triangle_input_with_steps_is_carried_exactly() {
+    let app = app();
+    let verts = json!([[0, 0], [1, 0], [1, 1], [0, 1]]);
+    let step = json!([[0, 0], [2, 0], [2, 1], [0, 1]]);
+    let r = json!({"geometry": {"type": "triangles", "vertices": verts, "triangles": [[0,1,2],[0,2,3]]}, "steps": [step], "options": {"algorithm": "tri-split"}});
+    let a = post(&app, "/quadmesh", r.to_string()).await;
+    assert_eq!(
+        a.status,
+        StatusCode::OK,
+        "{}",
+        String::from_utf8_lossy(&a.body)
+    );
+    let j = a.json();
+    let n = j["vertices"].as_array().map_or(0, |v| v.len());
+    assert_eq!(j["steps"].as_array().map(|s| s.len()), Some(1));
+    assert_eq!(j["steps"][0].as_array().map(|s| s.len()), Some(n));
+    // a stretch by 2 in x: every vertex maps exactly
+    for i in 0..n {
+        let x = j["vertices"][i][0].as_f64().unwrap_or(f64::NAN);
+        let sx = j["steps"][0][i][0].as_f64().unwrap_or(f64::NAN);
+        assert!((sx - 2.0 * x).abs() < 1e-12, "{x} -> {sx}");
+    }
+    assert_eq!(
+        j["quality"]["per_step"].as_array().map(|s| s.len()),
+        Some(1)
+    );
+    assert_eq!(j["quality"]["worst_step"], 1);
+}
+
+#[tokio::test]
+async fn quad_input_is_split_and_meshed() {
+    let app = app();
+    let r = json!({"geometry": {"type": "quads", "vertices": [[0,0],[1,0],[2,0],[0,1],[1,1],[2,1]], "quads": [[0,1,4,3],[1,2,5,4]]}});
+    let a = post(&app, "/quadmesh", r.to_string()).await;
+    assert_eq!(
+        a.status,
+        StatusCode::OK,
+        "{}",
+        String::from_utf8_lossy(&a.body)
+    );
+    assert_eq!(a.json()["diagnostics"]["triangles"], 4);
+}
+
+#[tokio::test]
+async fn service_endpoints() {
+    let app = app();
+    let get = |p: &str| Request::get(p).body(Body::empty()).expect("req");
+    assert_eq!(send(&app, get("/healthz")).await.status, StatusCode::OK);
+    assert_eq!(send(&app, get("/readyz")).await.status, StatusCode::OK);
+    let _ = post(&app, "/quadmesh", square_req().to_string()).await;
+    let m = send(&app, get("/metrics")).await;
+    let text = String::from_utf8_lossy(&m.body).to_string();
+    assert!(text.contains("quadmesh_requests_total"), "{text}");
+    assert!(text.contains("quadmesh_stage_seconds"), "{text}");
+    assert!(text.contains("quadmesh_queue_depth"));
+    assert!(text.contains("quadmesh_jobs_in_flight"));
+    let o = send(&app, get("/openapi.json")).await;
+    assert_eq!(o.status, StatusCode::OK);
+    assert_eq!(
+        o.json()["openapi"].as_str().map(|s| s.starts_with("3.1")),
+        Some(true)
+    );
+    let d = send(&app, get("/docs/")).await;
+    assert_eq!(d.status, StatusCode::OK);
+    assert!(String::from_utf8_lossy(&d.body).contains("swagger"));
+}
+
+#[test]
+fn openapi_spec_is_current() {
+    let spec = quadmesh::api::openapi_json();
+    let path = format!("{}/openapi/openapi.json", env!("CARGO_MANIFEST_DIR"));
+    if std::env::var("UPDATE_OPENAPI").is_ok() {
+        std::fs::write(&path, &spec).expect("write spec");
+    }
+    let disk = std::fs::read_to_string(&path).unwrap_or_default();
+    assert!(disk == spec, "openapi/openapi.json is stale: run `UPDATE_OPENAPI=1 cargo test --test http openapi` (or `quadmesh openapi --out openapi/openapi.json`)");
+}
+
+fn poly(outer: Value) -> Value {
+    json!({"geometry": {"type": "polygon", "outer": outer}})
+}
+
+/// The bad-input table: (name, content type, body, expected status, expected pointer prefix).
+#[tokio::test]
+async fn bad_input_table() {
+    let sq = json!([[0, 0], [10, 0], [10, 10], [0, 10]]);
+    let tri_mesh = |tris: Value| json!({"geometry": {"type": "triangles", "vertices": [[0,0],[1,0],[1,1],[0,1],[0.5,-1]], "triangles": tris}});
+    let big_hole = json!([[1, 1], [2, 1], [2, 2], [1, 2]]);
+    let rows: Vec<(&str, &str, String, u16, &str)> = vec![
+        ("malformed json", "application/json", "{\"geometry\": ".into(), 400, ""),
+        ("wrong content type", "text/plain", square_req().to_string(), 415, ""),
+        ("number too large", "application/json", "{\"geometry\":{\"type\":\"polygon\",\"outer\":[[0,0],[1e400,0],[1,1]]}}".into(), 400, ""),
+        ("fewer than 3 points", "application/json", poly(json!([[0,0],[1,0]])).to_string(), 422, "/geometry/outer"),
+        ("repeated points only", "application/json", poly(json!([[1,1],[1,1],[1,1],[1,1]])).to_string(), 422, "/geometry/outer"),
+        ("zero area", "application/json", poly(json!([[0,0],[1,1],[2,2],[3,3]])).to_string(), 422, "/geometry/outer"),
+        ("self-intersecting outer", "application/json", poly(json!([[0,0],[10,10],[10,0],[0,10]])).to_string(), 422, "/geometry/outer/"),
+        ("hole outside", "application/json", json!({"geometry": {"type":"polygon","outer": sq, "holes": [[[20,20],[21,20],[21,21]]]}}).to_string(), 422, "/geometry/holes/0"),
+        ("hole crossing outer", "application/json", json!({"geometry": {"type":"polygon","outer": sq, "holes": [[[5,5],[15,5],[15,6],[5,6]]]}}).to_string(), 422, "/geometry/"),
+        ("two holes overlapping", "application/json", json!({"geometry": {"type":"polygon","outer": sq, "holes": [big_hole, [[1.5,1.5],[3,1.5],[3,3],[1.5,3]]]}}).to_string(), 422, "/geometry/holes/"),
+        ("feature outside", "application/json", json!({"geometry": {"type":"polygon","outer": sq, "features": [[[12,1],[13,2]]]}}).to_string(), 422, "/geometry/features/0"),
+        ("features crossing", "application/json", json!({"geometry": {"type":"polygon","outer": sq, "features": [[[2,2],[8,8]],[[2,8],[8,2]]]}}).to_string(), 422, "/geometry/features/"),
+        ("triangle index out of range", "application/json", tri_mesh(json!([[0,1,2],[0,2,9]])).to_string(), 422, "/geometry/triangles/1/2"),
+        ("non-manifold triangle mesh", "application/json", tri_mesh(json!([[0,1,2],[0,2,3],[0,4,1],[1,0,3]])).to_string(), 422, "/geometry/triangles/"),
+        ("steps wrong vertex count", "application/json", json!({"geometry": {"type":"triangles","vertices": [[0,0],[1,0],[0,1]], "triangles": [[0,1,2]]}, "steps": [[[0,0],[1,0]]]}).to_string(), 422, "/steps/0"),
+        ("step with inverted triangle", "application/json", json!({"geometry": {"type":"triangles","vertices": [[0,0],[1,0],[0,1]], "triangles": [[0,1,2]]}, "steps": [[[0,0],[1,0],[0,1]], [[0,0],[1,0],[2,-1]]]}).to_string(), 422, "/steps/1"),
+        ("target_edge_length <= 0", "application/json", json!({"geometry": {"type":"polygon","outer": sq}, "options": {"target_edge_length": 0}}).to_string(), 422, "/options/target_edge_length"),
+        ("negative target_edge_length", "application/json", json!({"geometry": {"type":"polygon","outer": sq}, "options": {"target_edge_length": -1}}).to_string(), 422, "/options/target_edge_length"),
+        ("NaN-like string", "application/json", "{\"geometry\":{\"type\":\"polygon\",\"outer\":[[0,0],[\"NaN\",0],[1,1]]}}".into(), 422, "/geometry/outer/1"),
+        ("Infinity literal", "application/json", "{\"geometry\":{\"type\":\"polygon\",\"outer\":[[0,0],[Infinity,0],[1,1]]}}".into(), 400, ""),
+        ("output above max_quads", "application/json", json!({"geometry": {"type":"polygon","outer": sq}, "options": {"target_edge_length": 0.001}}).to_string(), 422, "/options/target_edge_length"),
+        ("unknown option", "application/json", json!({"geometry": {"type":"polygon","outer": sq}, "options": {"target_edge_lenght": 1}}).to_string(), 422, "/options"),
+        ("unknown top-level field", "application/json", json!({"geometry": {"type":"polygon","outer": sq}, "stepz": []}).to_string(), 422, ""),
+        ("unknown geometry type", "application/json", json!({"geometry": {"type":"circle","r": 1}}).to_string(), 422, "/geometry"),
+        ("polygon with steps", "application/json", json!({"geometry": {"type":"polygon","outer": sq}, "steps": [sq]}).to_string(), 422, "/steps"),
+        ("corner angle out of range", "application/json", json!({"geometry": {"type":"polygon","outer": sq}, "options": {"corner_angle_deg": 200}}).to_string(), 422, "/options/corner_angle_deg"),
+    ];
+    let small = app_with(quadmesh::api::Config {
+        max_body_bytes: 4096,
+        ..Default::default()
+    });
+    let app = app();
+    let mut failures = Vec::new();
+    for (name, ct, body, status, ptr) in &rows {
+        let req = Request::post("/quadmesh")
+            .header("content-type", *ct)
+            .body(Body::from(body.clone()))
+            .expect("req");
+        let a = send(&app, req).await;
+        let j = a.json();
+        let ok_status = a.status.as_u16() == *status;
+        let ok_type = a.header("content-type").as_deref() == Some("application/problem+json");
+        let pointer = j["errors"][0]["pointer"].as_str().unwrap_or("").to_string();
+        let ok_ptr = pointer.starts_with(ptr);
+        let ok_shape = j["type"].is_string()
+            && j["title"].is_string()
+            && j["status"] == *status
+            && j["detail"].is_string();
+        if !(ok_status && ok_type && ok_ptr && ok_shape) {
+            failures.push(format!(
+                "{name}: got {} {} pointer '{pointer}' body {}",
+                a.status,
+                a.header("content-type").unwrap_or_default(),
+                j
+            ));
+        }
+    }
+    // body too large (a 4 KiB limit)
+    let big = json!({"geometry": {"type":"polygon","outer": (0..400).map(|i| { let a = i as f64 * 0.0157; json!([a.cos(), a.sin()]) }).collect::<Vec<_>>()}}).to_string();
+    let a = post(&small, "/quadmesh", big).await;
+    if a.status != StatusCode::PAYLOAD_TOO_LARGE
+        || a.header("content-type").as_deref() != Some("application/problem+json")
+    {
+        failures.push(format!("body too large: got {}", a.status));
+    }
+    assert!(
+        failures.is_empty(),
+        "bad-input rows failed:\n{}",
+        failures.join("\n")
+    );
+}
+
+#[tokio::test]
+async fn every_shared_shape_meshes_with_tri_split() {
+    let app = app();
+    for name in shape_names() {
+        let mut req: Value = serde_json::from_str(&shape(&name)).expect("json");
+        req["options"]["algorithm"] = json!("tri-split");
+        let a = post(&app, "/quadmesh", req.to_string()).await;
+        assert_eq!(
+            a.status,
+            StatusCode::OK,
+            "{name}: {}",
+            String::from_utf8_lossy(&a.body)
+        );
+        let j = a.json();
+        let q = &j["quality"];
+        assert_eq!(q["inverted"], 0, "{name}");
+        assert_eq!(q["flat"], 0, "{name}");
+        assert!(
+            q["min_scaled_jacobian"].as_f64().unwrap_or(-1.0) > 0.0,
+            "{name}"
+        );
+        assert!(
+            q["boundary_hausdorff_rel"].as_f64().unwrap_or(1.0) < 1e-9,
+            "{name}: {}",
+            q["boundary_hausdorff_rel"]
+        );
+        // every input vertex of a loop (all corners among them) is a quad vertex: tri-split keeps them all
+        let verts: Vec<(f64, f64)> = j["vertices"]
+            .as_array()
+            .expect("v")
+            .iter()
+            .map(|p| {
+                (
+                    p[0].as_f64().unwrap_or(f64::NAN),
+                    p[1].as_f64().unwrap_or(f64::NAN),
+                )
+            })
+            .collect();
+        let g = &req["geometry"];
+        let mut loops = vec![g["outer"].clone()];
+        loops.extend(g["holes"].as_array().cloned().unwrap_or_default());
+        let nl = loops.len();
+        for (k, l) in loops.iter().enumerate() {
+            let chain: Vec<usize> = j["boundary"][k]
+                .as_array()
+                .expect("chain")
+                .iter()
+                .filter_map(|v| v.as_u64())
+                .map(|v| v as usize)
+                .collect();
+            let on_chain: std::collections::HashSet<(u64, u64)> = chain
+                .iter()
+                .map(|&i| (verts[i].0.to_bits(), verts[i].1.to_bits()))
+                .collect();
+            for p in l.as_array().expect("loop") {
+                let key = (
+                    p[0].as_f64().unwrap_or(f64::NAN).to_bits(),
+                    p[1].as_f64().unwrap_or(f64::NAN).to_bits(),
+                );
+                let near = on_chain.contains(&key)
+                    || chain.iter().any(|&i| {
+                        (verts[i].0 - p[0].as_f64().unwrap_or(0.0)).abs()
+                            < 1e-9 * (1.0 + verts[i].0.abs())
+                            && (verts[i].1 - p[1].as_f64().unwrap_or(0.0)).abs()
+                                < 1e-9 * (1.0 + verts[i].1.abs())
+                    });
+                assert!(
+                    near,
+                    "{name}: input vertex {p} of loop {k} is not on the quad boundary chain"
+                );
+            }
+        }
+        assert_eq!(
+            j["boundary"].as_array().map(|b| b.len()),
+            Some(nl + g["features"].as_array().map_or(0, |f| f.len())),
+            "{name}"
+        );
+    }
+}

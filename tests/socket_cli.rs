@@ -1,0 +1,110 @@
+//! The service on a bound socket (real TCP, real client) and the CLI on a case file.
+
+mod common;
+use std::process::Command;
+
+#[tokio::test]
+async fn bound_socket_round_trip() {
+    let st = quadmesh::api::AppState::new(quadmesh::api::Config::default());
+    let app = quadmesh::api::router(st);
+    let listener = tokio::net::TcpListener::bind("127.0.0.1:0")
+        .await
+        .expect("bind");
+    let addr = listener.local_addr().expect("addr");
+    let server = tokio::spawn(async move {
+        let _ = axum::serve(listener, app).await;
+    });
+    let client = reqwest::Client::new();
+    let r = client
+        .post(format!("http://{addr}/quadmesh"))
+        .header("content-type", "application/json")
+        .body(common::shape("l_shape"))
+        .send()
+        .await
+        .expect("send");
+    assert_eq!(r.status(), 200);
+    assert!(r.headers().get("x-request-id").is_some());
+    let j: serde_json::Value = r.json().await.expect("json");
+    assert!(j["quads"].as_array().map_or(0, |q| q.len()) > 100);
+    let h = client
+        .get(format!("http://{addr}/healthz"))
+        .send()
+        .await
+        .expect("healthz");
+    assert_eq!(h.status(), 200);
+    // the health subcommand answers 0 against the running server, 1 against nothing
+    let bin = env!("CARGO_BIN_EXE_quadmesh");
+    let addr_s = addr.to_string();
+    let ok = tokio::task::spawn_blocking(move || {
+        Command::new(bin)
+            .args(["health", "--listen", &addr_s])
+            .status()
+            .expect("run")
+    })
+    .await
+    .expect("join");
+    assert!(ok.success());
+    server.abort();
+    let _ = server.await;
+    let bad = Command::new(bin)
+        .args(["health", "--listen", "127.0.0.1:1"])
+        .status()
+        .expect("run");
+    assert!(!bad.success());
+}
+
+#[test]
+fn cli_meshes_a_case_file_to_every_format() {
+    let bin = env!("CARGO_BIN_EXE_quadmesh");
+    let dir = std::env::temp_dir().join(format!("quadmesh-cli-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).expect("tmp");
+    let input = format!(
+        "{}/tests/data/shapes/plate_holes.json",
+        env!("CARGO_MANIFEST_DIR")
+    );
+    for ext in ["json", "msh", "vtu", "vtk", "svg"] {
+        let out = dir.join(format!("plate.{ext}"));
+        let o = Command::new(bin)
+            .args(["mesh", &input, "-o"])
+            .arg(&out)
+            .output()
+            .expect("run");
+        assert!(
+            o.status.success(),
+            "{ext}: {}",
+            String::from_utf8_lossy(&o.stderr)
+        );
+        let meta = std::fs::metadata(&out).expect("written");
+        assert!(meta.len() > 1000, "{ext} too small");
+    }
+    let j: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(dir.join("plate.json")).expect("read"))
+            .expect("json");
+    assert_eq!(j["name"], "plate_holes");
+    assert_eq!(j["quality"]["inverted"], 0);
+    // bad input: the problem on stderr, non-zero exit
+    let bad = dir.join("bad.json");
+    std::fs::write(
+        &bad,
+        r#"{"geometry":{"type":"polygon","outer":[[0,0],[1,0]]}}"#,
+    )
+    .expect("write");
+    let o = Command::new(bin)
+        .args(["mesh"])
+        .arg(&bad)
+        .output()
+        .expect("run");
+    assert!(!o.status.success());
+    let err: serde_json::Value = serde_json::from_slice(&o.stderr).expect("problem json on stderr");
+    assert_eq!(err["status"], 422);
+    assert_eq!(err["errors"][0]["pointer"], "/geometry/outer");
+    // openapi subcommand prints the checked-in spec
+    let o = Command::new(bin).arg("openapi").output().expect("run");
+    let disk = std::fs::read(format!(
+        "{}/openapi/openapi.json",
+        env!("CARGO_MANIFEST_DIR")
+    ))
+    .expect("spec");
+    assert_eq!(o.stdout, disk);
+    let _ = std::fs::remove_dir_all(&dir);
+}
