@@ -4,6 +4,7 @@ pub mod api;
 pub mod bench;
 pub mod budget;
 pub mod domain;
+pub mod extract;
 pub mod geom;
 pub mod io;
 pub mod meshinput;
