@@ -1,0 +1,146 @@
+//! Sparse SPD solves: a fixed sparsity pattern given once as (row, col) pairs of the lower triangle, faer's
+//! symbolic Cholesky (AMD ordering) computed once, numeric refactorisation for every new set of values.
+
+use crate::problem::{Problem, ProblemKind, Result};
+use faer::dyn_stack::{MemBuffer, MemStack, StackReq};
+use faer::sparse::linalg::cholesky::{
+    factorize_symbolic_cholesky, CholeskySymbolicParams, LltRef, SymbolicCholesky,
+    SymmetricOrdering,
+};
+use faer::sparse::{Argsort, Pair, SparseColMat, SymbolicSparseColMat};
+use faer::{Conj, MatMut, Par, Side};
+
+fn internal(what: &str, e: impl std::fmt::Debug) -> Problem {
+    Problem::new(
+        ProblemKind::Internal,
+        format!("sparse solver: {what}: {e:?}"),
+    )
+}
+
+/// A symmetric positive definite system with a fixed pattern. Entries are given as a list of lower-triangle
+/// positions (duplicates are summed); `factor` takes one value per listed position, in the same order.
+pub struct SpdSolver {
+    n: usize,
+    pattern: SymbolicSparseColMat<usize>,
+    argsort: Argsort<usize>,
+    symbolic: SymbolicCholesky<usize>,
+    lval: Vec<f64>,
+    mem: MemBuffer,
+    factored: bool,
+}
+
+impl SpdSolver {
+    /// `entries`: (row, col) with row >= col. Every diagonal entry should be present.
+    pub fn new(n: usize, entries: &[(usize, usize)]) -> Result<Self> {
+        let pairs: Vec<Pair<usize, usize>> = entries
+            .iter()
+            .map(|&(r, c)| {
+                debug_assert!(r >= c && r < n);
+                Pair::new(r, c)
+            })
+            .collect();
+        let (pattern, argsort) = SymbolicSparseColMat::try_new_from_indices(n, n, &pairs)
+            .map_err(|e| internal("pattern", e))?;
+        let symbolic = factorize_symbolic_cholesky(
+            pattern.as_ref(),
+            Side::Lower,
+            SymmetricOrdering::Amd,
+            CholeskySymbolicParams::default(),
+        )
+        .map_err(|e| internal("symbolic factorisation", e))?;
+        let lval = vec![0.0; symbolic.len_val()];
+        let par = Par::Seq;
+        let req = StackReq::any_of(&[
+            symbolic.factorize_numeric_llt_scratch::<f64>(par, Default::default()),
+            symbolic.solve_in_place_scratch::<f64>(1, par),
+        ]);
+        let mem = MemBuffer::try_new(req).map_err(|e| internal("workspace", e))?;
+        Ok(SpdSolver {
+            n,
+            pattern,
+            argsort,
+            symbolic,
+            lval,
+            mem,
+            factored: false,
+        })
+    }
+    pub fn n(&self) -> usize {
+        self.n
+    }
+    /// Numeric factorisation with new values (one per entry given to `new`).
+    pub fn factor(&mut self, values: &[f64]) -> Result<()> {
+        self.factored = false;
+        let a = SparseColMat::new_from_argsort(self.pattern.clone(), &self.argsort, values)
+            .map_err(|e| internal("values", e))?;
+        self.symbolic
+            .factorize_numeric_llt::<f64>(
+                &mut self.lval,
+                a.as_ref(),
+                Side::Lower,
+                Default::default(),
+                Par::Seq,
+                MemStack::new(&mut self.mem),
+                Default::default(),
+            )
+            .map_err(|e| internal("the matrix is not positive definite", e))?;
+        self.factored = true;
+        Ok(())
+    }
+    /// Solves in place (after `factor`).
+    pub fn solve(&mut self, rhs: &mut [f64]) -> Result<()> {
+        if !self.factored || rhs.len() != self.n {
+            return Err(internal(
+                "solve",
+                "called before a successful factorisation or with a wrong length",
+            ));
+        }
+        let llt = LltRef::<'_, usize, f64>::new(&self.symbolic, &self.lval);
+        llt.solve_in_place_with_conj(
+            Conj::No,
+            MatMut::from_column_major_slice_mut(rhs, self.n, 1),
+            Par::Seq,
+            MemStack::new(&mut self.mem),
+        );
+        Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    #[test]
+    fn laplacian_1d_refactor() {
+        // tridiagonal 2,-1 plus sigma on the diagonal, solved twice with different sigma on one pattern
+        let n = 50;
+        let mut e = Vec::new();
+        for i in 0..n {
+            e.push((i, i));
+            if i + 1 < n {
+                e.push((i + 1, i));
+            }
+        }
+        let mut s = SpdSolver::new(n, &e).expect("pattern");
+        for sigma in [1.0, 1e-3] {
+            let vals: Vec<f64> = e
+                .iter()
+                .map(|&(r, c)| if r == c { 2.0 + sigma } else { -1.0 })
+                .collect();
+            s.factor(&vals).expect("spd");
+            let x0: Vec<f64> = (0..n).map(|i| (i as f64).sin()).collect();
+            let mut b = vec![0.0; n];
+            for i in 0..n {
+                b[i] = (2.0 + sigma) * x0[i]
+                    - if i > 0 { x0[i - 1] } else { 0.0 }
+                    - if i + 1 < n { x0[i + 1] } else { 0.0 };
+            }
+            s.solve(&mut b).expect("solve");
+            let err = b
+                .iter()
+                .zip(&x0)
+                .map(|(a, b)| (a - b).abs())
+                .fold(0.0, f64::max);
+            assert!(err < 1e-9, "err {err}");
+        }
+    }
+}

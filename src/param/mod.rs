@@ -1,0 +1,3 @@
+//! Seamless parametrisation (design.md §5): constraint elimination and the seamless map with reweighting.
+
+pub mod constraints;
