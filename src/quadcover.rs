@@ -403,3 +403,164 @@ mod tests {
         eprintln!("{}", bench_seamless(&dir));
     }
 }
+
+#[cfg(test)]
+mod debug {
+    use super::*;
+    use crate::field::prep::prepare;
+
+    /// Reweighting variants on the hard shapes.
+    #[test]
+    #[ignore]
+    fn flips_report() {
+        for name in [
+            "dart_10deg",
+            "star5_tip20",
+            "star8_tip30",
+            "keyhole",
+            "seal_glazing",
+        ] {
+            let tm = prepare(
+                load_shape(
+                    &crate::field::topology::tests::shapes_dir().join(format!("{name}.json")),
+                )
+                .expect("load")
+                .1,
+            );
+            let cf = cross_field(&tm, &Budget::unlimited()).expect("field");
+            let mut topo = Topology::new(&tm, &cf);
+            topo.fix_low_corners(&tm, &Budget::unlimited())
+                .expect("fix");
+            topo.resmooth(&tm, &Budget::unlimited()).expect("re");
+            let lay = layout(&tm, &topo).expect("layout");
+            let mut integ = Integrator::new(&tm, &lay, &[]).expect("integ");
+            let vt = seamless::vertex_triangles(&tm);
+            for (ring, fac) in [
+                (false, 2.0),
+                (true, 1.1),
+                (true, 1.25),
+                (true, 1.5),
+                (false, 1.5),
+            ] {
+                let mut w = vec![1.0; tm.n_tris()];
+                let mut line = String::new();
+                for _ in 0..25 {
+                    let x = integ.solve(&w).expect("solve");
+                    let uv = seamless::corner_uv(&lay, &x);
+                    let fl = flipped(&uv);
+                    line += &format!(" {}", fl.len());
+                    if fl.is_empty() {
+                        break;
+                    }
+                    if ring {
+                        for t in seamless::vertex_ring(&tm, &vt, &fl) {
+                            w[t] = (w[t] * fac).min(1e4);
+                        }
+                    }
+                    for &t in &fl {
+                        w[t] = (w[t] * 2.0).min(1e4);
+                    }
+                }
+                eprintln!("{name} ring {ring} x{fac}:{line}");
+            }
+        }
+    }
+}
+
+#[cfg(test)]
+pub(crate) mod svg_debug {
+    use super::*;
+    use std::fmt::Write;
+
+    /// Mesh-space picture: boundary, crosses every few triangles, singularities, flipped triangles, cut graph.
+    pub fn field_svg(
+        tm: &TriMesh,
+        topo: &Topology,
+        lay: Option<&Layout>,
+        flips: &[usize],
+        path: &str,
+    ) {
+        let (lo, hi) = crate::geom::bbox(tm.verts.iter().copied());
+        let s = 1000.0 / (hi[0] - lo[0]).max(hi[1] - lo[1]);
+        let tx = |p: [f64; 2]| ((p[0] - lo[0]) * s + 10.0, (hi[1] - p[1]) * s + 10.0);
+        let mut o = String::new();
+        let _ = writeln!(o, "<svg xmlns='http://www.w3.org/2000/svg' width='1020' height='1020'><rect width='100%' height='100%' fill='white'/>");
+        for h in 0..tm.opp.len() as u32 {
+            if tm.constrained[h as usize] {
+                let (a, b) = (
+                    tx(tm.verts[tm.from(h) as usize]),
+                    tx(tm.verts[tm.to(h) as usize]),
+                );
+                let _ = writeln!(o, "<line x1='{:.1}' y1='{:.1}' x2='{:.1}' y2='{:.1}' stroke='black' stroke-width='1.5'/>", a.0, a.1, b.0, b.1);
+            }
+            if let Some(l) = lay {
+                if l.cut[h as usize] && h < tm.opp[h as usize] {
+                    let (a, b) = (
+                        tx(tm.verts[tm.from(h) as usize]),
+                        tx(tm.verts[tm.to(h) as usize]),
+                    );
+                    let _ = writeln!(o, "<line x1='{:.1}' y1='{:.1}' x2='{:.1}' y2='{:.1}' stroke='orange' stroke-width='1'/>", a.0, a.1, b.0, b.1);
+                }
+            }
+        }
+        let step = (tm.n_tris() / 3000).max(1);
+        let r = 0.35 * tm.h;
+        for t in (0..tm.n_tris()).step_by(step) {
+            let c = tm.centroid(t);
+            let th = topo.theta[t];
+            for k in 0..2 {
+                let a = th + k as f64 * std::f64::consts::FRAC_PI_2;
+                let d = [r * a.cos(), r * a.sin()];
+                let (p, q) = (tx(crate::geom::sub(c, d)), tx(crate::geom::add(c, d)));
+                let _ = writeln!(o, "<line x1='{:.1}' y1='{:.1}' x2='{:.1}' y2='{:.1}' stroke='#88a' stroke-width='0.5'/>", p.0, p.1, q.0, q.1);
+            }
+        }
+        for &t in flips {
+            let pts: Vec<String> = tm.tris[t]
+                .iter()
+                .map(|&v| {
+                    let p = tx(tm.verts[v as usize]);
+                    format!("{:.1},{:.1}", p.0, p.1)
+                })
+                .collect();
+            let _ = writeln!(o, "<polygon points='{}' fill='red'/>", pts.join(" "));
+        }
+        for (v, d) in topo.singularities(tm) {
+            let p = tx(tm.verts[v as usize]);
+            let col = if d < 4 { "blue" } else { "green" };
+            let _ = writeln!(
+                o,
+                "<circle cx='{:.1}' cy='{:.1}' r='4' fill='{col}'/>",
+                p.0, p.1
+            );
+        }
+        let _ = writeln!(o, "</svg>");
+        let _ = std::fs::write(path, o);
+    }
+
+    /// uv picture: every triangle, flipped ones red.
+    pub fn uv_svg(tm: &TriMesh, uv: &[[f64; 2]], path: &str) {
+        let (lo, hi) = crate::geom::bbox(uv.iter().copied());
+        let s = 1000.0 / (hi[0] - lo[0]).max(hi[1] - lo[1]);
+        let tx = |p: [f64; 2]| ((p[0] - lo[0]) * s + 10.0, (hi[1] - p[1]) * s + 10.0);
+        let mut o = String::new();
+        let _ = writeln!(o, "<svg xmlns='http://www.w3.org/2000/svg' width='1020' height='1020'><rect width='100%' height='100%' fill='white'/>");
+        for t in 0..tm.n_tris() {
+            let pts: Vec<String> = (0..3)
+                .map(|i| {
+                    let p = tx(uv[3 * t + i]);
+                    format!("{:.1},{:.1}", p.0, p.1)
+                })
+                .collect();
+            let fl = seamless::uv_det(uv, t) <= 0.0;
+            let _ = writeln!(
+                o,
+                "<polygon points='{}' fill='{}' stroke='#999' stroke-width='0.2'/>",
+                pts.join(" "),
+                if fl { "red" } else { "none" }
+            );
+        }
+        let _ = writeln!(o, "</svg>");
+        let _ = std::fs::write(path, o);
+    }
+}

@@ -441,8 +441,12 @@ pub struct Integration {
     pub iterations: usize,
 }
 
-pub const MAX_REWEIGHT: usize = 14;
-pub const REWEIGHT_FACTOR: f64 = 4.0;
+pub const MAX_REWEIGHT: usize = 20;
+/// Weight factor of a flipped triangle per pass (on top of the ring factor).
+pub const REWEIGHT_FLIPPED: f64 = 2.0;
+/// Weight factor of every triangle sharing a vertex with a flipped one. (A measured choice: ×4 on the whole ring
+/// spreads the flips, 16 → 470 on the 10° dart; ×2 and ×1.25 converge in 3–7 passes on the sharp shapes.)
+pub const REWEIGHT_RING: f64 = 1.25;
 pub const WEIGHT_CAP: f64 = 1e4;
 
 /// Triangles sharing a vertex with one of `tris`.
@@ -472,8 +476,8 @@ pub fn vertex_triangles(tm: &TriMesh) -> Vec<Vec<u32>> {
     vt
 }
 
-/// Solves, then raises the weights of flipped triangles and their vertex ring (×4, capped) until none is flipped
-/// or the iterations run out; keeps the solve with fewest flips.
+/// Solves, then raises the weights of flipped triangles (×2.5) and their vertex ring (×1.25), capped, until none
+/// is flipped or the iterations run out; keeps the solve with fewest flips.
 pub fn integrate(
     tm: &TriMesh,
     lay: &Layout,
@@ -502,7 +506,10 @@ pub fn integrate(
             break;
         }
         for t in vertex_ring(tm, &vt, &fl) {
-            w[t] = (w[t] * REWEIGHT_FACTOR).min(WEIGHT_CAP);
+            w[t] = (w[t] * REWEIGHT_RING).min(WEIGHT_CAP);
+        }
+        for &t in &fl {
+            w[t] = (w[t] * REWEIGHT_FLIPPED).min(WEIGHT_CAP);
         }
     }
     best.ok_or_else(|| internal("no integration"))
