@@ -9,6 +9,8 @@ use std::time::{Duration, Instant};
 pub struct Budget {
     deadline: Instant,
     cancel: Arc<AtomicBool>,
+    /// Test-only fault: `check` panics when its stage is this one.
+    inject_panic: Option<Arc<str>>,
 }
 
 impl Budget {
@@ -16,6 +18,7 @@ impl Budget {
         Budget {
             deadline: Instant::now() + limit,
             cancel: Arc::new(AtomicBool::new(false)),
+            inject_panic: None,
         }
     }
     pub fn unlimited() -> Self {
@@ -25,7 +28,15 @@ impl Budget {
         Budget {
             deadline: Instant::now() + limit,
             cancel,
+            inject_panic: None,
         }
+    }
+    /// Test-only fault injection: `check(stage)` panics when `stage` matches (the fault tests use it to show
+    /// that a panicking stage gives a 500 and frees its worker).
+    #[doc(hidden)]
+    pub fn with_injected_panic(mut self, stage: &str) -> Self {
+        self.inject_panic = Some(Arc::from(stage));
+        self
     }
     pub fn cancel_flag(&self) -> Arc<AtomicBool> {
         self.cancel.clone()
@@ -35,6 +46,9 @@ impl Budget {
     }
     /// Err when the deadline has passed or the job was cancelled; `stage` names where.
     pub fn check(&self, stage: &str) -> Result<(), Problem> {
+        if self.inject_panic.as_deref() == Some(stage) {
+            panic!("injected panic in stage '{stage}' (test-only fault hook)");
+        }
         if self.cancel.load(Ordering::Relaxed) {
             return Err(Problem::new(
                 ProblemKind::Cancelled,

@@ -224,14 +224,53 @@ fn check_options(req: &MeshRequest) -> Result<(Option<f64>, f64)> {
     Ok((o.target_edge_length, ca))
 }
 
-fn too_large(area: f64, h: f64, max_quads: u64) -> Result<()> {
+/// Refuses when area/h² (both internal) exceeds max_quads; `scale` turns the smallest h back to user units.
+fn too_large(area: f64, h: f64, scale: f64, max_quads: u64) -> Result<()> {
     let est = area / (h * h);
     if est.is_nan() || est > max_quads as f64 {
-        let hmin = (area / max_quads as f64).sqrt();
+        let hmin = (area / max_quads as f64).sqrt() * scale;
         return Err(Problem::at(
             ProblemKind::TooLarge,
             "/options/target_edge_length",
             format!("the estimated output (area/h² ≈ {est:.0} quads) exceeds max_quads = {max_quads}; use target_edge_length ≥ {hmin:.4e}"),
+        ));
+    }
+    Ok(())
+}
+
+/// Refuses, before triangulating, a boundary that would be split into more segments than max_quads allows
+/// (each boundary segment carries at least one quad): a sliver's area says little about its output.
+fn boundary_too_long(
+    d: &domain::PolygonDomain,
+    h: f64,
+    tri_size_factor: f64,
+    scale: f64,
+    max_quads: u64,
+) -> Result<()> {
+    let h_tri = h * tri_size_factor;
+    let mut length = 0.0;
+    let mut segments = 0.0;
+    let mut add = |a: usize, b: usize| {
+        let l = crate::geom::dist(d.points[a], d.points[b]);
+        length += l;
+        segments += (l / h_tri).ceil().max(1.0);
+    };
+    for ring in &d.rings {
+        for i in 0..ring.len() {
+            add(ring[i], ring[(i + 1) % ring.len()]);
+        }
+    }
+    for f in &d.features {
+        for w in f.points.windows(2) {
+            add(w[0], w[1]);
+        }
+    }
+    if segments.is_nan() || segments > max_quads as f64 {
+        let hmin = length / (max_quads as f64 * tri_size_factor) * scale;
+        return Err(Problem::at(
+            ProblemKind::TooLarge,
+            "/options/target_edge_length",
+            format!("the boundary and features need about {segments:.0} segments at target_edge_length {:.4e}, above max_quads = {max_quads} (a domain very thin for its length, such as a sliver); use target_edge_length ≥ {hmin:.4e}", h * scale),
         ));
     }
     Ok(())
@@ -275,11 +314,12 @@ fn prepare(
                     "steps with polygon input need the interior motion (multi-geometry), which this build does not provide yet; give the steps on a triangle mesh instead",
                 ));
             }
+            // sizes in internal units: area_user = area·s² overflows near 1e300 and underflows near 1e-300
             let s = d.transform.scale;
-            let area_user = d.area * s * s;
-            let h_user = h_opt.unwrap_or((area_user / 1000.0).sqrt());
-            too_large(area_user, h_user, max_quads)?;
-            let h = h_user / s;
+            let h = h_opt.map_or((d.area / 1000.0).sqrt(), |hu| hu / s);
+            let h_user = h * s;
+            too_large(d.area, h, s, max_quads)?;
+            boundary_too_long(&d, h, tri_size_factor, s, max_quads)?;
             let tm = triangulate(&d, h * tri_size_factor, h, budget)?;
             let mut chains_input = Vec::new();
             let strip = |p: &Vec<Pt>| -> Vec<Pt> {

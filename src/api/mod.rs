@@ -37,6 +37,9 @@ pub struct Config {
     pub max_deadline: Duration,
     pub max_body_bytes: usize,
     pub limits: Limits,
+    /// Test-only fault hook: every job's budget panics at this stage's check (see `Budget::with_injected_panic`).
+    #[doc(hidden)]
+    pub inject_panic_stage: Option<String>,
 }
 
 impl Default for Config {
@@ -52,6 +55,7 @@ impl Default for Config {
             max_deadline: Duration::from_secs(300),
             max_body_bytes: 32 * 1024 * 1024,
             limits: Limits::default(),
+            inject_panic_stage: None,
         }
     }
 }
@@ -172,7 +176,11 @@ pub fn problem_response(p: &Problem) -> Response {
         header::CONTENT_TYPE,
         HeaderValue::from_static("application/problem+json"),
     );
-    if let Some(s) = p.retry_after {
+    // every 503 (overloaded, deadline, cancelled, draining) says when to come back
+    let retry = p
+        .retry_after
+        .or((status == StatusCode::SERVICE_UNAVAILABLE).then_some(1));
+    if let Some(s) = retry {
         if let Ok(v) = HeaderValue::from_str(&s.to_string()) {
             r.headers_mut().insert(header::RETRY_AFTER, v);
         }
@@ -394,7 +402,16 @@ async fn mesh_request(
     let cancel = Arc::new(AtomicBool::new(false));
     let mut guard = CancelOnDrop(cancel.clone(), false);
     let limits = st.cfg.limits.clone();
+    let inject = st.cfg.inject_panic_stage.clone();
     let rx = st.pool.submit(deadline, cancel, move |budget| {
+        let faulty;
+        let budget = match inject.as_deref() {
+            Some(stage) => {
+                faulty = budget.clone().with_injected_panic(stage);
+                &faulty
+            }
+            None => budget,
+        };
         let m = pipeline::mesh(&req, &limits, budget)?;
         budget.check("render")?;
         let (ct, bytes) = render(&m, fmt, &layers);
