@@ -16,6 +16,7 @@ pub mod problem;
 pub mod quadcover;
 pub mod quadmesh;
 pub mod quality;
+pub mod quantize;
 pub mod request;
 pub mod tri_split;
 pub mod triangulate;
