@@ -18,6 +18,7 @@ pub mod quadmesh;
 pub mod quality;
 pub mod quantize;
 pub mod request;
+pub mod smooth;
 pub mod tri_split;
 pub mod triangulate;
 pub mod trimesh;

@@ -510,6 +510,57 @@ pub fn mesh(req: &MeshRequest, limits: &Limits, budget: &Budget) -> Result<Meshe
         .as_ref()
         .and_then(|o| o.algorithm)
         .unwrap_or_default();
+    let seed = req.options.as_ref().and_then(|o| o.seed).unwrap_or(0);
+    let mut fallback_reason = None;
+    let mut qc_diag: Option<(serde_json::Value, serde_json::Value, serde_json::Value)> = None;
+    if requested == Algorithm::Quadcover {
+        let p = prepare(req, limits, budget, QUADCOVER_TRI_SIZE)?;
+        timer.lap("triangulate");
+        match quadcover_mesh(&p, seed, budget, &mut timer) {
+            Ok(qc) => {
+                let check = validate_quads(
+                    &qc.quads,
+                    &qc.mesh,
+                    &p.input_boundary,
+                    QUADCOVER_MAX_HAUSDORFF,
+                );
+                timer.lap("validate");
+                match check {
+                    Ok(_) => {
+                        let diag = Diagnostics {
+                            requested_algorithm: requested.as_str().to_string(),
+                            algorithm: Algorithm::Quadcover.as_str().to_string(),
+                            triangles: qc.mesh.n_tris(),
+                            target_edge_length: p.h_user,
+                            corners: p.tm.corners.len(),
+                            field: Some(qc.field),
+                            seamless: Some(qc.seamless),
+                            quantization: Some(qc.quantization),
+                            ..Default::default()
+                        };
+                        let steps = extend_steps(&p.tm, &p.steps, &qc.mesh);
+                        return finish(req, &p, &qc.mesh, steps, qc.quads, diag, timer, budget);
+                    }
+                    Err(e) => {
+                        fallback_reason =
+                            Some(format!("the quadcover mesh failed its check ({e})"));
+                        qc_diag = Some((qc.field, qc.seamless, qc.quantization));
+                    }
+                }
+            }
+            Err(e)
+                if matches!(
+                    e.kind,
+                    ProblemKind::DeadlineExceeded | ProblemKind::Cancelled
+                ) =>
+            {
+                return Err(e)
+            }
+            Err(e) => {
+                fallback_reason = Some(format!("quadcover failed: {}", e.detail));
+            }
+        }
+    }
     let p = prepare(req, limits, budget, TRI_SPLIT_SIZE)?;
     timer.lap("triangulate");
     budget.check("tri_split")?;
@@ -519,12 +570,13 @@ pub fn mesh(req: &MeshRequest, limits: &Limits, budget: &Budget) -> Result<Meshe
         triangles: p.tm.n_tris(),
         target_edge_length: p.h_user,
         corners: p.tm.corners.len(),
+        fallback_reason,
         ..Default::default()
     };
-    if requested == Algorithm::Quadcover {
-        diag.fallback_reason = Some(
-            "quadcover is not available yet in this build (quantization and extraction are not implemented); the mesh is tri-split".into(),
-        );
+    if let Some((f, s, q)) = qc_diag {
+        diag.field = Some(f);
+        diag.seamless = Some(s);
+        diag.quantization = Some(q);
     }
     let q = tri_split(&p.tm);
     timer.lap("tri_split");
@@ -536,26 +588,199 @@ pub fn mesh(req: &MeshRequest, limits: &Limits, budget: &Budget) -> Result<Meshe
         )
     })?;
     timer.lap("validate");
-    finish(req, p, q, diag, timer, budget)
+    let steps = p.steps.clone();
+    finish(req, &p, &p.tm, steps, q, diag, timer, budget)
 }
 
+/// Largest boundary deviation (relative to h) a quadcover mesh may have and still be returned: boundary quad vertices
+/// lie on the input boundary exactly, their straight edges cut curves by the sagitta h²/8R (reported as
+/// `quality.boundary_hausdorff_rel`; the target is 0.05).
+const QUADCOVER_MAX_HAUSDORFF: f64 = 0.25;
+
+/// Triangle size of the quadcover stages relative to h (about 20 triangles per quad).
+const QUADCOVER_TRI_SIZE: f64 = 1.0 / 3.0;
+
+struct QuadcoverResult {
+    mesh: TriMesh,
+    quads: QuadMesh,
+    field: serde_json::Value,
+    seamless: serde_json::Value,
+    quantization: serde_json::Value,
+}
+
+fn user_pt(t: &Transform, p: [f64; 2]) -> serde_json::Value {
+    let u = t.to_user(p);
+    serde_json::json!([u[0], u[1]])
+}
+
+/// The quadcover pipeline on a prepared triangulation: seamless map, integer grid map, extraction.
+fn quadcover_mesh(
+    p: &Prepared,
+    seed: u64,
+    budget: &Budget,
+    timer: &mut Timer,
+) -> Result<QuadcoverResult> {
+    let so = crate::quadcover::seamless_stage(&p.tm, seed, budget)?;
+    timer.0.insert("field".into(), so.timings.field_ms);
+    timer.0.insert("topology".into(), so.timings.topology_ms);
+    timer
+        .0
+        .insert("integration".into(), so.timings.integration_ms);
+    timer.lap("seamless");
+    let t = &p.transform;
+    let f = &so.field;
+    let field = serde_json::json!({
+        "singularities": f.singularities.iter().map(|s| serde_json::json!({"position": user_pt(t, s.position), "valence": s.valence})).collect::<Vec<_>>(),
+        "boundary_counts": f.boundary_counts.iter().map(|b| serde_json::json!({"position": user_pt(t, b.position), "angle_deg": b.angle_deg, "quads": b.quads})).collect::<Vec<_>>(),
+        "corners_fixed": f.corners_fixed,
+        "corners_fixed_to_valence5": f.corners_fixed_to_valence5,
+        "dipoles": f.dipoles.iter().map(|d| serde_json::json!({"from": user_pt(t, d.from), "to": user_pt(t, d.to)})).collect::<Vec<_>>(),
+        "poincare_hopf": f.poincare_hopf,
+    });
+    let seamless = serde_json::to_value(&so.seamless).unwrap_or_default();
+    if so.seamless.flipped > 0 {
+        return Err(Problem::new(
+            ProblemKind::Internal,
+            format!(
+                "the seamless map keeps {} flipped triangles",
+                so.seamless.flipped
+            ),
+        ));
+    }
+    budget.check("quantization")?;
+    let qz = crate::quantize::quantize(&so, budget)?;
+    timer.lap("quantization");
+    let quantization = serde_json::to_value(&qz.diag).unwrap_or_default();
+    if qz.flipped > 0 {
+        return Err(Problem::new(
+            ProblemKind::Internal,
+            format!(
+                "the integer grid map keeps {} flipped triangles",
+                qz.flipped
+            ),
+        ));
+    }
+    budget.check("extraction")?;
+    let ex = crate::extract::extract(&crate::extract::IntegerGridMap {
+        tm: &so.mesh,
+        uv: qz.uv,
+    })
+    .map_err(|e| Problem::new(ProblemKind::Internal, format!("extraction: {e}")))?;
+    timer.lap("extraction");
+    let mut quads = ex.quads;
+    let moves = crate::smooth::smooth(&mut quads, &so.mesh, 20);
+    timer.lap("smoothing");
+    let mut quantization = quantization;
+    if let Some(o) = quantization.as_object_mut() {
+        o.insert("smoothing_moves".into(), serde_json::json!(moves));
+        o.insert(
+            "grid_points".into(),
+            serde_json::json!(ex.stats.grid_points),
+        );
+    }
+    Ok(QuadcoverResult {
+        mesh: so.mesh,
+        quads,
+        field,
+        seamless,
+        quantization,
+    })
+}
+
+/// Steps of the vertices of `fine` (a refinement of `coarse` whose first vertices are coarse's), by locating the
+/// added vertices in the coarse triangles.
+fn extend_steps(coarse: &TriMesh, steps: &[Vec<P2>], fine: &TriMesh) -> Vec<Vec<P2>> {
+    if steps.is_empty() {
+        return Vec::new();
+    }
+    let n0 = coarse.n_verts();
+    let extra: Vec<P2> = fine.verts[n0..].to_vec();
+    let loc = locate(coarse, &extra);
+    steps
+        .iter()
+        .map(|s| {
+            let mut out = s.clone();
+            for &(t, b) in &loc {
+                let tri = coarse.tris[t as usize];
+                let mut x = [0.0, 0.0];
+                for k in 0..3 {
+                    x[0] += b[k] * s[tri[k] as usize][0];
+                    x[1] += b[k] * s[tri[k] as usize][1];
+                }
+                out.push(x);
+            }
+            out
+        })
+        .collect()
+}
+
+/// (triangle, barycentric) of each point in the mesh (the nearest triangle for points on no triangle).
+pub fn locate(tm: &TriMesh, pts: &[P2]) -> Vec<(u32, [f64; 3])> {
+    let (lo, hi) = crate::geom::bbox(tm.verts.iter().copied());
+    let n = (tm.n_tris() as f64).sqrt().ceil().max(1.0) as usize;
+    let cw = ((hi[0] - lo[0]) / n as f64).max(1e-300);
+    let ch = ((hi[1] - lo[1]) / n as f64).max(1e-300);
+    let cell = |p: P2| -> (usize, usize) {
+        (
+            (((p[0] - lo[0]) / cw) as usize).min(n - 1),
+            (((p[1] - lo[1]) / ch) as usize).min(n - 1),
+        )
+    };
+    let mut grid: std::collections::HashMap<(usize, usize), Vec<u32>> =
+        std::collections::HashMap::new();
+    for t in 0..tm.n_tris() {
+        let (a, b) = crate::geom::bbox(tm.tris[t].iter().map(|&v| tm.verts[v as usize]));
+        let (x0, y0) = cell(a);
+        let (x1, y1) = cell(b);
+        for x in x0..=x1 {
+            for y in y0..=y1 {
+                grid.entry((x, y)).or_default().push(t as u32);
+            }
+        }
+    }
+    let bary = |t: usize, p: P2| -> [f64; 3] {
+        let [a, b, c] = tm.tris[t].map(|v| tm.verts[v as usize]);
+        let d = crate::geom::orient(a, b, c);
+        [
+            crate::geom::orient(b, c, p) / d,
+            crate::geom::orient(c, a, p) / d,
+            crate::geom::orient(a, b, p) / d,
+        ]
+    };
+    pts.iter()
+        .map(|&p| {
+            let mut best = (f64::NEG_INFINITY, 0u32, [1.0, 0.0, 0.0]);
+            for t in grid.get(&cell(p)).into_iter().flatten() {
+                let b = bary(*t as usize, p);
+                let m = b[0].min(b[1]).min(b[2]);
+                if m > best.0 {
+                    best = (m, *t, b);
+                }
+            }
+            (best.1, best.2)
+        })
+        .collect()
+}
+
+#[allow(clippy::too_many_arguments)]
 fn finish(
     req: &MeshRequest,
-    p: Prepared,
+    p: &Prepared,
+    origin_mesh: &TriMesh,
+    origin_steps: Vec<Vec<P2>>,
     q: QuadMesh,
     diag: Diagnostics,
     mut timer: Timer,
     budget: &Budget,
 ) -> Result<Meshed> {
     // positions of every quad vertex at every step (barycentric in the triangulation)
-    let steps: Vec<Vec<P2>> = p
-        .steps
+    let steps: Vec<Vec<P2>> = origin_steps
         .iter()
         .map(|s| {
             q.origin
                 .iter()
                 .map(|&(t, b)| {
-                    let tri = p.tm.tris[t as usize];
+                    let tri = origin_mesh.tris[t as usize];
                     let mut x = [0.0, 0.0];
                     for k in 0..3 {
                         let v = s[tri[k] as usize];

@@ -46,8 +46,10 @@ impl QuadMesh {
                     self.verts[c as usize],
                 );
                 if cr <= 0.0 {
+                    let p = self.verts[b as usize];
                     return Err(format!(
-                        "quad {q} has a corner that is not strictly convex or is clockwise"
+                        "quad {q} has a corner at internal ({:.4}, {:.4}) that is not strictly convex (cross {cr:.2e})",
+                        p[0], p[1]
                     ));
                 }
                 if !seen.insert((quad[i], quad[(i + 1) % 4])) {

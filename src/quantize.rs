@@ -4,8 +4,8 @@
 //! final solve with every integer held and reweighting against flips.
 
 use crate::budget::Budget;
-use crate::param::seamless::{corner_uv, flipped, integrate, rot_matrix, uv_det, Integrator};
 use crate::param::constraints::Relation;
+use crate::param::seamless::{corner_uv, flipped, integrate, rot_matrix, uv_det, Integrator};
 use crate::problem::{Problem, ProblemKind, Result};
 use crate::quadcover::SeamlessOutcome;
 use crate::trimesh::{TriMesh, NONE};
@@ -64,7 +64,10 @@ fn candidates(tm: &TriMesh, so: &SeamlessOutcome) -> Vec<Form> {
         if lay.along[h] >= 0 {
             let var = lay.corner_var[h][lay.along[h] as usize];
             if seen_var.insert(var) {
-                out.push(Form { terms: vec![(var, 1.0)], kind: 0 });
+                out.push(Form {
+                    terms: vec![(var, 1.0)],
+                    kind: 0,
+                });
             }
         }
     }
@@ -85,7 +88,10 @@ fn candidates(tm: &TriMesh, so: &SeamlessOutcome) -> Vec<Form> {
             for comp in 0..2 {
                 let var = lay.corner_var[first_corner[v] as usize][comp];
                 if seen_var.insert(var) {
-                    out.push(Form { terms: vec![(var, 1.0)], kind });
+                    out.push(Form {
+                        terms: vec![(var, 1.0)],
+                        kind,
+                    });
                 }
             }
         }
@@ -118,7 +124,9 @@ struct RankTest {
 
 impl RankTest {
     fn new() -> Self {
-        RankTest { pivots: HashMap::new() }
+        RankTest {
+            pivots: HashMap::new(),
+        }
     }
     /// True (and recorded) when the form is independent of those before.
     fn add(&mut self, form: &Form, rows: &[Vec<(u32, f64)>]) -> bool {
@@ -130,7 +138,9 @@ impl RankTest {
         }
         v.retain(|_, c| c.abs() > 1e-12);
         for _ in 0..10_000 {
-            let Some(&y) = v.keys().find(|y| self.pivots.contains_key(y)) else { break };
+            let Some(&y) = v.keys().find(|y| self.pivots.contains_key(y)) else {
+                break;
+            };
             let c = v[&y];
             let row = &self.pivots[&y];
             for (&k, &a) in row {
@@ -138,7 +148,9 @@ impl RankTest {
             }
             v.retain(|_, c| c.abs() > 1e-9);
         }
-        let Some((&p, &cp)) = v.iter().max_by(|a, b| a.1.abs().total_cmp(&b.1.abs())) else { return false };
+        let Some((&p, &cp)) = v.iter().max_by(|a, b| a.1.abs().total_cmp(&b.1.abs())) else {
+            return false;
+        };
         if cp.abs() < 1e-6 {
             return false;
         }
@@ -211,10 +223,13 @@ pub fn quantize(so: &SeamlessOutcome, budget: &Budget) -> Result<Quantized> {
     let res = integrate(tm, lay, &mut integ, budget)?;
     diag.flips_repaired = diag.flips_after_rounding.saturating_sub(res.flipped);
     let uv = corner_uv(lay, &res.x);
-    diag.max_integer_error = cands.iter().map(|f| {
-        let v = f.eval(&res.x);
-        (v - v.round()).abs()
-    }).fold(0.0, f64::max);
+    diag.max_integer_error = cands
+        .iter()
+        .map(|f| {
+            let v = f.eval(&res.x);
+            (v - v.round()).abs()
+        })
+        .fold(0.0, f64::max);
     diag.uv_area = (0..tm.n_tris()).map(|t| 0.5 * uv_det(&uv, t)).sum();
     if !diag.uv_area.is_finite() {
         return Err(internal("quantization produced a non-finite map"));
