@@ -516,7 +516,17 @@ pub fn mesh(req: &MeshRequest, limits: &Limits, budget: &Budget) -> Result<Meshe
     if requested == Algorithm::Quadcover {
         let p = prepare(req, limits, budget, QUADCOVER_TRI_SIZE)?;
         timer.lap("triangulate");
-        match quadcover_mesh(&p, seed, budget, &mut timer) {
+        let mut partial: [Option<serde_json::Value>; 3] = [None, None, None];
+        let res = quadcover_mesh(&p, seed, budget, &mut timer, &mut partial);
+        if res.is_err() {
+            let [f, s, q] = partial;
+            qc_diag = Some((
+                f.unwrap_or_default(),
+                s.unwrap_or_default(),
+                q.unwrap_or_default(),
+            ));
+        }
+        match res {
             Ok(qc) => {
                 let check = validate_quads(
                     &qc.quads,
@@ -574,9 +584,9 @@ pub fn mesh(req: &MeshRequest, limits: &Limits, budget: &Budget) -> Result<Meshe
         ..Default::default()
     };
     if let Some((f, s, q)) = qc_diag {
-        diag.field = Some(f);
-        diag.seamless = Some(s);
-        diag.quantization = Some(q);
+        diag.field = Some(f).filter(|v| !v.is_null());
+        diag.seamless = Some(s).filter(|v| !v.is_null());
+        diag.quantization = Some(q).filter(|v| !v.is_null());
     }
     let q = tri_split(&p.tm);
     timer.lap("tri_split");
@@ -619,6 +629,7 @@ fn quadcover_mesh(
     seed: u64,
     budget: &Budget,
     timer: &mut Timer,
+    partial: &mut [Option<serde_json::Value>; 3],
 ) -> Result<QuadcoverResult> {
     let so = crate::quadcover::seamless_stage(&p.tm, seed, budget)?;
     timer.0.insert("field".into(), so.timings.field_ms);
@@ -638,6 +649,8 @@ fn quadcover_mesh(
         "poincare_hopf": f.poincare_hopf,
     });
     let seamless = serde_json::to_value(&so.seamless).unwrap_or_default();
+    partial[0] = Some(field.clone());
+    partial[1] = Some(seamless.clone());
     if so.seamless.flipped > 0 {
         return Err(Problem::new(
             ProblemKind::Internal,
@@ -651,6 +664,7 @@ fn quadcover_mesh(
     let qz = crate::quantize::quantize(&so, budget)?;
     timer.lap("quantization");
     let quantization = serde_json::to_value(&qz.diag).unwrap_or_default();
+    partial[2] = Some(quantization.clone());
     if qz.flipped > 0 {
         return Err(Problem::new(
             ProblemKind::Internal,

@@ -42,6 +42,8 @@ pub struct QuantDiagnostics {
     pub max_integer_error: f64,
     /// Σ uv area (= the quad count of a valid integer grid map).
     pub uv_area: f64,
+    /// Factor applied to the seamless map so that its uv area is area/h².
+    pub scale: f64,
 }
 
 pub struct Quantized {
@@ -182,44 +184,91 @@ pub fn quantize(so: &SeamlessOutcome, budget: &Budget) -> Result<Quantized> {
     }
     drop(base);
     diag.integer_variables = free.len();
+    // scale: least squares on a frame field that turns (curved boundaries, singularities) shrinks the map; every
+    // constraint is homogeneous, so scaling x keeps it seamless and sets the uv area to area/h² (the quad count)
+    let uv_area: f64 = (0..tm.n_tris()).map(|t| 0.5 * uv_det(&so.uv, t)).sum();
+    let target = tm.area() / (tm.h * tm.h);
+    let scale = if uv_area > 0.0 {
+        (target / uv_area).sqrt()
+    } else {
+        1.0
+    };
+    diag.scale = scale;
+    // the integration target follows the scale: gradients a·scale/h
+    let mut scaled = tm.clone();
+    scaled.h = tm.h / scale;
+    let tm = &scaled;
     // greedy rounding in batches
     let mut fixed: Vec<Relation> = Vec::new();
-    let mut x = so.x.clone();
+    let mut x: Vec<f64> = so.x.iter().map(|v| v * scale).collect();
     let mut todo: Vec<usize> = free.clone();
+    // the seamless stage's weights already keep the unrounded map positive
+    let w = &so.weights;
+    let count_flips = |fixed: &[Relation]| -> Result<(usize, Vec<f64>)> {
+        let mut integ = Integrator::new(tm, lay, fixed)?;
+        let x = integ.solve(w)?;
+        Ok((flipped(&corner_uv(lay, &x)).len(), x))
+    };
+    let mut flips_now = flipped(&corner_uv(lay, &x)).len();
     while !todo.is_empty() {
         budget.check("quantization")?;
         let mut errs: Vec<(f64, usize, f64)> = todo
             .iter()
             .map(|&i| {
                 let v = cands[i].eval(&x);
-                ((v - v.round()).abs(), i, v.round())
+                ((v - v.round()).abs(), i, v)
             })
             .collect();
         errs.sort_by(|a, b| a.0.total_cmp(&b.0));
         let mut sum = 0.0;
         let mut batch = Vec::new();
-        for &(e, i, r) in &errs {
+        for &(e, i, v) in &errs {
             if !batch.is_empty() && sum + e > 0.5 {
                 break;
             }
             sum += e;
-            batch.push((i, r));
+            batch.push((i, v));
         }
-        for &(i, r) in &batch {
-            fixed.push(Relation::new(cands[i].terms.clone(), r));
-        }
-        let done: HashSet<usize> = batch.iter().map(|b| b.0).collect();
-        todo.retain(|i| !done.contains(i));
         diag.rounding_batches += 1;
-        if !todo.is_empty() {
-            let mut integ = Integrator::new(tm, lay, &fixed)?;
-            x = integ.solve(&vec![1.0; tm.n_tris()])?;
+        let n0 = fixed.len();
+        for &(i, v) in &batch {
+            fixed.push(Relation::new(cands[i].terms.clone(), v.round()));
         }
+        let (f, xn) = count_flips(&fixed)?;
+        let mut done: Vec<usize> = batch.iter().map(|b| b.0).collect();
+        if f <= flips_now {
+            flips_now = f;
+            x = xn;
+        } else {
+            // undo the batch; round its best element alone, the other way round too when that is close enough
+            diag.undone_batches += 1;
+            fixed.truncate(n0);
+            let (i, v) = batch[0];
+            let near = v.round();
+            let far = if v > near { near + 1.0 } else { near - 1.0 };
+            fixed.push(Relation::new(cands[i].terms.clone(), near));
+            let (f1, x1) = count_flips(&fixed)?;
+            let mut keep = (f1, x1, near);
+            if f1 > flips_now && (v - far).abs() < 0.75 {
+                fixed.pop();
+                fixed.push(Relation::new(cands[i].terms.clone(), far));
+                let (f2, x2) = count_flips(&fixed)?;
+                if f2 < f1 {
+                    keep = (f2, x2, far);
+                } else {
+                    fixed.pop();
+                    fixed.push(Relation::new(cands[i].terms.clone(), near));
+                }
+            }
+            flips_now = keep.0;
+            x = keep.1;
+            done = vec![i];
+        }
+        todo.retain(|i| !done.contains(i));
     }
     // final solve with every integer held, reweighting against flips
     let mut integ = Integrator::new(tm, lay, &fixed)?;
-    let first = integ.solve(&vec![1.0; tm.n_tris()])?;
-    diag.flips_after_rounding = flipped(&corner_uv(lay, &first)).len();
+    diag.flips_after_rounding = flips_now;
     let res = integrate(tm, lay, &mut integ, budget)?;
     diag.flips_repaired = diag.flips_after_rounding.saturating_sub(res.flipped);
     let uv = corner_uv(lay, &res.x);
