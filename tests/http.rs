@@ -11,7 +11,7 @@ fn square_req() -> Value {
 }
 
 #[tokio::test]
-async fn square_meshes_with_fallback_reported() {
+async fn square_meshes_with_quadcover_by_default() {
     let app = app();
     let a = post(&app, "/quadmesh", square_req().to_string()).await;
     assert_eq!(
@@ -22,33 +22,67 @@ async fn square_meshes_with_fallback_reported() {
     );
     let j = a.json();
     assert_eq!(j["name"], "sq");
-    assert_eq!(j["diagnostics"]["algorithm"], "tri-split");
+    assert_eq!(
+        j["diagnostics"]["algorithm"], "quadcover",
+        "{}",
+        j["diagnostics"]
+    );
     assert_eq!(j["diagnostics"]["requested_algorithm"], "quadcover");
-    assert!(j["diagnostics"]["fallback_reason"]
-        .as_str()
-        .unwrap_or("")
-        .contains("quadcover"));
+    assert!(j["diagnostics"].get("fallback_reason").is_none());
     assert_eq!(
         a.header("x-quadmesh-algorithm").as_deref(),
-        Some("tri-split")
+        Some("quadcover")
     );
-    assert!(a.header("x-quadmesh-fallback").is_some());
+    assert!(a.header("x-quadmesh-fallback").is_none());
     assert!(a.header("x-request-id").is_some());
     assert_eq!(
         a.header("content-disposition").as_deref(),
         Some("attachment; filename=\"sq.json\"")
     );
     let q = &j["quality"];
+    // a 10 x 10 square at h = 1: the regular 10 x 10 grid
+    assert_eq!(q["quads"], 100);
     assert_eq!(q["inverted"], 0);
     assert_eq!(q["flat"], 0);
-    assert!(q["min_scaled_jacobian"].as_f64().unwrap_or(-1.0) > 0.0);
+    assert!(q["min_scaled_jacobian"].as_f64().unwrap_or(-1.0) > 0.999);
+    assert_eq!(q["irregular_interior"], 0);
+    assert_eq!(q["irregular_boundary"], 0);
     assert_eq!(
         q["quads"].as_u64(),
         Some(j["quads"].as_array().map_or(0, |v| v.len()) as u64)
     );
     assert_eq!(j["boundary"].as_array().map(|v| v.len()), Some(1));
+    assert_eq!(j["boundary"][0].as_array().map(|v| v.len()), Some(40));
     assert_eq!(j["steps"].as_array().map(|v| v.len()), Some(0));
-    for k in ["triangulate", "tri_split", "quality"] {
+    let d = &j["diagnostics"];
+    assert_eq!(d["field"]["poincare_hopf"], true);
+    assert_eq!(
+        d["field"]["boundary_counts"].as_array().map(|b| b.len()),
+        Some(4)
+    );
+    for b in d["field"]["boundary_counts"]
+        .as_array()
+        .into_iter()
+        .flatten()
+    {
+        assert_eq!(b["quads"], 1);
+    }
+    assert_eq!(
+        d["field"]["singularities"].as_array().map(|s| s.len()),
+        Some(0)
+    );
+    assert_eq!(d["seamless"]["flipped"], 0);
+    assert!(d["seamless"]["max_seam_error"].as_f64().unwrap_or(1.0) < 1e-9);
+    assert!(d["quantization"]["integer_variables"].as_u64().is_some());
+    for k in [
+        "triangulate",
+        "field",
+        "topology",
+        "integration",
+        "quantization",
+        "extraction",
+        "quality",
+    ] {
         assert!(j["timings_ms"][k].is_number(), "timing {k}");
     }
 }
@@ -149,7 +183,7 @@ async fn triangle_input_with_steps_is_carried_exactly() {
 #[tokio::test]
 async fn quad_input_is_split_and_meshed() {
     let app = app();
-    let r = json!({"geometry": {"type": "quads", "vertices": [[0,0],[1,0],[2,0],[0,1],[1,1],[2,1]], "quads": [[0,1,4,3],[1,2,5,4]]}});
+    let r = json!({"geometry": {"type": "quads", "vertices": [[0,0],[1,0],[2,0],[0,1],[1,1],[2,1]], "quads": [[0,1,4,3],[1,2,5,4]]}, "options": {"algorithm": "tri-split"}});
     let a = post(&app, "/quadmesh", r.to_string()).await;
     assert_eq!(
         a.status,
@@ -356,4 +390,71 @@ async fn every_shared_shape_meshes_with_tri_split() {
             "{name}"
         );
     }
+}
+
+/// Every shared shape with the default algorithm: a valid all-quad mesh, corners kept, the algorithm reported
+/// honestly (a tri-split answer always carries its fallback reason); at least the shapes that mesh with quadcover
+/// today keep doing so.
+#[tokio::test]
+async fn every_shared_shape_meshes_with_the_default_algorithm() {
+    let app = app();
+    let mut quadcover = Vec::new();
+    let mut fallback = Vec::new();
+    for name in shape_names() {
+        let a = post(&app, "/quadmesh", shape(&name)).await;
+        assert_eq!(
+            a.status,
+            StatusCode::OK,
+            "{name}: {}",
+            String::from_utf8_lossy(&a.body)
+        );
+        let j = a.json();
+        let q = &j["quality"];
+        let d = &j["diagnostics"];
+        assert_eq!(q["inverted"], 0, "{name}");
+        assert_eq!(q["flat"], 0, "{name}");
+        assert!(
+            q["min_scaled_jacobian"].as_f64().unwrap_or(-1.0) > 0.0,
+            "{name}"
+        );
+        assert_eq!(d["requested_algorithm"], "quadcover");
+        assert_eq!(
+            a.header("x-quadmesh-algorithm").as_deref(),
+            d["algorithm"].as_str()
+        );
+        match d["algorithm"].as_str() {
+            Some("quadcover") => {
+                assert!(d.get("fallback_reason").is_none(), "{name}");
+                assert_eq!(d["field"]["poincare_hopf"], true, "{name}");
+                assert!(
+                    q["boundary_hausdorff_rel"].as_f64().unwrap_or(1.0) <= 0.25,
+                    "{name}"
+                );
+                quadcover.push(name.clone());
+            }
+            Some("tri-split") => {
+                assert!(
+                    d["fallback_reason"].as_str().is_some_and(|r| !r.is_empty()),
+                    "{name}"
+                );
+                assert!(a.header("x-quadmesh-fallback").is_some(), "{name}");
+                fallback.push(format!("{name}: {}", d["fallback_reason"]));
+            }
+            other => panic!("{name}: algorithm {other:?}"),
+        }
+        // every input corner is a quad vertex: the mesh keeps the loops' corner points
+        let n_corners = d["corners"].as_u64().unwrap_or(0);
+        assert!(n_corners as usize <= j["vertices"].as_array().map_or(0, |v| v.len()));
+    }
+    eprintln!(
+        "quadcover: {} / {}; fallbacks:\n{}",
+        quadcover.len(),
+        quadcover.len() + fallback.len(),
+        fallback.join("\n")
+    );
+    assert!(
+        quadcover.len() >= 17,
+        "quadcover on only {} shapes: {quadcover:?}",
+        quadcover.len()
+    );
 }
