@@ -65,6 +65,9 @@ enum Cmd {
         /// Output file; the format follows the extension (.json .msh .vtu .vtk .svg). Default: JSON on stdout.
         #[arg(short, long)]
         output: Option<PathBuf>,
+        /// SVG layers, comma-separated: mesh, field, uv.
+        #[arg(long, default_value = "mesh")]
+        layers: String,
     },
     /// Print the OpenAPI spec.
     Openapi {
@@ -138,7 +141,11 @@ fn main() -> ExitCode {
                 }
             }
         }
-        Cmd::Mesh { input, output } => mesh_file(&input, output.as_deref()),
+        Cmd::Mesh {
+            input,
+            output,
+            layers,
+        } => mesh_file(&input, output.as_deref(), &layers),
         Cmd::Openapi { out } => {
             let s = api::openapi_json();
             match out {
@@ -209,7 +216,14 @@ async fn shutdown_signal() {
     tokio::select! { _ = ctrl_c => {}, _ = term => {} }
 }
 
-fn mesh_file(input: &std::path::Path, output: Option<&std::path::Path>) -> ExitCode {
+fn mesh_file(input: &std::path::Path, output: Option<&std::path::Path>, layers: &str) -> ExitCode {
+    let layers = match api::parse_layers(layers) {
+        Ok(l) => l,
+        Err(e) => {
+            eprintln!("quadmesh mesh: --layers: {e}");
+            return ExitCode::FAILURE;
+        }
+    };
     let body = match std::fs::read(input) {
         Ok(b) => b,
         Err(e) => {
@@ -243,7 +257,7 @@ fn mesh_file(input: &std::path::Path, output: Option<&std::path::Path>) -> ExitC
     });
     match res {
         Ok(m) => {
-            let (_, bytes) = api::render(&m, fmt, &quadmesh::io::svg::Layers::mesh_only());
+            let (_, bytes) = api::render(&m, fmt, &layers);
             let written = match output {
                 Some(p) => std::fs::write(p, &bytes).map_err(|e| format!("{}: {e}", p.display())),
                 None => {

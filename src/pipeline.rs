@@ -146,6 +146,8 @@ fn pointer_of_path(p: &serde_path_to_error::Path) -> String {
 #[derive(Debug, Clone)]
 pub struct Meshed {
     pub answer: MeshAnswer,
+    /// Cross-field and uv overlays of the quadcover stages (for `?format=svg&layers=field,uv`).
+    pub overlays: Option<(crate::io::svg::FieldOverlay, crate::io::svg::UvOverlay)>,
     pub chains: Vec<NamedChain>,
     pub corners: Vec<u32>,
     pub scaled_jacobian: Vec<f64>,
@@ -513,11 +515,12 @@ pub fn mesh(req: &MeshRequest, limits: &Limits, budget: &Budget) -> Result<Meshe
     let seed = req.options.as_ref().and_then(|o| o.seed).unwrap_or(0);
     let mut fallback_reason = None;
     let mut qc_diag: Option<(serde_json::Value, serde_json::Value, serde_json::Value)> = None;
+    let mut overlays = None;
     if requested == Algorithm::Quadcover {
         let p = prepare(req, limits, budget, QUADCOVER_TRI_SIZE)?;
         timer.lap("triangulate");
         let mut partial: [Option<serde_json::Value>; 3] = [None, None, None];
-        let res = quadcover_mesh(&p, seed, budget, &mut timer, &mut partial);
+        let res = quadcover_mesh(&p, seed, budget, &mut timer, &mut partial, &mut overlays);
         if res.is_err() {
             let [f, s, q] = partial;
             qc_diag = Some((
@@ -549,7 +552,10 @@ pub fn mesh(req: &MeshRequest, limits: &Limits, budget: &Budget) -> Result<Meshe
                             ..Default::default()
                         };
                         let steps = extend_steps(&p.tm, &p.steps, &qc.mesh);
-                        return finish(req, &p, &qc.mesh, steps, qc.quads, diag, timer, budget);
+                        let mut m =
+                            finish(req, &p, &qc.mesh, steps, qc.quads, diag, timer, budget)?;
+                        m.overlays = overlays;
+                        return Ok(m);
                     }
                     Err(e) => {
                         fallback_reason =
@@ -599,7 +605,73 @@ pub fn mesh(req: &MeshRequest, limits: &Limits, budget: &Budget) -> Result<Meshe
     })?;
     timer.lap("validate");
     let steps = p.steps.clone();
-    finish(req, &p, &p.tm, steps, q, diag, timer, budget)
+    let mut m = finish(req, &p, &p.tm, steps, q, diag, timer, budget)?;
+    m.overlays = overlays;
+    Ok(m)
+}
+
+fn field_overlay(
+    p: &Prepared,
+    so: &crate::quadcover::SeamlessOutcome,
+) -> crate::io::svg::FieldOverlay {
+    let t = &p.transform;
+    let tm = &so.mesh;
+    crate::io::svg::FieldOverlay {
+        triangles: tm
+            .tris
+            .iter()
+            .map(|tri| tri.map(|v| t.to_user(tm.verts[v as usize])))
+            .collect(),
+        // at most about 2500 crosses: every k-th triangle
+        crosses: (0..tm.n_tris())
+            .step_by(tm.n_tris().div_ceil(2500).max(1))
+            .map(|k| (t.to_user(tm.centroid(k)), so.layout.theta[k]))
+            .collect(),
+        singularities: so
+            .field
+            .singularities
+            .iter()
+            .map(|s| (t.to_user(s.position), s.valence))
+            .collect(),
+        boundary_counts: so
+            .field
+            .boundary_counts
+            .iter()
+            .map(|b| (t.to_user(b.position), b.quads))
+            .collect(),
+        size: 0.3 * p.h_user,
+    }
+}
+
+/// Integer isolines of a per-corner uv map, as segments in user coordinates.
+fn uv_overlay(t: &Transform, tm: &TriMesh, uv: &[[f64; 2]]) -> crate::io::svg::UvOverlay {
+    let mut segments = Vec::new();
+    for (k, tri) in tm.tris.iter().enumerate() {
+        let x = tri.map(|v| tm.verts[v as usize]);
+        for fam in 0..2usize {
+            let f = [uv[3 * k][fam], uv[3 * k + 1][fam], uv[3 * k + 2][fam]];
+            let (lo, hi) = (f[0].min(f[1]).min(f[2]), f[0].max(f[1]).max(f[2]));
+            if !(lo.is_finite() && hi.is_finite()) || hi - lo > 1e4 {
+                continue;
+            }
+            let mut level = lo.ceil();
+            while level <= hi {
+                let mut pts = Vec::new();
+                for i in 0..3 {
+                    let (a, b) = (f[i], f[(i + 1) % 3]);
+                    if (a - level) * (b - level) < 0.0 || (a == level && b != level) {
+                        let s = (level - a) / (b - a);
+                        pts.push(crate::geom::lerp(x[i], x[(i + 1) % 3], s));
+                    }
+                }
+                if pts.len() >= 2 {
+                    segments.push((t.to_user(pts[0]), t.to_user(pts[1]), fam as u8));
+                }
+                level += 1.0;
+            }
+        }
+    }
+    crate::io::svg::UvOverlay { segments }
 }
 
 /// Largest boundary deviation (relative to h) a quadcover mesh may have and still be returned: boundary quad vertices
@@ -630,8 +702,13 @@ fn quadcover_mesh(
     budget: &Budget,
     timer: &mut Timer,
     partial: &mut [Option<serde_json::Value>; 3],
+    overlays: &mut Option<(crate::io::svg::FieldOverlay, crate::io::svg::UvOverlay)>,
 ) -> Result<QuadcoverResult> {
     let so = crate::quadcover::seamless_stage(&p.tm, seed, budget)?;
+    *overlays = Some((
+        field_overlay(p, &so),
+        uv_overlay(&p.transform, &so.mesh, &so.uv),
+    ));
     timer.0.insert("field".into(), so.timings.field_ms);
     timer.0.insert("topology".into(), so.timings.topology_ms);
     timer
@@ -843,6 +920,7 @@ fn finish(
         timings_ms: timer.0,
     };
     Ok(Meshed {
+        overlays: None,
         answer,
         chains,
         corners: q.corners.clone(),

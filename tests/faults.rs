@@ -24,7 +24,7 @@ fn big_req(deadline_ms: Option<u64>) -> Value {
 }
 
 fn small_req() -> Value {
-    json!({"geometry": {"type": "polygon", "outer": [[0,0],[10,0],[10,10],[0,10]]}, "options": {"target_edge_length": 1.0}})
+    json!({"geometry": {"type": "polygon", "outer": [[0,0],[10,0],[10,10],[0,10]]}, "options": {"target_edge_length": 1.0, "algorithm": "tri-split"}})
 }
 
 async fn start(cfg: Config) -> (SocketAddr, AppState, tokio::task::JoinHandle<()>) {
@@ -115,11 +115,26 @@ async fn client_disconnect_cancels_the_job_and_frees_the_slot() {
 async fn a_job_past_its_deadline_frees_its_slot_within_a_second() {
     let _serial = SERIAL.lock().await;
     let (addr, st, srv) = start(one_worker()).await;
-    // deadlines that fall in different stages of the slow job (triangulate, validate, quality)
-    for deadline_ms in [150u64, 400, 800] {
+    // h = 0.25 (about 160,000 quads): in the test profile its longest stretch without a deadline check lasts about
+    // as long as the longest one of the largest job (h = 0.2, 250,000 quads) in a release build
+    let mut job = big_req(None);
+    job["options"]["target_edge_length"] = json!(0.25);
+    // one full run gives the stage times; then one deadline in the middle of each stage
+    let (status, _, full) = post(addr, &job).await;
+    assert_eq!(status, 200, "{full}");
+    let mut deadlines = Vec::new();
+    let mut at = 0.0;
+    for stage in ["triangulate", "tri_split", "validate", "quality"] {
+        let ms = full["timings_ms"][stage].as_f64().unwrap_or(0.0);
+        deadlines.push((stage, (at + ms / 2.0).max(1.0) as u64));
+        at += ms;
+    }
+    eprintln!("full job: {}", full["timings_ms"]);
+    for (stage, deadline_ms) in deadlines {
         let pool = st.pool.clone();
         let t0 = Instant::now();
-        let req = big_req(Some(deadline_ms));
+        let mut req = job.clone();
+        req["options"]["deadline_ms"] = json!(deadline_ms);
         let client = tokio::spawn(async move { post(addr, &req).await });
         assert!(
             wait_for(Duration::from_secs(10), || pool.running() == 1)
@@ -133,22 +148,20 @@ async fn a_job_past_its_deadline_frees_its_slot_within_a_second() {
         let held = t0.elapsed();
         let (status, headers, j) = client.await.expect("join");
         eprintln!(
-            "deadline {deadline_ms} ms -> slot free {held:?} after the request ({status} {})",
+            "deadline {deadline_ms} ms (in {stage}) -> slot free {held:?} after the request ({status} {})",
             j["detail"]
         );
+        // the deadline counts from the job's start, after the request was sent: this bound is conservative
+        assert!(
+            held <= Duration::from_millis(deadline_ms) + Duration::from_secs(1),
+            "deadline {deadline_ms} ms in {stage}: the slot was free only {held:?} after the request"
+        );
         if status == 200 {
-            // the job finished inside its deadline: nothing to free late
-            assert!(held < Duration::from_millis(deadline_ms) + Duration::from_secs(1));
-            continue;
+            continue; // the job ran faster this time and finished inside its deadline
         }
         assert_eq!(status, 503, "{j}");
         assert_eq!(j["type"], "/problems/deadline-exceeded", "{j}");
         assert!(headers.get("retry-after").is_some());
-        // the deadline counts from the job's start, which is after the request was sent: this bound is conservative
-        assert!(
-            held <= Duration::from_millis(deadline_ms) + Duration::from_secs(1),
-            "deadline {deadline_ms} ms: the slot was free only {held:?} after the request"
-        );
     }
     let (status, _, _) = post(addr, &small_req()).await;
     assert_eq!(status, 200);

@@ -458,3 +458,28 @@ async fn every_shared_shape_meshes_with_the_default_algorithm() {
         quadcover.len()
     );
 }
+
+#[tokio::test]
+async fn svg_layers_field_and_uv() {
+    let app = app();
+    let a = post(
+        &app,
+        "/quadmesh?format=svg&layers=mesh,field,uv",
+        shape("l_shape"),
+    )
+    .await;
+    assert_eq!(a.status, StatusCode::OK);
+    let svg = String::from_utf8_lossy(&a.body).to_string();
+    for id in [
+        "id=\"quads\"",
+        "id=\"crosses\"",
+        "id=\"triangulation\"",
+        "id=\"singularities\"",
+        "id=\"uv-u\"",
+        "id=\"uv-v\"",
+    ] {
+        assert!(svg.contains(id), "missing {id}");
+    }
+    let a = post(&app, "/quadmesh?format=svg&layers=bogus", shape("l_shape")).await;
+    assert_eq!(a.status, StatusCode::UNPROCESSABLE_ENTITY);
+}

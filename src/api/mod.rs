@@ -265,7 +265,14 @@ pub fn render(m: &Meshed, fmt: Format, layers: &Layers) -> (String, Vec<u8>) {
         Format::Gmsh => crate::io::gmsh::write_msh(&e).into_bytes(),
         Format::Vtu => crate::io::vtk::write_vtu(&e).into_bytes(),
         Format::Vtk => crate::io::vtk::write_vtk(&e).into_bytes(),
-        Format::Svg => crate::io::svg::write_svg(&e, layers).into_bytes(),
+        Format::Svg => {
+            // the requested overlays come from the quadcover stages (absent for tri-split: not drawn)
+            let mut l = layers.clone();
+            let (f, u) = m.overlays.clone().unzip();
+            l.field = l.field.and(f);
+            l.uv = l.uv.and(u);
+            crate::io::svg::write_svg(&e, &l).into_bytes()
+        }
     };
     (fmt.content_type().to_string(), body)
 }
@@ -280,7 +287,8 @@ pub fn parse_layers(s: &str) -> Result<Layers, String> {
     for part in s.split(',').map(str::trim).filter(|p| !p.is_empty()) {
         match part {
             "mesh" => l.mesh = true,
-            "field" | "uv" => return Err(format!("the '{part}' layer needs the quadcover field stages, which this build does not have yet")),
+            "field" => l.field = Some(Default::default()),
+            "uv" => l.uv = Some(Default::default()),
             other => return Err(format!("unknown layer '{other}' (mesh, field, uv)")),
         }
     }

@@ -1,16 +1,24 @@
 //! A bounded CPU pool: N worker threads, a bounded queue, back-pressure (503 + Retry-After when full), a
 //! queue timeout, a deadline per job counted from when it starts, cancellation, panic isolation, draining.
+//!
+//! The queue timeout is kept while the job waits: inside a tokio runtime a timer answers 503 at the timeout and
+//! the job is skipped when a worker reaches it; the worker also refuses a job that waited too long.
 
 use crate::budget::Budget;
 use crate::problem::{Problem, ProblemKind};
 use std::panic::{catch_unwind, AssertUnwindSafe};
-use std::sync::atomic::{AtomicBool, AtomicU64, AtomicUsize, Ordering};
+use std::sync::atomic::{AtomicBool, AtomicU64, AtomicU8, AtomicUsize, Ordering};
 use std::sync::mpsc::{sync_channel, Receiver, SyncSender, TrySendError};
 use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 use tokio::sync::oneshot;
 
 type Task = Box<dyn FnOnce(Option<Problem>) + Send>;
+
+/// A job's life: waiting in the queue, taken by a worker, or answered 503 by its queue timer.
+const QUEUED: u8 = 0;
+const STARTED: u8 = 1;
+const EXPIRED: u8 = 2;
 
 struct Job {
     task: Task,
@@ -104,12 +112,28 @@ impl Pool {
             return Err(shutting_down());
         }
         let (otx, orx) = oneshot::channel();
+        let otx = Arc::new(Mutex::new(Some(otx)));
+        let state = Arc::new(AtomicU8::new(QUEUED));
         let sh = self.shared.clone();
+        let (task_tx, task_state) = (otx.clone(), state.clone());
+        let enqueued = Instant::now();
         let task: Task = Box::new(move |refused: Option<Problem>| {
+            if task_state
+                .compare_exchange(QUEUED, STARTED, Ordering::AcqRel, Ordering::Acquire)
+                .is_err()
+            {
+                return; // answered by the queue timer already
+            }
+            let Some(otx) = task_tx.lock().ok().and_then(|mut t| t.take()) else {
+                return;
+            };
             if let Some(p) = refused {
                 let _ = otx.send(Err(p));
                 return;
             }
+            // the queue wait of every job that runs (the load test checks it stays below the queue timeout)
+            metrics::histogram!("quadmesh_queue_wait_seconds")
+                .record(enqueued.elapsed().as_secs_f64());
             if cancel.load(Ordering::Relaxed) {
                 let _ = otx.send(Err(Problem::new(
                     ProblemKind::Cancelled,
@@ -147,6 +171,20 @@ impl Pool {
         }) {
             Ok(()) => {
                 metrics::gauge!("quadmesh_queue_depth").set(self.queued() as f64);
+                if let Ok(rt) = tokio::runtime::Handle::try_current() {
+                    let timeout = self.shared.cfg.queue_timeout;
+                    rt.spawn(async move {
+                        tokio::time::sleep(timeout).await;
+                        if state
+                            .compare_exchange(QUEUED, EXPIRED, Ordering::AcqRel, Ordering::Acquire)
+                            .is_ok()
+                        {
+                            if let Some(tx) = otx.lock().ok().and_then(|mut t| t.take()) {
+                                let _ = tx.send(Err(queue_timed_out(timeout, timeout)));
+                            }
+                        }
+                    });
+                }
                 Ok(orx)
             }
             Err(TrySendError::Full(_)) | Err(TrySendError::Disconnected(_)) => {
@@ -164,6 +202,19 @@ impl Pool {
             }
         }
     }
+}
+
+fn queue_timed_out(waited: Duration, timeout: Duration) -> Problem {
+    let mut p = Problem::new(
+        ProblemKind::Overloaded,
+        format!(
+            "the job waited {} ms in the queue, past the queue timeout of {} ms",
+            waited.as_millis(),
+            timeout.as_millis()
+        ),
+    );
+    p.retry_after = Some(1);
+    p
 }
 
 fn shutting_down() -> Problem {
@@ -192,16 +243,7 @@ fn worker(rx: Arc<Mutex<Receiver<Job>>>, sh: Arc<Shared>) {
         }
         let waited = job.enqueued.elapsed();
         if waited > sh.cfg.queue_timeout {
-            let mut p = Problem::new(
-                ProblemKind::Overloaded,
-                format!(
-                    "the job waited {} ms in the queue, past the queue timeout of {} ms",
-                    waited.as_millis(),
-                    sh.cfg.queue_timeout.as_millis()
-                ),
-            );
-            p.retry_after = Some(1);
-            (job.task)(Some(p));
+            (job.task)(Some(queue_timed_out(waited, sh.cfg.queue_timeout)));
             continue;
         }
         sh.running.fetch_add(1, Ordering::Relaxed);
@@ -254,6 +296,61 @@ mod tests {
         for rx in rxs {
             assert_eq!(rx.await.ok().and_then(|r| r.ok()), Some(1));
         }
+    }
+    #[tokio::test]
+    async fn queue_timeout_answers_while_the_job_waits_and_the_job_never_runs() {
+        let pool = Pool::new(PoolConfig {
+            workers: 1,
+            queue: 4,
+            queue_timeout: Duration::from_millis(100),
+        });
+        let gate = Arc::new(AtomicBool::new(false));
+        let g = gate.clone();
+        let first = pool
+            .submit(
+                Duration::from_secs(5),
+                Arc::new(AtomicBool::new(false)),
+                move |_| {
+                    while !g.load(Ordering::Relaxed) {
+                        std::thread::sleep(Duration::from_millis(2));
+                    }
+                    Ok(())
+                },
+            )
+            .expect("queued");
+        tokio::time::sleep(Duration::from_millis(20)).await;
+        let ran = Arc::new(AtomicBool::new(false));
+        let r = ran.clone();
+        let t = Instant::now();
+        let second = pool
+            .submit(
+                Duration::from_secs(5),
+                Arc::new(AtomicBool::new(false)),
+                move |_| {
+                    r.store(true, Ordering::Relaxed);
+                    Ok(())
+                },
+            )
+            .expect("queued");
+        let got = second.await.expect("answered");
+        let waited = t.elapsed();
+        assert_eq!(got.err().map(|p| p.kind), Some(ProblemKind::Overloaded));
+        assert!(
+            waited >= Duration::from_millis(100) && waited < Duration::from_millis(600),
+            "{waited:?}"
+        );
+        gate.store(true, Ordering::Relaxed);
+        assert!(first.await.expect("answered").is_ok());
+        // the worker skips the expired job and takes the next one
+        let third = pool
+            .submit(
+                Duration::from_secs(5),
+                Arc::new(AtomicBool::new(false)),
+                |_| Ok(()),
+            )
+            .expect("queued");
+        assert!(third.await.expect("answered").is_ok());
+        assert!(!ran.load(Ordering::Relaxed), "the expired job ran");
     }
     #[tokio::test]
     async fn panic_is_contained() {

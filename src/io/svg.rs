@@ -7,22 +7,32 @@ use std::collections::{BTreeMap, HashMap, HashSet};
 use std::f64::consts::{FRAC_PI_2, PI};
 use std::fmt::Write;
 
-/// Cross-field overlay (crosses per triangle, singularities). Empty for now: the quadcover stages fill it in.
+/// Cross-field overlay, user coordinates: the triangulation, one cross per triangle (centre, angle), the
+/// singularities (position, valence) and the boundary counts at corners (position, quads).
 #[derive(Debug, Clone, Default)]
-pub struct FieldOverlay {}
+pub struct FieldOverlay {
+    pub triangles: Vec<[Pt; 3]>,
+    pub crosses: Vec<(Pt, f64)>,
+    pub singularities: Vec<(Pt, i32)>,
+    pub boundary_counts: Vec<(Pt, i32)>,
+    /// Half the arm length of a cross (user units).
+    pub size: f64,
+}
 
-/// Seamless-map overlay (uv isolines). Empty for now: the quadcover stages fill it in.
+/// Seamless-map overlay: isoline segments (user coordinates) of u (family 0) and v (family 1).
 #[derive(Debug, Clone, Default)]
-pub struct UvOverlay {}
+pub struct UvOverlay {
+    pub segments: Vec<(Pt, Pt, u8)>,
+}
 
 /// What to draw besides the input boundary, title and legend.
 #[derive(Debug, Clone, Default)]
 pub struct Layers {
     /// Quads (filled by scaled Jacobian), edges and irregular vertices.
     pub mesh: bool,
-    /// Not drawn yet.
+    /// Triangulation, crosses, singularities (valence 3 and 5 in two colours), boundary counts.
     pub field: Option<FieldOverlay>,
-    /// Not drawn yet.
+    /// Isolines of the seamless map.
     pub uv: Option<UvOverlay>,
 }
 
@@ -245,6 +255,62 @@ pub fn write_svg(e: &Export, layers: &Layers) -> String {
             out,
             "<path id=\"edges\" fill=\"none\" stroke=\"#2b2b2b\" stroke-width=\"{stroke:.3}\" stroke-linecap=\"round\" d=\"{d}\"/>"
         );
+    }
+
+    if let Some(f) = &layers.field {
+        let mut d = String::new();
+        for t in &f.triangles {
+            for (i, p) in t.iter().enumerate() {
+                d.push(if i == 0 { 'M' } else { 'L' });
+                push_xy(&mut d, view.px(*p));
+            }
+            d.push('Z');
+        }
+        let _ = writeln!(out, "<path id=\"triangulation\" fill=\"none\" stroke=\"#b0b0b0\" stroke-width=\"{:.3}\" d=\"{d}\"/>", (0.5 * stroke).max(0.05));
+        let mut d = String::new();
+        for &(c, th) in &f.crosses {
+            for k in 0..2 {
+                let a = th + k as f64 * FRAC_PI_2;
+                let (dx, dy) = (f.size * a.cos(), f.size * a.sin());
+                d.push('M');
+                push_xy(&mut d, view.px([c[0] - dx, c[1] - dy]));
+                d.push('L');
+                push_xy(&mut d, view.px([c[0] + dx, c[1] + dy]));
+            }
+        }
+        let _ = writeln!(out, "<path id=\"crosses\" fill=\"none\" stroke=\"#1a7f37\" stroke-width=\"{:.3}\" d=\"{d}\"/>", stroke.max(0.3));
+        out.push_str("<g id=\"singularities\">\n");
+        for &(p, val) in &f.singularities {
+            let (x, y) = view.px(p);
+            let colour = if val < 4 { BELOW_COLOUR } else { ABOVE_COLOUR };
+            let _ = writeln!(out, "<circle cx=\"{x:.2}\" cy=\"{y:.2}\" r=\"{:.2}\" fill=\"{colour}\"><title>valence {val}</title></circle>", radius * 1.3);
+        }
+        out.push_str("</g>\n<g id=\"boundary-counts\" font-family=\"sans-serif\" font-size=\"11\" fill=\"#7a3e00\">\n");
+        for &(p, n) in &f.boundary_counts {
+            let (x, y) = view.px(p);
+            let _ = writeln!(
+                out,
+                "<text x=\"{:.2}\" y=\"{:.2}\">{n}</text>",
+                x + 3.0,
+                y - 3.0
+            );
+        }
+        out.push_str("</g>\n");
+    }
+    if let Some(uv) = &layers.uv {
+        for fam in 0..2u8 {
+            let mut d = String::new();
+            for &(p, q, f) in &uv.segments {
+                if f == fam {
+                    d.push('M');
+                    push_xy(&mut d, view.px(p));
+                    d.push('L');
+                    push_xy(&mut d, view.px(q));
+                }
+            }
+            let colour = if fam == 0 { "#c2410c" } else { "#1d4ed8" };
+            let _ = writeln!(out, "<path id=\"uv-{}\" fill=\"none\" stroke=\"{colour}\" stroke-width=\"{:.3}\" d=\"{d}\"/>", if fam == 0 { "u" } else { "v" }, stroke.max(0.3));
+        }
     }
 
     // Input boundary on top.
