@@ -1,5 +1,7 @@
-//! `quadmesh bench DIR`: every case file in DIR through the library call, per-case stage times (median of the
-//! repetitions) and quad counts, per algorithm.
+//! `quadmesh bench DIR`: every case file in DIR through the library call, with quadcover (the default, falling
+//! back to tri-split when it must) and with the tri-split baseline; per-case figures and stage times (median of
+//! the repetitions), then the summary table of issue 4 (valid meshes without fallback, median min scaled
+//! Jacobian, median irregular vertices, median time).
 
 use crate::budget::Budget;
 use crate::pipeline::{self, Limits};
@@ -21,7 +23,15 @@ fn median(v: &mut [f64]) -> f64 {
     }
 }
 
-pub fn run(dir: &Path, repeat: usize) -> Result<String, String> {
+#[derive(Default)]
+struct Column {
+    ok: usize,
+    sj: Vec<f64>,
+    irr: Vec<f64>,
+    ms: Vec<f64>,
+}
+
+pub fn case_files(dir: &Path) -> Result<Vec<std::path::PathBuf>, String> {
     let mut files: Vec<_> = std::fs::read_dir(dir)
         .map_err(|e| format!("{}: {e}", dir.display()))?
         .filter_map(|e| e.ok().map(|e| e.path()))
@@ -31,41 +41,34 @@ pub fn run(dir: &Path, repeat: usize) -> Result<String, String> {
         })
         .collect();
     files.sort();
+    Ok(files)
+}
+
+pub fn run(dir: &Path, repeat: usize) -> Result<String, String> {
+    let files = case_files(dir)?;
     let mut out = String::new();
+    let cores = std::thread::available_parallelism()
+        .map(|n| n.get())
+        .unwrap_or(1);
     let _ = writeln!(
         out,
-        "# quadmesh bench: {} cases in {}, median of {repeat} runs, this machine ({} cores)",
+        "# quadmesh bench: {} cases in {}, median of {repeat} runs, {cores} cores",
         files.len(),
-        dir.display(),
-        std::thread::available_parallelism()
-            .map(|n| n.get())
-            .unwrap_or(1)
+        dir.display()
     );
     let _ = writeln!(
         out,
-        "{:<22} {:<10} {:>7} {:>7} {:>7} {:>6} {:>7} {:>6} {:>9} {:>9} {:>9}",
-        "case",
-        "algorithm",
-        "tris",
-        "quads",
-        "q/(A/h2)",
-        "minSJ",
-        "meanSJ",
-        "irreg",
-        "tri_ms",
-        "mesh_ms",
-        "total_ms"
+        "{:<20} {:<10} {:>6} {:>7} {:>6} {:>6} {:>5} {:>6} {:>8} | {:<9} {:>6} {:>6} {:>5} {:>8} | fallback",
+        "case", "algorithm", "quads", "q/A/h2", "minSJ", "meanSJ", "irreg", "hd/h", "ms", "baseline", "quads", "minSJ", "irreg", "ms"
     );
-    let mut totals = Vec::new();
-    let mut sjs = Vec::new();
-    let mut irrs = Vec::new();
-    let mut ok = 0;
+    let mut qc = Column::default();
+    let mut ts = Column::default();
     for f in &files {
         let body = std::fs::read(f).map_err(|e| format!("{}: {e}", f.display()))?;
-        let mut req: MeshRequest = match pipeline::parse_request(&body) {
+        let req: MeshRequest = match pipeline::parse_request(&body) {
             Ok(r) => r,
             Err(p) => {
-                let _ = writeln!(out, "{:<22} parse error: {}", f.display(), p.detail);
+                let _ = writeln!(out, "{:<20} parse error: {}", f.display(), p.detail);
                 continue;
             }
         };
@@ -74,75 +77,111 @@ pub fn run(dir: &Path, repeat: usize) -> Result<String, String> {
                 .map(|s| s.to_string_lossy().into_owned())
                 .unwrap_or_default()
         });
-        let mut o = req.options.clone().unwrap_or_default();
-        o.algorithm = Some(Algorithm::TriSplit);
-        req.options = Some(o);
-        let mut tri = Vec::new();
-        let mut meshms = Vec::new();
-        let mut total = Vec::new();
-        let mut last = None;
-        for _ in 0..repeat {
-            let t0 = Instant::now();
-            match pipeline::mesh(
-                &req,
-                &Limits::default(),
-                &Budget::new(Duration::from_secs(300)),
-            ) {
-                Ok(m) => {
-                    total.push(t0.elapsed().as_secs_f64() * 1e3);
-                    tri.push(
-                        m.answer
-                            .timings_ms
-                            .get("triangulate")
-                            .copied()
-                            .unwrap_or(0.0),
-                    );
-                    meshms.push(m.answer.timings_ms.get("tri_split").copied().unwrap_or(0.0));
-                    last = Some(m);
-                }
-                Err(p) => {
-                    let _ = writeln!(out, "{name:<22} error: {}", p.detail);
-                    break;
+        let mut parts = [String::new(), String::new()];
+        let mut fallback = String::new();
+        for (k, algo) in [Algorithm::Quadcover, Algorithm::TriSplit]
+            .into_iter()
+            .enumerate()
+        {
+            let mut r = req.clone();
+            let mut o = r.options.clone().unwrap_or_default();
+            o.algorithm = Some(algo);
+            r.options = Some(o);
+            let mut times = Vec::new();
+            let mut last = None;
+            for _ in 0..repeat {
+                let t0 = Instant::now();
+                match pipeline::mesh(
+                    &r,
+                    &Limits::default(),
+                    &Budget::new(Duration::from_secs(300)),
+                ) {
+                    Ok(m) => {
+                        times.push(t0.elapsed().as_secs_f64() * 1e3);
+                        last = Some(m);
+                    }
+                    Err(p) => {
+                        parts[k] = format!("error: {} ", p.detail);
+                        break;
+                    }
                 }
             }
+            let Some(m) = last else { continue };
+            let a = &m.answer;
+            let q = &a.quality;
+            let irr = (q.irregular_interior + q.irregular_boundary) as f64;
+            let ms = median(&mut times);
+            let col = if k == 0 { &mut qc } else { &mut ts };
+            let valid = q.figures.inverted == 0
+                && q.figures.flat == 0
+                && a.diagnostics.fallback_reason.is_none();
+            if valid {
+                col.ok += 1;
+            }
+            col.sj.push(q.figures.min_scaled_jacobian);
+            col.irr.push(irr);
+            col.ms.push(ms);
+            if k == 0 {
+                let h = a.diagnostics.target_edge_length;
+                let area: f64 = a
+                    .quads
+                    .iter()
+                    .map(|qq| crate::geom::loop_area(&qq.map(|i| a.vertices[i as usize])))
+                    .sum();
+                parts[0] = format!(
+                    "{:<10} {:>6} {:>7.2} {:>6.3} {:>6.3} {:>5} {:>6.3} {:>8.1}",
+                    a.diagnostics.algorithm,
+                    a.quads.len(),
+                    a.quads.len() as f64 / (area / (h * h)),
+                    q.figures.min_scaled_jacobian,
+                    q.figures.mean_scaled_jacobian,
+                    irr,
+                    q.boundary_hausdorff_rel,
+                    ms
+                );
+                fallback = a.diagnostics.fallback_reason.clone().unwrap_or_default();
+            } else {
+                parts[1] = format!(
+                    "{:<9} {:>6} {:>6.3} {:>5} {:>8.1}",
+                    "tri-split",
+                    a.quads.len(),
+                    q.figures.min_scaled_jacobian,
+                    irr,
+                    ms
+                );
+            }
         }
-        let Some(m) = last else { continue };
-        ok += 1;
-        let a = &m.answer;
-        let hq = a.diagnostics.target_edge_length;
-        let area: f64 = a
-            .quads
-            .iter()
-            .map(|q| crate::geom::loop_area(&q.map(|i| a.vertices[i as usize])))
-            .sum();
-        let irr = a.quality.irregular_interior + a.quality.irregular_boundary;
-        let tm = median(&mut total);
-        totals.push(tm);
-        sjs.push(a.quality.figures.min_scaled_jacobian);
-        irrs.push(irr as f64);
-        let _ = writeln!(
-            out,
-            "{:<22} {:<10} {:>7} {:>7} {:>7.2} {:>6.3} {:>7.3} {:>6} {:>9.2} {:>9.2} {:>9.2}",
-            name,
-            a.diagnostics.algorithm,
-            a.diagnostics.triangles,
-            a.quads.len(),
-            a.quads.len() as f64 / (area / (hq * hq)),
-            a.quality.figures.min_scaled_jacobian,
-            a.quality.figures.mean_scaled_jacobian,
-            irr,
-            median(&mut tri),
-            median(&mut meshms),
-            tm
-        );
+        let _ = writeln!(out, "{name:<20} {} | {} | {fallback}", parts[0], parts[1]);
     }
+    let n = files.len();
+    let _ = writeln!(out);
     let _ = writeln!(
         out,
-        "# tri-split: {ok}/{} valid all-quad meshes; median min SJ {:.3}; median irregular vertices {:.0}; median time {:.2} ms",
-        files.len(),
-        median(&mut sjs),
-        median(&mut irrs),
-        median(&mut totals)
+        "| | quadcover (default, with fallback) | tri-split baseline |"
+    );
+    let _ = writeln!(out, "|---|---|---|");
+    let _ = writeln!(
+        out,
+        "| all-quad valid meshes without fallback | {} / {n} | {} / {n} |",
+        qc.ok, ts.ok
+    );
+    let _ = writeln!(
+        out,
+        "| median of per-shape min scaled Jacobian | {:.3} | {:.3} |",
+        median(&mut qc.sj),
+        median(&mut ts.sj)
+    );
+    let _ = writeln!(
+        out,
+        "| median irregular vertices per shape | {:.0} | {:.0} |",
+        median(&mut qc.irr),
+        median(&mut ts.irr)
+    );
+    let _ = writeln!(
+        out,
+        "| median meshing time (library call) | {:.1} ms | {:.1} ms |",
+        median(&mut qc.ms),
+        median(&mut ts.ms)
     );
     Ok(out)
 }

@@ -86,6 +86,9 @@ enum Cmd {
         /// Repetitions per case (the median is reported).
         #[arg(long, default_value_t = 3)]
         repeat: usize,
+        /// Only the first half of quadcover (cross field, topology, seamless map): per-shape figures and times.
+        #[arg(long)]
+        seamless: bool,
     },
 }
 
@@ -163,7 +166,15 @@ fn main() -> ExitCode {
             }
         }
         Cmd::Health { listen } => health(&listen),
-        Cmd::Bench { dir, repeat } => match quadmesh::bench::run(&dir, repeat.max(1)) {
+        Cmd::Bench {
+            dir,
+            repeat,
+            seamless,
+        } => match if seamless {
+            Ok(quadmesh::quadcover::bench_seamless(&dir))
+        } else {
+            quadmesh::bench::run(&dir, repeat.max(1))
+        } {
             Ok(s) => {
                 print!("{s}");
                 ExitCode::SUCCESS

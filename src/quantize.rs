@@ -5,7 +5,9 @@
 
 use crate::budget::Budget;
 use crate::param::constraints::Relation;
-use crate::param::seamless::{corner_uv, flipped, integrate, rot_matrix, uv_det, Integrator};
+use crate::param::seamless::{
+    corner_uv, flipped, integrate, rot_matrix, uv_det, Integrator, PenalizedIntegrator,
+};
 use crate::problem::{Problem, ProblemKind, Result};
 use crate::quadcover::SeamlessOutcome;
 use crate::trimesh::{TriMesh, NONE};
@@ -51,6 +53,12 @@ pub struct Quantized {
     pub flipped: usize,
     pub diag: QuantDiagnostics,
 }
+
+/// Stiffness of a rounded integer in the intermediate solves (the energy's entries are O(1)).
+const PENALTY: f64 = 1e7;
+
+/// Largest sum of rounding errors in one batch before it is tried (halved while it adds flips).
+const BATCH_ERROR: f64 = 1.0;
 
 fn internal(m: impl Into<String>) -> Problem {
     Problem::new(ProblemKind::Internal, m)
@@ -199,17 +207,78 @@ pub fn quantize(so: &SeamlessOutcome, budget: &Budget) -> Result<Quantized> {
     scaled.h = tm.h / scale;
     let tm = &scaled;
     // greedy rounding in batches
-    let mut fixed: Vec<Relation> = Vec::new();
     let mut x: Vec<f64> = so.x.iter().map(|v| v * scale).collect();
     let mut todo: Vec<usize> = free.clone();
-    // the seamless stage's weights already keep the unrounded map positive
+    // the seamless stage's weights already keep the unrounded map positive; intermediate solves hold the rounded
+    // integers by stiff penalties in one fixed pattern (numeric refactorisation only)
     let w = &so.weights;
-    let count_flips = |fixed: &[Relation]| -> Result<(usize, Vec<f64>)> {
-        let mut integ = Integrator::new(tm, lay, fixed)?;
-        let x = integ.solve(w)?;
+    let slot: HashMap<usize, usize> = free.iter().enumerate().map(|(k, &i)| (i, k)).collect();
+    let free_forms: Vec<Vec<(u32, f64)>> = free.iter().map(|&i| cands[i].terms.clone()).collect();
+    let mut pint = PenalizedIntegrator::new(tm, lay, &free_forms)?;
+    let mut mu = vec![0.0; free.len()];
+    let mut target = vec![0.0; free.len()];
+    let mut solve = |mu: &[f64], target: &[f64]| -> Result<(usize, Vec<f64>)> {
+        let x = pint.solve(w, mu, target)?;
         Ok((flipped(&corner_uv(lay, &x)).len(), x))
     };
     let mut flips_now = flipped(&corner_uv(lay, &x)).len();
+    // first everything at once; if that flips triangles, free the integers near the flips and round only those
+    // greedily (the trouble is local: a thin part, a tight corner)
+    {
+        let m_all = vec![PENALTY; free.len()];
+        let t_all: Vec<f64> = free.iter().map(|&i| cands[i].eval(&x).round()).collect();
+        let (f, xa) = solve(&m_all, &t_all)?;
+        diag.rounding_batches += 1;
+        if f <= flips_now {
+            flips_now = f;
+            x = xa;
+            mu = m_all;
+            target = t_all;
+            todo.clear();
+        } else {
+            let uv = corner_uv(lay, &xa);
+            let bad: Vec<[f64; 2]> = flipped(&uv).iter().map(|&t| tm.centroid(t)).collect();
+            let mut var_pos: HashMap<u32, [f64; 2]> = HashMap::new();
+            for c in 0..tm.opp.len() {
+                for comp in 0..2 {
+                    var_pos
+                        .entry(lay.corner_var[c][comp])
+                        .or_insert(tm.verts[tm.from(c as u32) as usize]);
+                }
+            }
+            let radius = 3.0 * tm.h;
+            let near: Vec<bool> = free
+                .iter()
+                .map(|&i| {
+                    cands[i].terms.iter().any(|&(v, _)| {
+                        var_pos.get(&v).is_some_and(|p| {
+                            bad.iter().any(|b| crate::geom::dist(*b, *p) <= radius)
+                        })
+                    })
+                })
+                .collect();
+            let m2: Vec<f64> = near
+                .iter()
+                .map(|&n| if n { 0.0 } else { PENALTY })
+                .collect();
+            let (f2, x2) = solve(&m2, &t_all)?;
+            diag.rounding_batches += 1;
+            if f2 <= flips_now {
+                flips_now = f2;
+                x = x2;
+                mu = m2;
+                target = t_all;
+                todo = free
+                    .iter()
+                    .zip(&near)
+                    .filter(|(_, &n)| n)
+                    .map(|(&i, _)| i)
+                    .collect();
+            } else {
+                diag.undone_batches += 1;
+            }
+        }
+    }
     while !todo.is_empty() {
         budget.check("quantization")?;
         let mut errs: Vec<(f64, usize, f64)> = todo
@@ -220,52 +289,68 @@ pub fn quantize(so: &SeamlessOutcome, budget: &Budget) -> Result<Quantized> {
             })
             .collect();
         errs.sort_by(|a, b| a.0.total_cmp(&b.0));
+        // a batch: the smallest rounding errors, their sum at most BATCH_ERROR; halved while it adds flips
         let mut sum = 0.0;
         let mut batch = Vec::new();
         for &(e, i, v) in &errs {
-            if !batch.is_empty() && sum + e > 0.5 {
+            if !batch.is_empty() && sum + e > BATCH_ERROR {
                 break;
             }
             sum += e;
             batch.push((i, v));
         }
         diag.rounding_batches += 1;
-        let n0 = fixed.len();
-        for &(i, v) in &batch {
-            fixed.push(Relation::new(cands[i].terms.clone(), v.round()));
-        }
-        let (f, xn) = count_flips(&fixed)?;
-        let mut done: Vec<usize> = batch.iter().map(|b| b.0).collect();
-        if f <= flips_now {
-            flips_now = f;
-            x = xn;
-        } else {
-            // undo the batch; round its best element alone, the other way round too when that is close enough
+        let mut size = batch.len();
+        let done: Vec<usize>;
+        loop {
+            let (mut m2, mut t2) = (mu.clone(), target.clone());
+            for &(i, v) in &batch[..size] {
+                m2[slot[&i]] = PENALTY;
+                t2[slot[&i]] = v.round();
+            }
+            let (f, xn) = solve(&m2, &t2)?;
+            if f <= flips_now || (size == 1 && batch.len() == 1 && f == flips_now) {
+                flips_now = f;
+                x = xn;
+                mu = m2;
+                target = t2;
+                done = batch[..size].iter().map(|b| b.0).collect();
+                break;
+            }
             diag.undone_batches += 1;
-            fixed.truncate(n0);
+            if size > 1 {
+                size /= 2;
+                continue;
+            }
+            // one element that adds flips: the other way round when that is close enough and better
             let (i, v) = batch[0];
-            let near = v.round();
-            let far = if v > near { near + 1.0 } else { near - 1.0 };
-            fixed.push(Relation::new(cands[i].terms.clone(), near));
-            let (f1, x1) = count_flips(&fixed)?;
-            let mut keep = (f1, x1, near);
-            if f1 > flips_now && (v - far).abs() < 0.75 {
-                fixed.pop();
-                fixed.push(Relation::new(cands[i].terms.clone(), far));
-                let (f2, x2) = count_flips(&fixed)?;
-                if f2 < f1 {
+            let far = if v > v.round() {
+                v.round() + 1.0
+            } else {
+                v.round() - 1.0
+            };
+            let mut keep = (f, xn, v.round());
+            if (v - far).abs() < 0.75 {
+                t2[slot[&i]] = far;
+                let (f2, x2) = solve(&m2, &t2)?;
+                if f2 < f {
                     keep = (f2, x2, far);
-                } else {
-                    fixed.pop();
-                    fixed.push(Relation::new(cands[i].terms.clone(), near));
                 }
             }
+            mu[slot[&i]] = PENALTY;
+            target[slot[&i]] = keep.2;
             flips_now = keep.0;
             x = keep.1;
             done = vec![i];
+            break;
         }
         todo.retain(|i| !done.contains(i));
     }
+    let fixed: Vec<Relation> = free
+        .iter()
+        .enumerate()
+        .map(|(k, &i)| Relation::new(cands[i].terms.clone(), target[k]))
+        .collect();
     // final solve with every integer held, reweighting against flips
     let mut integ = Integrator::new(tm, lay, &fixed)?;
     diag.flips_after_rounding = flips_now;

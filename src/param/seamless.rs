@@ -514,3 +514,114 @@ pub fn integrate(
     }
     best.ok_or_else(|| internal("no integration"))
 }
+
+/// Soft integer targets for the greedy rounding of quantization: the same integration with penalty terms
+/// μ_k (g_k·y + c_k − target_k)² on linear forms of x, in one fixed sparsity pattern (explicit zeros while a
+/// form is not yet targeted), so that each rounding batch costs a numeric refactorisation, not a new elimination
+/// and symbolic analysis. The exact map is solved afterwards with the integers as relations.
+pub struct PenalizedIntegrator {
+    base: Integrator,
+    /// per form: its gradient in y and constant
+    forms: Vec<(Vec<(u32, f64)>, f64)>,
+    /// per penalty entry: (form, i, j) with the product g_i g_j
+    pen_entry: Vec<(u32, f64)>,
+    solver: SpdSolver,
+    n_tri_entries: usize,
+}
+
+impl PenalizedIntegrator {
+    pub fn new(
+        tm: &TriMesh,
+        lay: &Layout,
+        forms: &[Vec<(u32, f64)>],
+    ) -> Result<PenalizedIntegrator> {
+        let base = Integrator::new(tm, lay, &[])?;
+        let mut entries: Vec<(usize, usize)> = Vec::with_capacity(base.entry_tri.len());
+        // the base pattern, rebuilt in the same order as Integrator::new
+        for (t, xs) in base.tri_x.iter().enumerate() {
+            let _ = t;
+            for comp in 0..2 {
+                for i in 0..3 {
+                    for j in 0..3 {
+                        for &(yi, _) in &base.red.rows[xs[3 * comp + i] as usize] {
+                            for &(yj, _) in &base.red.rows[xs[3 * comp + j] as usize] {
+                                if yi >= yj {
+                                    entries.push((yi as usize, yj as usize));
+                                }
+                            }
+                        }
+                    }
+                }
+            }
+        }
+        let n_tri_entries = entries.len();
+        let mut fy = Vec::with_capacity(forms.len());
+        let mut pen_entry = Vec::new();
+        for (k, f) in forms.iter().enumerate() {
+            let mut g: std::collections::BTreeMap<u32, f64> = std::collections::BTreeMap::new();
+            let mut c0 = 0.0;
+            for &(xj, a) in f {
+                c0 += a * base.red.c[xj as usize];
+                for &(y, c) in &base.red.rows[xj as usize] {
+                    *g.entry(y).or_insert(0.0) += a * c;
+                }
+            }
+            let g: Vec<(u32, f64)> = g.into_iter().filter(|e| e.1.abs() > 1e-14).collect();
+            for &(yi, ci) in &g {
+                for &(yj, cj) in &g {
+                    if yi >= yj {
+                        entries.push((yi as usize, yj as usize));
+                        pen_entry.push((k as u32, ci * cj));
+                    }
+                }
+            }
+            fy.push((g, c0));
+        }
+        let solver = SpdSolver::new(base.red.n_y, &entries)?;
+        Ok(PenalizedIntegrator {
+            base,
+            forms: fy,
+            pen_entry,
+            solver,
+            n_tri_entries,
+        })
+    }
+
+    /// Minimises the weighted energy plus μ_k (form_k − target_k)² for the forms with μ_k > 0; returns x.
+    pub fn solve(&mut self, w: &[f64], mu: &[f64], target: &[f64]) -> Result<Vec<f64>> {
+        let b = &self.base;
+        let mut vals: Vec<f64> = Vec::with_capacity(self.n_tri_entries + self.pen_entry.len());
+        vals.extend(
+            b.entry_base
+                .iter()
+                .zip(&b.entry_tri)
+                .map(|(v, &t)| v * w[t as usize]),
+        );
+        vals.extend(self.pen_entry.iter().map(|&(k, gg)| mu[k as usize] * gg));
+        self.solver.factor(&vals)?;
+        let mut rhs = vec![0.0; b.red.n_y];
+        for (t, xs) in b.tri_x.iter().enumerate() {
+            for comp in 0..2 {
+                for i in 0..3 {
+                    let mut r = b.bloc[t][comp][i];
+                    for j in 0..3 {
+                        r -= b.kloc[t][i][j] * b.red.c[xs[3 * comp + j] as usize];
+                    }
+                    r *= w[t];
+                    for &(y, c) in &b.red.rows[xs[3 * comp + i] as usize] {
+                        rhs[y as usize] += c * r;
+                    }
+                }
+            }
+        }
+        for (k, (g, c0)) in self.forms.iter().enumerate() {
+            if mu[k] > 0.0 {
+                for &(y, c) in g {
+                    rhs[y as usize] += mu[k] * (target[k] - c0) * c;
+                }
+            }
+        }
+        self.solver.solve(&mut rhs)?;
+        Ok(b.red.expand(&rhs))
+    }
+}
