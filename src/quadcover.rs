@@ -468,6 +468,7 @@ mod debug {
 }
 
 #[cfg(test)]
+#[allow(dead_code)]
 pub(crate) mod svg_debug {
     use super::*;
     use std::fmt::Write;

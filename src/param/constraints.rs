@@ -128,6 +128,7 @@ pub fn eliminate(
     tol: f64,
 ) -> Result<Reduction> {
     // expr[j]: for an eliminated x_j, its expression in the currently free variables (terms, constant)
+    #[allow(clippy::type_complexity)]
     let mut expr: Vec<Option<(Vec<(u32, f64)>, f64)>> = vec![None; n_x];
     // occ[j]: eliminated variables whose expression may mention the free x_j
     let mut occ: Vec<Vec<u32>> = vec![Vec::new(); n_x];
