@@ -746,8 +746,17 @@ fn quadcover_mesh(
         return Err(Problem::new(
             ProblemKind::Internal,
             format!(
-                "the integer grid map keeps {} flipped triangles",
-                qz.flipped
+                "the integer grid map keeps {} flipped triangles (near {})",
+                qz.flipped,
+                qz.flipped_at
+                    .iter()
+                    .take(3)
+                    .map(|&c| {
+                        let u = p.transform.to_user(c);
+                        format!("({:.4}, {:.4})", u[0], u[1])
+                    })
+                    .collect::<Vec<_>>()
+                    .join(", ")
             ),
         ));
     }

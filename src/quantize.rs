@@ -51,6 +51,8 @@ pub struct QuantDiagnostics {
 pub struct Quantized {
     pub uv: Vec<[f64; 2]>,
     pub flipped: usize,
+    /// Centroids (internal coordinates) of the triangles still flipped.
+    pub flipped_at: Vec<[f64; 2]>,
     pub diag: QuantDiagnostics,
 }
 
@@ -368,9 +370,11 @@ pub fn quantize(so: &SeamlessOutcome, budget: &Budget) -> Result<Quantized> {
     if !diag.uv_area.is_finite() {
         return Err(internal("quantization produced a non-finite map"));
     }
+    let flipped_at = flipped(&uv).iter().map(|&t| tm.centroid(t)).collect();
     Ok(Quantized {
         uv,
         flipped: res.flipped,
+        flipped_at,
         diag,
     })
 }
