@@ -9,6 +9,8 @@ set -euo pipefail
 cd "$(dirname "$0")/.."
 secs=${1:-60}
 export RUSTC_BOOTSTRAP=1
+# the instrumented build of every dependency takes minutes: keep it outside the work tree, like cargo's registry
+export CARGO_TARGET_DIR=${QUADMESH_FUZZ_TARGET_DIR:-$HOME/.cache/quadmesh/fuzz-target}
 if ! cargo fuzz --version >/dev/null 2>&1; then
   echo "installing cargo-fuzz"
   cargo install cargo-fuzz --locked --quiet

@@ -22,11 +22,12 @@ fi
 [ -x "$bin" ] || cargo build --locked --bin quadmesh
 port=$(python3 -c 'import socket; s=socket.socket(); s.bind(("127.0.0.1", 0)); print(s.getsockname()[1])')
 addr=127.0.0.1:$port
-log=$(mktemp)
+work=$(mktemp -d)
+log=$work/server.log
 # short deadlines: a generated request can ask for a large mesh; it gets its answer (200 or 503) quickly
 RUST_LOG=warn "$bin" serve --listen "$addr" --deadline-ms 3000 --max-deadline-ms 5000 >"$log" 2>&1 &
 pid=$!
-trap 'kill "$pid" 2>/dev/null || true; rm -f "$log"' EXIT
+trap 'kill "$pid" 2>/dev/null || true; rm -rf "$work"' EXIT
 for _ in $(seq 1 100); do
   "$bin" health --listen "$addr" 2>/dev/null && break
   sleep 0.1
@@ -35,7 +36,7 @@ done
 # positive_data_acceptance is left out: a request can match the schema and still be an invalid polygon (422)
 rc=0
 # run from a scratch folder: schemathesis keeps its cache (.schemathesis/) in the working directory
-(cd "$(dirname "$log")" && NO_COLOR=1 schemathesis run "http://$addr/openapi.json" \
+(cd "$work" && NO_COLOR=1 schemathesis run "http://$addr/openapi.json" \
   --checks all --exclude-checks positive_data_acceptance \
   --max-time "$max_time" --workers 2 --max-response-time 30 \
   --suppress-health-check too_slow,filter_too_much,data_too_large) || rc=$?
