@@ -58,6 +58,8 @@ use crate::field::corner_angle;
 use crate::field::cross::cross_field;
 use crate::field::topology::{rng, Topology};
 use crate::param::seamless::{self, flipped, integrate, layout, Integration, Integrator, Layout};
+use crate::param::untangle::untangle;
+use rand_chacha::ChaCha8Rng;
 use serde::Serialize;
 use std::time::Instant;
 
@@ -174,6 +176,85 @@ fn attempt(
 
 pub const MAX_DIPOLES: usize = 3;
 
+/// The backstop: foldover-free optimisation near the flips (16 vertex rings, then everywhere). Returns how many
+/// flips it removed.
+fn untangle_flips(
+    tm: &TriMesh,
+    lay: &Layout,
+    integ: &Integrator,
+    best: &mut Integration,
+    budget: &Budget,
+) -> Result<usize> {
+    let before = best.flipped;
+    for rings in [Some(16), None] {
+        if best.flipped == 0 {
+            break;
+        }
+        let u = untangle(tm, lay, &integ.red, &best.x, rings, budget)?;
+        if u.flipped < best.flipped {
+            best.uv = seamless::corner_uv(lay, &u.x);
+            best.x = u.x;
+            best.flipped = u.flipped;
+        }
+    }
+    Ok(before - best.flipped)
+}
+
+/// The integration with its retries.
+pub struct Integrated {
+    pub topo: Topology,
+    pub layout: Layout,
+    pub integrator: Integrator,
+    pub best: Integration,
+    pub dipoles: Vec<Dipole>,
+    /// Flips removed by the foldover-free optimiser.
+    pub untangled: usize,
+}
+
+/// Reweighted integration; while flips remain, up to `MAX_DIPOLES` seeded dipoles near them (each followed by
+/// re-smoothing θ and a new integration, kept only if it has fewer flips); then the foldover-free backstop.
+pub fn integrate_with_retries(
+    mesh: &TriMesh,
+    topo: Topology,
+    rng: &mut ChaCha8Rng,
+    budget: &Budget,
+) -> Result<Integrated> {
+    let (layout, integrator, best) = attempt(mesh, &topo, budget)?;
+    let mut r = Integrated {
+        topo,
+        layout,
+        integrator,
+        best,
+        dipoles: Vec::new(),
+        untangled: 0,
+    };
+    for _ in 0..MAX_DIPOLES {
+        if r.best.flipped == 0 {
+            break;
+        }
+        let fl = flipped(&r.best.uv);
+        let mut t2 = r.topo.clone();
+        let Some((a, b)) = t2.insert_dipole(mesh, &fl, rng) else {
+            break;
+        };
+        t2.resmooth(mesh, budget)?;
+        check_ph(mesh, &t2, "after a dipole")?;
+        let (l2, i2, b2) = attempt(mesh, &t2, budget)?;
+        if b2.flipped < r.best.flipped {
+            r.topo = t2;
+            r.layout = l2;
+            r.integrator = i2;
+            r.best = b2;
+            r.dipoles.push(Dipole {
+                from: mesh.verts[a as usize],
+                to: mesh.verts[b as usize],
+            });
+        }
+    }
+    r.untangled = untangle_flips(mesh, &r.layout, &r.integrator, &mut r.best, budget)?;
+    Ok(r)
+}
+
 /// Prepared mesh → cross field → topology → seamless map, with diagnostics and timings.
 pub fn seamless_stage(tm: &TriMesh, seed: u64, budget: &Budget) -> Result<SeamlessOutcome> {
     let t0 = Instant::now();
@@ -195,34 +276,14 @@ pub fn seamless_stage(tm: &TriMesh, seed: u64, budget: &Budget) -> Result<Seamle
     let topology_ms = ms(t1);
 
     let t2 = Instant::now();
-    let mut rng = rng(seed);
-    let (mut lay, mut integ, mut best) = attempt(&mesh, &topo, budget)?;
-    let mut dipoles = Vec::new();
-    for _ in 0..MAX_DIPOLES {
-        if best.flipped == 0 {
-            break;
-        }
-        let fl = flipped(&best.uv);
-        let mut t2 = topo.clone();
-        let Some((a, b)) = t2.insert_dipole(&mesh, &fl, &mut rng) else {
-            break;
-        };
-        t2.resmooth(&mesh, budget)?;
-        check_ph(&mesh, &t2, "after a dipole")?;
-        let (l2, i2, r2) = attempt(&mesh, &t2, budget)?;
-        if r2.flipped < best.flipped {
-            topo = t2;
-            lay = l2;
-            integ = i2;
-            best = r2;
-            dipoles.push(Dipole {
-                from: mesh.verts[a as usize],
-                to: mesh.verts[b as usize],
-            });
-        }
-    }
-    let untangled = 0;
-    let _ = &mut integ;
+    let Integrated {
+        topo,
+        layout: lay,
+        integrator: integ,
+        best,
+        dipoles,
+        untangled,
+    } = integrate_with_retries(&mesh, topo, &mut rng(seed), budget)?;
     let integration_ms = ms(t2);
 
     let uv = best.uv.clone();
@@ -395,6 +456,172 @@ pub fn bench_seamless(shapes_dir: &Path) -> String {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::field::prep::prepare;
+
+    fn topo_of(name: &str) -> (TriMesh, Topology) {
+        let tm = prepare(
+            load_shape(&crate::field::topology::tests::shapes_dir().join(format!("{name}.json")))
+                .expect("load")
+                .1,
+        );
+        let cf = cross_field(&tm, &Budget::unlimited()).expect("field");
+        let mut topo = Topology::new(&tm, &cf);
+        topo.fix_low_corners(&tm, &Budget::unlimited())
+            .expect("fix");
+        topo.resmooth(&tm, &Budget::unlimited()).expect("re");
+        (tm, topo)
+    }
+
+    fn all_shapes() -> Vec<std::path::PathBuf> {
+        let mut v: Vec<_> = std::fs::read_dir(crate::field::topology::tests::shapes_dir())
+            .expect("shapes")
+            .filter_map(|e| e.ok())
+            .map(|e| e.path())
+            .filter(|p| p.extension().is_some_and(|x| x == "json"))
+            .collect();
+        v.sort();
+        v
+    }
+
+    /// The acceptance: on every shape Poincaré–Hopf holds, every corner (and every boundary vertex) has
+    /// n ≥ 1, no triangle is flipped, at most 3 dipoles, seams exact to 1e-9.
+    #[test]
+    fn every_shape_integrates() {
+        let t = Instant::now();
+        let shapes = all_shapes();
+        assert_eq!(shapes.len(), 30);
+        for p in shapes {
+            let name = p
+                .file_stem()
+                .map(|s| s.to_string_lossy().to_string())
+                .unwrap_or_default();
+            let tm = load_shape(&p).expect("load").1;
+            let o = seamless_stage(&tm, 0, &Budget::unlimited())
+                .unwrap_or_else(|e| panic!("{name}: {e}"));
+            assert!(o.field.poincare_hopf, "{name}: Poincaré–Hopf");
+            for c in &o.field.boundary_counts {
+                assert!(
+                    c.quads >= 1,
+                    "{name}: corner at {:?} ({:.1}°) has {} quads",
+                    c.position,
+                    c.angle_deg,
+                    c.quads
+                );
+            }
+            for v in 0..o.mesh.n_verts() as u32 {
+                if o.topology.fans.boundary[v as usize] {
+                    assert!(
+                        o.topology.count(&o.mesh, v) >= 1,
+                        "{name}: boundary vertex {v}"
+                    );
+                }
+            }
+            assert_eq!(o.seamless.flipped, 0, "{name}: flipped");
+            assert!(o.field.dipoles.len() <= MAX_DIPOLES, "{name}: dipoles");
+            assert!(
+                o.seamless.max_seam_error < 1e-9,
+                "{name}: seam error {:e}",
+                o.seamless.max_seam_error
+            );
+            assert_eq!(o.uv.len(), 3 * o.mesh.n_tris());
+            assert!(o
+                .mesh
+                .tris
+                .iter()
+                .enumerate()
+                .all(|(t, _)| seamless::uv_det(&o.uv, t) > 0.0));
+            let json = serde_json::to_value(&o.field).expect("field json");
+            assert_eq!(json["poincare_hopf"], serde_json::Value::Bool(true));
+            serde_json::to_value(&o.seamless).expect("seamless json");
+        }
+        eprintln!("every_shape_integrates: {:.1} s", t.elapsed().as_secs_f64());
+    }
+
+    #[test]
+    fn annulus_hole_cut_carries_a_translation() {
+        let p = crate::field::topology::tests::shapes_dir().join("annulus.json");
+        let tm = load_shape(&p).expect("load").1;
+        let o = seamless_stage(&tm, 0, &Budget::unlimited()).expect("stage");
+        assert!(o.field.singularities.is_empty());
+        // Σp = ±4 around the hole: over the fans of the hole's vertices
+        let topo = &o.topology;
+        let s: i32 = o.mesh.loops[1]
+            .iter()
+            .map(|&v| {
+                let f = topo.fans.fan(&o.mesh, v);
+                f[..f.len() - 1]
+                    .iter()
+                    .map(|&h| topo.p[TriMesh::prev(h) as usize])
+                    .sum::<i32>()
+            })
+            .sum();
+        assert_eq!(s.abs(), 4);
+        // the cut joins the hole to the outer boundary, with identity rotation and a translation of many quads
+        let cut: Vec<u32> = (0..o.mesh.opp.len() as u32)
+            .filter(|&h| o.layout.cut[h as usize])
+            .collect();
+        assert!(!cut.is_empty());
+        for &h in &cut {
+            assert_eq!(o.layout.rot[h as usize].rem_euclid(4), 0);
+            let t = o.translation[h as usize];
+            assert!(t[0].abs().max(t[1].abs()) > 10.0, "translation {t:?}");
+        }
+        assert!(o.seamless.max_seam_error < 1e-9);
+    }
+
+    #[test]
+    fn non_integrable_field_gets_a_dipole() {
+        // a square whose cross field is twisted on purpose by a rotation bump (6 rad, radius 3h) that p does not
+        // record: its curl is far from integrable and reweighting leaves hundreds of flips; the retry (a dipole
+        // near the flips, θ re-smoothed with p fixed, a new integration) integrates
+        let tm = crate::field::topology::tests::mesh(
+            &[[0., 0.], [20., 0.], [20., 20.], [0., 20.]],
+            &[],
+            1.0,
+        );
+        let cf = cross_field(&tm, &Budget::unlimited()).expect("field");
+        let mut topo = Topology::new(&tm, &cf);
+        let r = 3.0 * tm.h;
+        for t in 0..tm.n_tris() {
+            if !topo.held[t] {
+                let c = tm.centroid(t);
+                topo.theta[t] += 6.0 * (-(c[0] * c[0] + c[1] * c[1]) / (r * r)).exp();
+            }
+        }
+        assert!(topo.poincare_hopf(&tm));
+        let (_, _, plain) = attempt(&tm, &topo, &Budget::unlimited()).expect("attempt");
+        assert!(plain.flipped > 0, "the field should not integrate");
+        let res =
+            integrate_with_retries(&tm, topo, &mut rng(7), &Budget::unlimited()).expect("retries");
+        assert!(!res.dipoles.is_empty(), "no dipole");
+        assert_eq!(res.best.flipped, 0);
+        assert!(seamless::max_seam_error(&tm, &res.layout, &res.best.uv) < 1e-9);
+        assert!(res.topo.poincare_hopf(&tm));
+    }
+
+    #[test]
+    fn untangler_removes_flips_of_an_unweighted_solve() {
+        // the 30° star without reweighting: hundreds of flips at the valleys
+        let (tm, topo) = topo_of("star8_tip30");
+        let lay = layout(&tm, &topo).expect("layout");
+        let mut integ = Integrator::new(&tm, &lay, &[]).expect("integ");
+        let x = integ.solve(&vec![1.0; tm.n_tris()]).expect("solve");
+        let uv = seamless::corner_uv(&lay, &x);
+        let n0 = flipped(&uv).len();
+        assert!(n0 > 50, "{n0} flips");
+        let mut best = Integration {
+            x,
+            uv,
+            weights: vec![1.0; tm.n_tris()],
+            flipped: n0,
+            iterations: 1,
+        };
+        let removed =
+            untangle_flips(&tm, &lay, &integ, &mut best, &Budget::unlimited()).expect("untangle");
+        assert_eq!(best.flipped, 0, "{} flips left of {n0}", best.flipped);
+        assert_eq!(removed, n0);
+        assert!(seamless::max_seam_error(&tm, &lay, &best.uv) < 1e-9);
+    }
 
     #[test]
     #[ignore]
@@ -404,73 +631,30 @@ mod tests {
     }
 }
 
-#[cfg(test)]
-mod debug {
-    use super::*;
-    use crate::field::prep::prepare;
-
-    /// Reweighting variants on the hard shapes.
-    #[test]
-    #[ignore]
-    fn flips_report() {
-        for name in [
-            "dart_10deg",
-            "star5_tip20",
-            "star8_tip30",
-            "keyhole",
-            "seal_glazing",
-        ] {
-            let tm = prepare(
-                load_shape(
-                    &crate::field::topology::tests::shapes_dir().join(format!("{name}.json")),
-                )
-                .expect("load")
-                .1,
-            );
-            let cf = cross_field(&tm, &Budget::unlimited()).expect("field");
-            let mut topo = Topology::new(&tm, &cf);
-            topo.fix_low_corners(&tm, &Budget::unlimited())
-                .expect("fix");
-            topo.resmooth(&tm, &Budget::unlimited()).expect("re");
-            let lay = layout(&tm, &topo).expect("layout");
-            let mut integ = Integrator::new(&tm, &lay, &[]).expect("integ");
-            let vt = seamless::vertex_triangles(&tm);
-            for (ring, fac) in [
-                (false, 2.0),
-                (true, 1.1),
-                (true, 1.25),
-                (true, 1.5),
-                (false, 1.5),
-            ] {
-                let mut w = vec![1.0; tm.n_tris()];
-                let mut line = String::new();
-                for _ in 0..25 {
-                    let x = integ.solve(&w).expect("solve");
-                    let uv = seamless::corner_uv(&lay, &x);
-                    let fl = flipped(&uv);
-                    line += &format!(" {}", fl.len());
-                    if fl.is_empty() {
-                        break;
-                    }
-                    if ring {
-                        for t in seamless::vertex_ring(&tm, &vt, &fl) {
-                            w[t] = (w[t] * fac).min(1e4);
-                        }
-                    }
-                    for &t in &fl {
-                        w[t] = (w[t] * 2.0).min(1e4);
-                    }
-                }
-                eprintln!("{name} ring {ring} x{fac}:{line}");
-            }
-        }
-    }
-}
-
+/// Debug pictures: `QC_SHAPE=star8_tip30 cargo test --lib dump_svgs -- --ignored` writes /tmp/qc_<shape>_*.svg.
 #[cfg(test)]
 pub(crate) mod svg_debug {
     use super::*;
     use std::fmt::Write;
+
+    #[test]
+    #[ignore]
+    fn dump_svgs() {
+        let name = std::env::var("QC_SHAPE").unwrap_or_else(|_| "star8_tip30".into());
+        let tm =
+            load_shape(&crate::field::topology::tests::shapes_dir().join(format!("{name}.json")))
+                .expect("load")
+                .1;
+        let o = seamless_stage(&tm, 0, &Budget::unlimited()).expect("stage");
+        field_svg(
+            &o.mesh,
+            &o.topology,
+            Some(&o.layout),
+            &flipped(&o.uv),
+            &format!("/tmp/qc_{name}_field.svg"),
+        );
+        uv_svg(&o.mesh, &o.uv, &format!("/tmp/qc_{name}_uv.svg"));
+    }
 
     /// Mesh-space picture: boundary, crosses every few triangles, singularities, flipped triangles, cut graph.
     pub fn field_svg(

@@ -424,7 +424,7 @@ impl Topology {
     }
 
     /// A dipole: a short path (1–3 edges) between two regular interior vertices near the given triangles, chosen
-    /// by the RNG; its ends become valence 5 (start) and 3 (end). Returns the two ends.
+    /// by the RNG with a random sign. Returns (the new valence-5 vertex, the new valence-3 vertex).
     pub fn insert_dipole(
         &mut self,
         tm: &TriMesh,
@@ -494,7 +494,7 @@ impl Topology {
             };
             self.edit_path(tm, &path, sign);
             debug_assert!(self.poincare_hopf(tm), "Poincaré–Hopf broken by a dipole");
-            return Some(if sign > 0 { (x, a) } else { (a, x) });
+            return Some(if sign > 0 { (a, x) } else { (x, a) });
         }
         None
     }
@@ -586,9 +586,11 @@ pub(crate) mod tests {
 
     /// Loads a shared shape and triangulates it at h/3 (prepared).
     pub fn shape(name: &str) -> TriMesh {
-        crate::quadcover::load_shape(&shapes_dir().join(format!("{name}.json")))
-            .expect("shape")
-            .1
+        prepare(
+            crate::quadcover::load_shape(&shapes_dir().join(format!("{name}.json")))
+                .expect("shape")
+                .1,
+        )
     }
 
     fn field_from(tm: &TriMesh, f: impl Fn(P2) -> f64) -> CrossField {

@@ -111,6 +111,9 @@ impl Reduction {
 
 const DROP: f64 = 1e-12;
 
+/// A linear expression: terms and constant.
+type Expr = (Vec<(u32, f64)>, f64);
+
 fn add_term(e: &mut Vec<(u32, f64)>, j: u32, a: f64) {
     if let Some(t) = e.iter_mut().find(|t| t.0 == j) {
         t.1 += a;
@@ -128,7 +131,7 @@ pub fn eliminate(
     tol: f64,
 ) -> Result<Reduction> {
     // expr[j]: for an eliminated x_j, its expression in the currently free variables (terms, constant)
-    let mut expr: Vec<Option<(Vec<(u32, f64)>, f64)>> = vec![None; n_x];
+    let mut expr: Vec<Option<Expr>> = vec![None; n_x];
     // occ[j]: eliminated variables whose expression may mention the free x_j
     let mut occ: Vec<Vec<u32>> = vec![Vec::new(); n_x];
     let mut acc = vec![0.0f64; n_x];

@@ -2,3 +2,4 @@
 
 pub mod constraints;
 pub mod seamless;
+pub mod untangle;
