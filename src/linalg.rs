@@ -52,7 +52,7 @@ impl SpdSolver {
         let par = Par::Seq;
         let req = StackReq::any_of(&[
             symbolic.factorize_numeric_llt_scratch::<f64>(par, Default::default()),
-            symbolic.solve_in_place_scratch::<f64>(1, par),
+            symbolic.solve_in_place_scratch::<f64>(2, par),
         ]);
         let mem = MemBuffer::try_new(req).map_err(|e| internal("workspace", e))?;
         Ok(SpdSolver {
@@ -89,7 +89,11 @@ impl SpdSolver {
     }
     /// Solves in place (after `factor`).
     pub fn solve(&mut self, rhs: &mut [f64]) -> Result<()> {
-        if !self.factored || rhs.len() != self.n {
+        self.solve_cols(rhs, 1)
+    }
+    /// Solves for `k` ≤ 2 right-hand sides stored one after the other.
+    pub fn solve_cols(&mut self, rhs: &mut [f64], k: usize) -> Result<()> {
+        if !self.factored || rhs.len() != k * self.n || k > 2 {
             return Err(internal(
                 "solve",
                 "called before a successful factorisation or with a wrong length",
@@ -98,7 +102,7 @@ impl SpdSolver {
         let llt = LltRef::<'_, usize, f64>::new(&self.symbolic, &self.lval);
         llt.solve_in_place_with_conj(
             Conj::No,
-            MatMut::from_column_major_slice_mut(rhs, self.n, 1),
+            MatMut::from_column_major_slice_mut(rhs, self.n, k),
             Par::Seq,
             MemStack::new(&mut self.mem),
         );
@@ -141,6 +145,49 @@ mod tests {
                 .map(|(a, b)| (a - b).abs())
                 .fold(0.0, f64::max);
             assert!(err < 1e-9, "err {err}");
+        }
+    }
+}
+
+#[cfg(test)]
+mod bench {
+    use super::*;
+    #[test]
+    #[ignore]
+    fn grid_laplacian_timing() {
+        for m in [100usize, 150] {
+            let n = m * m;
+            let mut e = Vec::new();
+            let mut v = Vec::new();
+            for i in 0..m {
+                for j in 0..m {
+                    let k = i * m + j;
+                    e.push((k, k));
+                    v.push(4.01);
+                    if j + 1 < m {
+                        e.push((k + 1, k));
+                        v.push(-1.0);
+                    }
+                    if i + 1 < m {
+                        e.push((k + m, k));
+                        v.push(-1.0);
+                    }
+                }
+            }
+            let t = std::time::Instant::now();
+            let mut s = SpdSolver::new(n, &e).expect("p");
+            let a = t.elapsed().as_secs_f64() * 1e3;
+            let t = std::time::Instant::now();
+            s.factor(&v).expect("f");
+            let b = t.elapsed().as_secs_f64() * 1e3;
+            let t = std::time::Instant::now();
+            let mut r = vec![1.0; n];
+            s.solve(&mut r).expect("s");
+            let c = t.elapsed().as_secs_f64() * 1e3;
+            eprintln!(
+                "n {n}: symbolic {a:.1} ms, numeric {b:.1} ms, solve {c:.1} ms, L {}",
+                s.symbolic.len_val()
+            );
         }
     }
 }

@@ -748,3 +748,41 @@ pub(crate) mod svg_debug {
         let _ = std::fs::write(path, o);
     }
 }
+
+#[cfg(test)]
+mod profile {
+    use super::*;
+    use crate::field::prep::prepare;
+
+    #[test]
+    #[ignore]
+    fn profile_l_shape() {
+        let name = std::env::var("QC_SHAPE").unwrap_or_else(|_| "l_shape".into());
+        let tm =
+            load_shape(&crate::field::topology::tests::shapes_dir().join(format!("{name}.json")))
+                .expect("load")
+                .1;
+        for _ in 0..2 {
+            let t = Instant::now();
+            let m = prepare(tm.clone());
+            let a = ms(t);
+            let t = Instant::now();
+            let cf = cross_field(&m, &Budget::unlimited()).expect("f");
+            let b = ms(t);
+            let t = Instant::now();
+            let topo = Topology::new(&m, &cf);
+            let ph = topo.poincare_hopf(&m);
+            let c = ms(t);
+            let t = Instant::now();
+            let lay = layout(&m, &topo).expect("l");
+            let d = ms(t);
+            let t = Instant::now();
+            let mut integ = Integrator::new(&m, &lay, &[]).expect("i");
+            let e = ms(t);
+            let t = Instant::now();
+            let _x = integ.solve(&vec![1.0; m.n_tris()]).expect("s");
+            let f = ms(t);
+            eprintln!("prep {a:.1} field {b:.1} topo+ph {c:.1} ({ph}) layout {d:.1} integrator {e:.1} solve {f:.1}  n_y {}", integ.red.n_y);
+        }
+    }
+}

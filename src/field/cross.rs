@@ -96,29 +96,33 @@ pub fn cross_field(tm: &TriMesh, budget: &Budget) -> Result<CrossField> {
             }
             vals
         };
+        // the first pass without pull (harmonic), then the same pattern refactored once with the pull
         let mut target = vec![[0.0f64; 2]; nt];
         for pass in 0..=PULL_PASSES {
-            budget.check("cross field")?;
             let pull = if pass == 0 { 0.0 } else { PULL };
             if pass <= 1 {
                 solver.factor(&assemble(pull))?;
             }
+            budget.check("cross field")?;
+            let mut rhs = vec![0.0; 2 * nf];
             for c in 0..2 {
-                let mut rhs = vec![0.0; nf];
+                let r = &mut rhs[c * nf..(c + 1) * nf];
                 for (i, &t) in free.iter().enumerate() {
-                    rhs[i] = pull * area[t] / mean_area * target[t][c];
+                    r[i] = pull * area[t] / mean_area * target[t][c];
                 }
                 for &(t, u, w) in &edges {
                     if !held[t] && held[u] {
-                        rhs[idx[t]] += w * z[u][c];
+                        r[idx[t]] += w * z[u][c];
                     }
                     if held[t] && !held[u] {
-                        rhs[idx[u]] += w * z[t][c];
+                        r[idx[u]] += w * z[t][c];
                     }
                 }
-                solver.solve(&mut rhs)?;
+            }
+            solver.solve_cols(&mut rhs, 2)?;
+            for c in 0..2 {
                 for (i, &t) in free.iter().enumerate() {
-                    z[t][c] = rhs[i];
+                    z[t][c] = rhs[c * nf + i];
                 }
             }
             for &t in &free {
