@@ -786,3 +786,66 @@ mod profile {
         }
     }
 }
+
+#[cfg(test)]
+mod feature_tests {
+    use super::*;
+    use crate::domain::validate_polygon;
+    use crate::triangulate::triangulate;
+
+    fn run(
+        outer: &[[f64; 2]],
+        holes: &[Vec<[f64; 2]>],
+        feats: &[Vec<[f64; 2]>],
+        h_user: f64,
+    ) -> SeamlessOutcome {
+        let d = validate_polygon(outer, holes, feats, 30.0).expect("valid");
+        let h = h_user / d.transform.scale;
+        let tm = triangulate(&d, h / 3.0, h, &Budget::unlimited()).expect("tri");
+        seamless_stage(&tm, 0, &Budget::unlimited()).expect("stage")
+    }
+
+    fn check(o: &SeamlessOutcome) {
+        assert!(o.field.poincare_hopf);
+        assert_eq!(o.seamless.flipped, 0);
+        assert!(
+            o.seamless.max_seam_error < 1e-9,
+            "{:e}",
+            o.seamless.max_seam_error
+        );
+        for v in 0..o.mesh.n_verts() as u32 {
+            for (_, n) in o.topology.sector_counts(&o.mesh, v) {
+                assert!(
+                    n >= 1 || o.topology.fans.closed(v),
+                    "vertex {v} has a sector with {n} quads"
+                );
+            }
+        }
+    }
+
+    #[test]
+    fn square_with_hole_and_feature() {
+        let outer = vec![[0., 0.], [10., 0.], [10., 10.], [0., 10.]];
+        let holes = vec![vec![[4., 4.], [4., 6.], [6., 6.], [6., 4.]]];
+        let feats = vec![vec![[1., 2.], [2.5, 5.], [1., 8.]]];
+        check(&run(&outer, &holes, &feats, 0.5));
+    }
+
+    #[test]
+    fn sharp_feature_kink_and_feature_to_boundary() {
+        let outer = vec![[0., 0.], [20., 0.], [20., 10.], [0., 10.]];
+        // a 20° V feature (kink at (10, 2)) and a feature from the boundary into the domain
+        let a = 10f64.to_radians();
+        let feats = vec![
+            vec![
+                [10.0 - 6.0 * a.sin(), 2.0 + 6.0 * a.cos()],
+                [10., 2.],
+                [10.0 + 6.0 * a.sin(), 2.0 + 6.0 * a.cos()],
+            ],
+            vec![[0., 5.], [4., 5.]],
+        ];
+        let o = run(&outer, &[], &feats, 0.8);
+        check(&o);
+        assert!(o.field.corners_fixed >= 1, "the 20° kink needs a fix");
+    }
+}
