@@ -144,6 +144,32 @@ pub struct SeamlessOutcome {
     pub timings: StageTimings,
 }
 
+impl SeamlessOutcome {
+    /// `{ "field": …, "seamless": …, "timings_ms": { "field_ms", "topology_ms", "integration_ms" } }` with
+    /// positions in internal coordinates (`to_user` converts them).
+    pub fn diagnostics_json(&self) -> serde_json::Value {
+        let v = |x: serde_json::Result<serde_json::Value>| x.unwrap_or(serde_json::Value::Null);
+        let mut m = serde_json::Map::new();
+        m.insert("field".into(), v(serde_json::to_value(&self.field)));
+        m.insert("seamless".into(), v(serde_json::to_value(&self.seamless)));
+        m.insert("timings_ms".into(), v(serde_json::to_value(&self.timings)));
+        serde_json::Value::Object(m)
+    }
+    /// Converts every position of the diagnostics to user coordinates.
+    pub fn to_user(&mut self, t: &crate::domain::Transform) {
+        for s in &mut self.field.singularities {
+            s.position = t.to_user(s.position);
+        }
+        for b in &mut self.field.boundary_counts {
+            b.position = t.to_user(b.position);
+        }
+        for d in &mut self.field.dipoles {
+            d.from = t.to_user(d.from);
+            d.to = t.to_user(d.to);
+        }
+    }
+}
+
 fn ms(t: Instant) -> f64 {
     t.elapsed().as_secs_f64() * 1e3
 }
@@ -362,7 +388,7 @@ fn median(mut v: Vec<f64>) -> f64 {
     }
 }
 
-/// Runs the seamless stage on every shape of a directory; one line per shape and the medians.
+/// Runs the seamless stage on every shape of a directory (seed 0); one line per shape and the medians.
 pub fn bench_seamless(shapes_dir: &Path) -> String {
     use std::fmt::Write;
     let mut out = String::new();
@@ -377,7 +403,7 @@ pub fn bench_seamless(shapes_dir: &Path) -> String {
     paths.sort();
     let _ = writeln!(
         out,
-        "{:<22} {:>6} {:>5} {:>5} {:>4} {:>4} {:>5} {:>9} {:>8} {:>8} {:>8} {:>8}",
+        "{:<22} {:>6} {:>5} {:>5} {:>4} {:>4} {:>5} {:>9} {:>8} {:>8} {:>8} {:>8} {:>8}",
         "shape",
         "tris",
         "sing",
@@ -389,9 +415,11 @@ pub fn bench_seamless(shapes_dir: &Path) -> String {
         "field",
         "topo",
         "integr",
-        "total"
+        "total",
+        "cpu"
     );
-    let (mut tf, mut tt, mut ti, mut tot) = (Vec::new(), Vec::new(), Vec::new(), Vec::new());
+    let (mut tf, mut tt, mut ti, mut tot, mut tcpu) =
+        (Vec::new(), Vec::new(), Vec::new(), Vec::new(), Vec::new());
     for p in paths {
         let name = p
             .file_stem()
@@ -404,13 +432,15 @@ pub fn bench_seamless(shapes_dir: &Path) -> String {
                 continue;
             }
         };
+        let cpu0 = thread_cpu_ms();
         match seamless_stage(&tm, 0, &Budget::unlimited()) {
             Ok(o) => {
+                let cpu = thread_cpu_ms() - cpu0;
                 let t = &o.timings;
                 let total = t.field_ms + t.topology_ms + t.integration_ms;
                 let _ = writeln!(
                     out,
-                    "{:<22} {:>6} {:>5} {:>5} {:>4} {:>4} {:>5} {:>9.1e} {:>8.1} {:>8.1} {:>8.1} {:>8.1}",
+                    "{:<22} {:>6} {:>5} {:>5} {:>4} {:>4} {:>5} {:>9.1e} {:>8.1} {:>8.1} {:>8.1} {:>8.1} {:>8.1}",
                     name,
                     o.mesh.n_tris(),
                     o.field.singularities.len(),
@@ -422,8 +452,10 @@ pub fn bench_seamless(shapes_dir: &Path) -> String {
                     t.field_ms,
                     t.topology_ms,
                     t.integration_ms,
-                    total
+                    total,
+                    cpu
                 );
+                tcpu.push(cpu);
                 tf.push(t.field_ms);
                 tt.push(t.topology_ms);
                 ti.push(t.integration_ms);
@@ -436,7 +468,7 @@ pub fn bench_seamless(shapes_dir: &Path) -> String {
     }
     let _ = writeln!(
         out,
-        "{:<22} {:>6} {:>5} {:>5} {:>4} {:>4} {:>5} {:>9} {:>8.1} {:>8.1} {:>8.1} {:>8.1}",
+        "{:<22} {:>6} {:>5} {:>5} {:>4} {:>4} {:>5} {:>9} {:>8.1} {:>8.1} {:>8.1} {:>8.1} {:>8.1}",
         "median",
         "",
         "",
@@ -448,9 +480,30 @@ pub fn bench_seamless(shapes_dir: &Path) -> String {
         median(tf),
         median(tt),
         median(ti),
-        median(tot)
+        median(tot),
+        median(tcpu)
+    );
+    let _ = writeln!(
+        out,
+        "columns: triangles (prepared), interior singularities, low-angle corner fixes, dipoles, solves of the kept \
+         integration, flipped triangles, max seam error / uv diagonal; wall ms of field, topology, integration, total; \
+         thread CPU ms of the whole stage (less sensitive to a loaded machine)"
     );
     out
+}
+
+/// CPU time of the calling thread, ms.
+fn thread_cpu_ms() -> f64 {
+    let mut ts = libc::timespec {
+        tv_sec: 0,
+        tv_nsec: 0,
+    };
+    // SAFETY: clock_gettime only writes the timespec it is given
+    let r = unsafe { libc::clock_gettime(libc::CLOCK_THREAD_CPUTIME_ID, &mut ts) };
+    if r != 0 {
+        return f64::NAN;
+    }
+    ts.tv_sec as f64 * 1e3 + ts.tv_nsec as f64 * 1e-6
 }
 
 #[cfg(test)]
@@ -530,9 +583,12 @@ mod tests {
                 .iter()
                 .enumerate()
                 .all(|(t, _)| seamless::uv_det(&o.uv, t) > 0.0));
-            let json = serde_json::to_value(&o.field).expect("field json");
-            assert_eq!(json["poincare_hopf"], serde_json::Value::Bool(true));
-            serde_json::to_value(&o.seamless).expect("seamless json");
+            let json = o.diagnostics_json();
+            assert_eq!(
+                json["field"]["poincare_hopf"],
+                serde_json::Value::Bool(true)
+            );
+            assert_eq!(json["seamless"]["flipped"], serde_json::json!(0));
         }
         eprintln!("every_shape_integrates: {:.1} s", t.elapsed().as_secs_f64());
     }

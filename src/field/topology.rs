@@ -112,6 +112,23 @@ impl Topology {
     /// Interior vertex: valence; boundary vertex: quad count n_v (sum over its sectors).
     pub fn count(&self, tm: &TriMesh, v: u32) -> i32 {
         let closed = self.fans.closed(v);
+        if closed {
+            // 4 − Σp over the closed fan, without building it
+            let h0 = self.fans.out[v as usize];
+            if h0 == NONE {
+                return 0;
+            }
+            let (mut h, mut s, mut k) = (h0, 0, 0);
+            loop {
+                s += self.p[TriMesh::prev(h) as usize];
+                h = Fans::ccw(tm, h);
+                k += 1;
+                if h == h0 || h == NONE || k > tm.opp.len() {
+                    break;
+                }
+            }
+            return 4 - s;
+        }
         self.fans
             .sectors(tm, v)
             .iter()
