@@ -44,6 +44,8 @@ pub struct QuantDiagnostics {
     pub max_integer_error: f64,
     /// Σ uv area (= the quad count of a valid integer grid map).
     pub uv_area: f64,
+    /// Newton iterations of the foldover-free backstop.
+    pub untangle_iterations: usize,
     /// Factor applied to the seamless map so that its uv area is area/h².
     pub scale: f64,
 }
@@ -357,7 +359,27 @@ pub fn quantize(so: &SeamlessOutcome, budget: &Budget) -> Result<Quantized> {
     let mut integ = Integrator::new(tm, lay, &fixed)?;
     diag.flips_after_rounding = flips_now;
     let res = integrate(tm, lay, &mut integ, budget)?;
-    diag.flips_repaired = diag.flips_after_rounding.saturating_sub(res.flipped);
+    let (mut xf, mut nflip) = (res.x, res.flipped);
+    // backstop: the foldover-free optimiser with every integer held, on 3 then 8 vertex rings around the flips
+    // (the whole mesh is too slow for a request: 50 s on seal_ucup in the dev profile)
+    for rings in [Some(3), Some(8)] {
+        if nflip == 0 {
+            break;
+        }
+        budget.check("quantization untangle")?;
+        let u = crate::param::untangle::untangle(tm, lay, &integ.red, &xf, rings, budget)?;
+        diag.untangle_iterations += u.iterations;
+        if u.flipped < nflip {
+            xf = u.x;
+            nflip = u.flipped;
+        }
+    }
+    diag.flips_repaired = diag.flips_after_rounding.saturating_sub(nflip);
+    let res = crate::param::seamless::Integration {
+        x: xf,
+        flipped: nflip,
+        ..res
+    };
     let uv = corner_uv(lay, &res.x);
     diag.max_integer_error = cands
         .iter()
