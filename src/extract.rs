@@ -423,9 +423,25 @@ pub fn extract(igm: &IntegerGridMap) -> Result<Extracted, String> {
             continue; // an open walk: ends at the boundary (outer side of a boundary edge)
         }
         if cyc.len() != 4 {
+            let at: Vec<String> = cyc
+                .iter()
+                .take(8)
+                .map(|&c| {
+                    let (t, b) = points[edges[c as usize].0 as usize].origin;
+                    let tri = tm.tris[t as usize];
+                    let p = (0..3).fold([0.0, 0.0], |a, k| {
+                        [
+                            a[0] + b[k] * tm.verts[tri[k] as usize][0],
+                            a[1] + b[k] * tm.verts[tri[k] as usize][1],
+                        ]
+                    });
+                    format!("({:.4}, {:.4})", p[0], p[1])
+                })
+                .collect();
             return Err(format!(
-                "a face of the grid graph has {} sides, not 4",
-                cyc.len()
+                "a face of the grid graph has {} sides, not 4, at internal {}",
+                cyc.len(),
+                at.join(" ")
             ));
         }
         quads.push([
