@@ -183,14 +183,16 @@ pub fn quantize(so: &SeamlessOutcome, budget: &Budget) -> Result<Quantized> {
         ..Default::default()
     };
     // independent subset, in priority order
-    let base = Integrator::new(tm, lay, &[])?;
+    // the rank test needs only the elimination, not a factorisation
+    let base =
+        crate::param::constraints::eliminate(lay.n_vars, &lay.relations, &lay.priority, 1e-9)?;
     let mut rank = RankTest::new();
     let mut free: Vec<usize> = Vec::new();
     for (i, f) in cands.iter().enumerate() {
         if i % 256 == 0 {
             budget.check("quantization")?;
         }
-        if rank.add(f, &base.red.rows) {
+        if rank.add(f, &base.rows) {
             free.push(i);
         }
     }
