@@ -108,3 +108,39 @@ fn cli_meshes_a_case_file_to_every_format() {
     assert_eq!(o.stdout, disk);
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+#[test]
+fn cli_bench_prints_figures_per_case() {
+    let bin = env!("CARGO_BIN_EXE_quadmesh");
+    let dir = std::env::temp_dir().join(format!("quadmesh-bench-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).expect("tmp");
+    std::fs::copy(
+        format!(
+            "{}/tests/data/shapes/square.json",
+            env!("CARGO_MANIFEST_DIR")
+        ),
+        dir.join("square.json"),
+    )
+    .expect("copy");
+    let o = Command::new(bin)
+        .args(["bench"])
+        .arg(&dir)
+        .args(["--repeat", "1"])
+        .output()
+        .expect("run");
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let text = String::from_utf8_lossy(&o.stdout);
+    let row = text
+        .lines()
+        .find(|l| l.starts_with("square"))
+        .expect("a row for the case");
+    assert!(
+        row.contains("quadcover") && row.contains("tri-split"),
+        "{row}"
+    );
+    assert!(
+        text.contains("| all-quad valid meshes without fallback | 1 / 1 | 1 / 1 |"),
+        "{text}"
+    );
+    let _ = std::fs::remove_dir_all(&dir);
+}
