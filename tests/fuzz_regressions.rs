@@ -21,9 +21,11 @@ fn fuzz_regressions_neither_panic_nor_hang() {
         let t = Instant::now();
         let out = catch_unwind(AssertUnwindSafe(|| {
             let req = pipeline::parse_request(&body)?;
+            #[allow(clippy::needless_update)] // robust to new limit fields
             let limits = Limits {
                 max_vertices: 5_000,
                 max_quads: 5_000,
+                ..Limits::default()
             };
             pipeline::mesh(&req, &limits, &Budget::new(Duration::from_millis(500))).map(|_| ())
         }));

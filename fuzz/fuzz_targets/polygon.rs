@@ -25,15 +25,30 @@ struct Input {
 fn pts(v: &[(i8, i8)], s: f64, off: (i8, i8), max: usize) -> Vec<[f64; 2]> {
     v.iter()
         .take(max)
-        .map(|&(x, y)| [(x as f64 + off.0 as f64 * 100.0) * s, (y as f64 + off.1 as f64 * 100.0) * s])
+        .map(|&(x, y)| {
+            [
+                (x as f64 + off.0 as f64 * 100.0) * s,
+                (y as f64 + off.1 as f64 * 100.0) * s,
+            ]
+        })
         .collect()
 }
 
 fuzz_target!(|inp: Input| {
     let s = 10f64.powi((inp.exp % 301) as i32);
     let outer = pts(&inp.outer, s, inp.offset, 48);
-    let holes: Vec<_> = inp.holes.iter().take(4).map(|h| pts(h, s, inp.offset, 16)).collect();
-    let features: Vec<_> = inp.features.iter().take(4).map(|f| pts(f, s, inp.offset, 8)).collect();
+    let holes: Vec<_> = inp
+        .holes
+        .iter()
+        .take(4)
+        .map(|h| pts(h, s, inp.offset, 16))
+        .collect();
+    let features: Vec<_> = inp
+        .features
+        .iter()
+        .take(4)
+        .map(|f| pts(f, s, inp.offset, 8))
+        .collect();
     let mut options = json!({
         "algorithm": if inp.quadcover { "quadcover" } else { "tri-split" },
     });
@@ -54,6 +69,7 @@ fuzz_target!(|inp: Input| {
     let limits = Limits {
         max_vertices: 5_000,
         max_quads: 5_000,
+        ..Limits::default()
     };
     let _ = pipeline::mesh(&req, &limits, &Budget::new(Duration::from_millis(500)));
 });
