@@ -472,22 +472,36 @@ fn prepare(
 }
 
 /// Checks a quad mesh before it may be returned; Err says what failed.
+/// Checks a quad mesh before it may be returned: Ok(Err(reason)) when it fails, Err(problem) when the budget ran out.
 pub fn validate_quads(
     q: &QuadMesh,
     tm: &TriMesh,
     input_boundary: &[(P2, P2)],
     hausdorff_rel_max: f64,
-) -> std::result::Result<f64, String> {
-    q.check()?;
-    let topo = quality::topology(q.verts.len(), &q.quads);
-    for &c in &q.corners {
-        if c as usize >= q.verts.len() || topo.incident[c as usize] == 0 {
-            return Err("an input corner is not a quad vertex".into());
-        }
+    budget: &Budget,
+) -> Result<std::result::Result<f64, String>> {
+    if let Err(e) = q.check() {
+        return Ok(Err(e));
     }
-    for &c in &tm.corners {
-        if !q.corners.contains(&c) && !q.verts.iter().any(|&p| p == tm.verts[c as usize]) {
-            return Err("an input corner is missing from the quad mesh".into());
+    budget.check("validate")?;
+    let topo = quality::topology(q.verts.len(), &q.quads);
+    if q.corners.len() != tm.corners.len() {
+        return Ok(Err(format!(
+            "{} of {} input corners are quad vertices",
+            q.corners.len(),
+            tm.corners.len()
+        )));
+    }
+    for (&qc, &tc) in q.corners.iter().zip(&tm.corners) {
+        let ok = (qc as usize) < q.verts.len()
+            && topo.incident[qc as usize] > 0
+            && crate::geom::dist(q.verts[qc as usize], tm.verts[tc as usize]) <= 1e-12;
+        if !ok {
+            let u = tm.verts[tc as usize];
+            return Ok(Err(format!(
+                "the input corner at internal ({:.4}, {:.4}) is not a quad vertex",
+                u[0], u[1]
+            )));
         }
     }
     let mesh_b: Vec<(P2, P2)> = topo
@@ -495,13 +509,13 @@ pub fn validate_quads(
         .iter()
         .map(|&(a, b)| (q.verts[a as usize], q.verts[b as usize]))
         .collect();
-    let hd = quality::hausdorff(&mesh_b, input_boundary, tm.h / 20.0) / tm.h;
+    let hd = quality::hausdorff(&mesh_b, input_boundary, tm.h / 20.0, budget)? / tm.h;
     if hd > hausdorff_rel_max {
-        return Err(format!(
+        return Ok(Err(format!(
             "the quad boundary is {hd:.3} h from the input boundary"
-        ));
+        )));
     }
-    Ok(hd)
+    Ok(Ok(hd))
 }
 
 /// Meshes a request: validation, triangulation, meshing, checks, quality, answer in user coordinates.
@@ -536,7 +550,8 @@ pub fn mesh(req: &MeshRequest, limits: &Limits, budget: &Budget) -> Result<Meshe
                     &qc.mesh,
                     &p.input_boundary,
                     QUADCOVER_MAX_HAUSDORFF,
-                );
+                    budget,
+                )?;
                 timer.lap("validate");
                 match check {
                     Ok(_) => {
@@ -597,7 +612,7 @@ pub fn mesh(req: &MeshRequest, limits: &Limits, budget: &Budget) -> Result<Meshe
     let q = tri_split(&p.tm);
     timer.lap("tri_split");
     budget.check("validate")?;
-    validate_quads(&q, &p.tm, &p.input_boundary, 1e-9).map_err(|e| {
+    validate_quads(&q, &p.tm, &p.input_boundary, 1e-9, budget)?.map_err(|e| {
         Problem::new(
             ProblemKind::Internal,
             format!("the tri-split mesh failed its check: {e}"),
@@ -893,7 +908,8 @@ fn finish(
         })
         .collect();
     budget.check("quality")?;
-    let (mut qual, irregular) = quality::quality(&q.verts, &q.quads, &p.input_boundary, p.tm.h);
+    let (mut qual, irregular) =
+        quality::quality(&q.verts, &q.quads, &p.input_boundary, p.tm.h, budget)?;
     if !steps.is_empty() {
         let (per, worst) = quality::per_step(&steps, &q.quads);
         qual.per_step = Some(per);

@@ -273,11 +273,16 @@ impl SegGrid {
 }
 
 /// Two-sided Hausdorff distance between two segment sets, sampling both at `step`.
-pub fn hausdorff(a: &[(P2, P2)], b: &[(P2, P2)], step: f64) -> f64 {
+pub fn hausdorff(
+    a: &[(P2, P2)],
+    b: &[(P2, P2)],
+    step: f64,
+    budget: &crate::budget::Budget,
+) -> crate::problem::Result<f64> {
     if a.is_empty() || b.is_empty() {
-        return 0.0;
+        return Ok(0.0);
     }
-    let one = |from: &[(P2, P2)], to: &[(P2, P2)]| -> f64 {
+    let one = |from: &[(P2, P2)], to: &[(P2, P2)]| -> crate::problem::Result<f64> {
         let samples: Vec<P2> = from
             .iter()
             .flat_map(|&(p, q)| {
@@ -286,9 +291,16 @@ pub fn hausdorff(a: &[(P2, P2)], b: &[(P2, P2)], step: f64) -> f64 {
             })
             .collect();
         let grid = SegGrid::new(to.to_vec(), &samples);
-        samples.iter().map(|&s| grid.nearest(s)).fold(0.0, f64::max)
+        let mut m: f64 = 0.0;
+        for (k, &x) in samples.iter().enumerate() {
+            if k % 8192 == 0 {
+                budget.check("quality")?;
+            }
+            m = m.max(grid.nearest(x));
+        }
+        Ok(m)
     };
-    one(a, b).max(one(b, a))
+    Ok(one(a, b)?.max(one(b, a)?))
 }
 
 /// Everything but `per_step`: figures at the initial positions, topology, boundary fidelity against the input
@@ -298,7 +310,8 @@ pub fn quality(
     quads: &[[u32; 4]],
     input_boundary: &[(P2, P2)],
     h: f64,
-) -> (Quality, Vec<(u32, u32)>) {
+    budget: &crate::budget::Budget,
+) -> crate::problem::Result<(Quality, Vec<(u32, u32)>)> {
     let topo = topology(verts.len(), quads);
     let (irr, ni, nb) = irregular_vertices(verts, quads, &topo);
     let mesh_b: Vec<(P2, P2)> = topo
@@ -306,7 +319,8 @@ pub fn quality(
         .iter()
         .map(|&(a, b)| (verts[a as usize], verts[b as usize]))
         .collect();
-    let hd = hausdorff(&mesh_b, input_boundary, h / 20.0);
+    budget.check("quality")?;
+    let hd = hausdorff(&mesh_b, input_boundary, h / 20.0, budget)?;
     let q = Quality {
         quads: quads.len(),
         vertices: topo.incident.iter().filter(|&&c| c > 0).count(),
@@ -317,7 +331,7 @@ pub fn quality(
         per_step: None,
         worst_step: None,
     };
-    (q, irr)
+    Ok((q, irr))
 }
 
 /// Per-step figures (k = 1..K) and the worst step (lowest min scaled Jacobian, first on ties).
@@ -389,7 +403,8 @@ mod tests {
             ([2., 2.], [0., 2.]),
             ([0., 2.], [0., 0.]),
         ];
-        let (qq, irr) = quality(&v, &q, &b, 1.0);
+        let (qq, irr) =
+            quality(&v, &q, &b, 1.0, &crate::budget::Budget::unlimited()).expect("quality");
         assert_eq!(qq.irregular_interior, 0);
         assert_eq!(qq.irregular_boundary, 0, "{irr:?}");
         assert!(qq.boundary_hausdorff_rel < 1e-12);
@@ -399,7 +414,8 @@ mod tests {
             ([2.5, 2.], [0., 2.]),
             ([0., 2.], [0., 0.]),
         ];
-        let (qq, _) = quality(&v, &q, &shifted, 1.0);
+        let (qq, _) =
+            quality(&v, &q, &shifted, 1.0, &crate::budget::Budget::unlimited()).expect("quality");
         assert!(
             (qq.boundary_hausdorff_rel - 0.5).abs() < 0.05,
             "{}",
