@@ -217,6 +217,17 @@ fn queue_timed_out(waited: Duration, timeout: Duration) -> Problem {
     p
 }
 
+/// Hands the freed memory of a finished job back to the OS. glibc keeps the peak of each thread's arena
+/// otherwise, so RSS climbs with the largest concurrent jobs seen (measured: 292 → 379 MiB over three load runs of
+/// the default path) even though nothing leaks.
+fn release_memory() {
+    #[cfg(all(target_os = "linux", target_env = "gnu"))]
+    // SAFETY: malloc_trim only returns free pages of the allocator's heaps to the OS; it takes no pointers.
+    unsafe {
+        libc::malloc_trim(0);
+    }
+}
+
 fn shutting_down() -> Problem {
     let mut p = Problem::new(
         ProblemKind::ShuttingDown,
@@ -249,6 +260,7 @@ fn worker(rx: Arc<Mutex<Receiver<Job>>>, sh: Arc<Shared>) {
         sh.running.fetch_add(1, Ordering::Relaxed);
         metrics::gauge!("quadmesh_jobs_in_flight").set(sh.running.load(Ordering::Relaxed) as f64);
         (job.task)(None);
+        release_memory();
         sh.running.fetch_sub(1, Ordering::Relaxed);
         metrics::gauge!("quadmesh_jobs_in_flight").set(sh.running.load(Ordering::Relaxed) as f64);
     }
