@@ -10,6 +10,7 @@ pub mod geom;
 pub mod io;
 pub mod linalg;
 pub mod meshinput;
+pub mod multi;
 pub mod param;
 pub mod pipeline;
 pub mod problem;

@@ -520,7 +520,11 @@ pub fn mesh(req: &MeshRequest, limits: &Limits, budget: &Budget) -> Result<Meshe
         let p = prepare(req, limits, budget, QUADCOVER_TRI_SIZE)?;
         timer.lap("triangulate");
         let mut partial: [Option<serde_json::Value>; 3] = [None, None, None];
-        let res = quadcover_mesh(&p, seed, budget, &mut timer, &mut partial, &mut overlays);
+        // multi-geometry (src/multi.rs): steps_mode optimize, the default when steps are given
+        let optimize = !p.steps.is_empty()
+            && req.options.as_ref().and_then(|o| o.steps_mode)
+                != Some(crate::request::StepsMode::Evaluate);
+        let res = quadcover_mesh(&p, seed, budget, &mut timer, &mut partial, &mut overlays, optimize);
         if res.is_err() {
             let [f, s, q] = partial;
             qc_diag = Some((
@@ -703,8 +707,13 @@ fn quadcover_mesh(
     timer: &mut Timer,
     partial: &mut [Option<serde_json::Value>; 3],
     overlays: &mut Option<(crate::io::svg::FieldOverlay, crate::io::svg::UvOverlay)>,
+    optimize: bool,
 ) -> Result<QuadcoverResult> {
-    let so = crate::quadcover::seamless_stage(&p.tm, seed, budget)?;
+    let so = if optimize {
+        crate::multi::seamless_stage_steps(&p.tm, &p.steps, seed, budget)?
+    } else {
+        crate::quadcover::seamless_stage(&p.tm, seed, budget)?
+    };
     *overlays = Some((
         field_overlay(p, &so),
         uv_overlay(&p.transform, &so.mesh, &so.uv),
@@ -724,6 +733,7 @@ fn quadcover_mesh(
         "corners_fixed_to_valence5": f.corners_fixed_to_valence5,
         "dipoles": f.dipoles.iter().map(|d| serde_json::json!({"from": user_pt(t, d.from), "to": user_pt(t, d.to)})).collect::<Vec<_>>(),
         "poincare_hopf": f.poincare_hopf,
+        "steps_count_edits": f.steps_count_edits,
     });
     let seamless = serde_json::to_value(&so.seamless).unwrap_or_default();
     partial[0] = Some(field.clone());

@@ -97,6 +97,8 @@ pub struct FieldDiagnostics {
     pub corners_fixed_to_valence5: usize,
     pub dipoles: Vec<Dipole>,
     pub poincare_hopf: bool,
+    /// Multi-geometry: path edits that raised a boundary count to the best one over the steps.
+    pub steps_count_edits: usize,
 }
 
 #[derive(Debug, Clone, Serialize, PartialEq)]
@@ -283,9 +285,23 @@ pub fn integrate_with_retries(
 
 /// Prepared mesh → cross field → topology → seamless map, with diagnostics and timings.
 pub fn seamless_stage(tm: &TriMesh, seed: u64, budget: &Budget) -> Result<SeamlessOutcome> {
+    seamless_stage_with(tm, seed, budget, &|_, _, _| Ok(0))
+}
+
+/// A topology edit run after the low-angle corner fixes (multi-geometry: boundary counts from the steps); it may
+/// mark vertices as corners of the prepared mesh. Returns the number of path edits.
+pub type TopologyHook<'a> = dyn Fn(&mut TriMesh, &mut Topology, &Budget) -> Result<usize> + 'a;
+
+/// `seamless_stage` with a topology hook (multi-geometry, src/multi.rs).
+pub fn seamless_stage_with(
+    tm: &TriMesh,
+    seed: u64,
+    budget: &Budget,
+    hook: &TopologyHook<'_>,
+) -> Result<SeamlessOutcome> {
     let t0 = Instant::now();
     budget.check("field")?;
-    let mesh = try_prepare(tm.clone())?;
+    let mut mesh = try_prepare(tm.clone())?;
     let cf = cross_field(&mesh, budget)?;
     let field_ms = ms(t0);
 
@@ -295,6 +311,9 @@ pub fn seamless_stage(tm: &TriMesh, seed: u64, budget: &Budget) -> Result<Seamle
     let mut edited = topo.split_high_index(&mesh)? > 0;
     let fixes = topo.fix_low_corners(&mesh, budget)?;
     edited |= !fixes.is_empty();
+    let steps_count_edits = hook(&mut mesh, &mut topo, budget)?;
+    edited |= steps_count_edits > 0;
+    let mesh = mesh;
     if edited {
         topo.resmooth(&mesh, budget)?;
     }
@@ -346,6 +365,7 @@ pub fn seamless_stage(tm: &TriMesh, seed: u64, budget: &Budget) -> Result<Seamle
         corners_fixed_to_valence5: fixes.iter().filter(|f| f.to_valence5).count(),
         dipoles,
         poincare_hopf: topo.poincare_hopf(&mesh),
+        steps_count_edits,
     };
     let seamless = SeamlessDiagnostics {
         flipped: best.flipped,

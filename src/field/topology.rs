@@ -280,7 +280,6 @@ impl Topology {
     /// interior vertex 1–2 h inside (it becomes valence 3).
     pub fn fix_low_corners(&mut self, tm: &TriMesh, budget: &Budget) -> Result<Vec<CornerFix>> {
         let mut fixes = Vec::new();
-        let h = tm.h;
         for v in 0..tm.n_verts() as u32 {
             if self.fans.closed(v) {
                 continue;
@@ -292,109 +291,117 @@ impl Topology {
                 else {
                     break;
                 };
-                let first: Vec<u32> = sector[1..].to_vec();
-                if first.is_empty() {
-                    return Err(Problem::new(
-                        ProblemKind::Internal,
-                        format!("corner vertex {v} has a single-triangle sector with {n} quads: preparation missed it"),
-                    ));
-                }
-                // bisector of the sector
-                let alpha: f64 = sector.iter().map(|&hh| corner_angle(tm, hh)).sum();
-                let pv = tm.verts[v as usize];
-                let d0 = geom::sub(tm.verts[tm.to(sector[0]) as usize], pv);
-                let a0 = d0[1].atan2(d0[0]) + 0.5 * alpha;
-                let dir = [a0.cos(), a0.sin()];
-                let perp = |x: P2| -> f64 {
-                    let r = geom::sub(x, pv);
-                    let s = geom::dot(r, dir);
-                    if s <= 0.0 {
-                        geom::norm(r)
-                    } else {
-                        geom::cross(dir, r).abs()
-                    }
-                };
-                let sing: Vec<P2> = self
-                    .singularities(tm)
-                    .iter()
-                    .map(|&(s, _)| tm.verts[s as usize])
-                    .collect();
-                let mut choice: Option<(u32, bool)> = None;
-                let mut radius = 10.0 * h;
-                let mut par = Vec::new();
-                for _ in 0..40 {
-                    let (dist, p) = self.dijkstra(tm, v, &first, radius);
-                    par = p;
-                    // valence-5 end within 3h
-                    let mut best5: Option<(f64, u32)> = None;
-                    let mut best4: Option<(f64, u32)> = None;
-                    for x in 0..tm.n_verts() as u32 {
-                        let d = dist[x as usize];
-                        if !d.is_finite() || x == v || !self.interior_free(x) {
-                            continue;
-                        }
-                        let val = self.count(tm, x);
-                        let px = tm.verts[x as usize];
-                        // geometric distance for the choice, the path cost only for reachability
-                        let d = geom::dist(px, pv);
-                        if val == 5 && d <= 3.0 * h && best5.is_none_or(|(bd, _)| d < bd) {
-                            best5 = Some((d, x));
-                        }
-                        if val == 4 {
-                            let near_bnd = self
-                                .fans
-                                .fan(tm, x)
-                                .iter()
-                                .any(|&hh| self.fans.boundary[tm.to(hh) as usize]);
-                            let near_sing = sing.iter().any(|&s| geom::dist(s, px) < h);
-                            let score = (d - 1.5 * h).abs()
-                                + 2.0 * perp(px)
-                                + if near_bnd { 0.5 * h } else { 0.0 }
-                                + if near_sing { h } else { 0.0 };
-                            if best4.is_none_or(|(bs, _)| score < bs) {
-                                best4 = Some((score, x));
-                            }
-                        }
-                    }
-                    choice = best5
-                        .map(|(_, x)| (x, true))
-                        .or(best4.map(|(_, x)| (x, false)));
-                    if choice.is_some() || radius > 1e3 {
-                        break;
-                    }
-                    radius *= 2.0;
-                }
-                let Some((w, to5)) = choice else {
-                    return Err(Problem::new(
-                        ProblemKind::Internal,
-                        format!(
-                            "no interior vertex reachable from the low-angle corner at {:?}",
-                            tm.verts[v as usize]
-                        ),
-                    ));
-                };
-                let path = Self::path_to(tm, &par, v, w);
-                #[cfg(debug_assertions)]
-                let (nv0, nw0) = (self.count(tm, v), self.count(tm, w));
-                self.edit_path(tm, &path, 1);
-                #[cfg(debug_assertions)]
-                {
-                    debug_assert_eq!(self.count(tm, v), nv0 + 1);
-                    debug_assert_eq!(self.count(tm, w), nw0 - 1);
-                }
-                debug_assert!(
-                    self.poincare_hopf(tm),
-                    "Poincaré–Hopf broken by a corner fix"
-                );
-                fixes.push(CornerFix {
-                    vertex: v,
-                    end: w,
-                    to_valence5: to5,
-                    path,
-                });
+                fixes.push(self.raise_sector(tm, v, &sector, n)?);
             }
         }
         Ok(fixes)
+    }
+
+    /// One more quad in the sector `sector` of boundary vertex v (current count n) by a path edit into the domain
+    /// along the sector's bisector: to a valence-5 vertex within 3h (it becomes regular), else to a regular interior
+    /// vertex 1–2 h inside (it becomes valence 3).
+    pub fn raise_sector(&mut self, tm: &TriMesh, v: u32, sector: &[u32], n: i32) -> Result<CornerFix> {
+        let h = tm.h;
+        let first: Vec<u32> = sector[1..].to_vec();
+        if first.is_empty() {
+            return Err(Problem::new(
+                ProblemKind::Internal,
+                format!("corner vertex {v} has a single-triangle sector with {n} quads: preparation missed it"),
+            ));
+        }
+        // bisector of the sector
+        let alpha: f64 = sector.iter().map(|&hh| corner_angle(tm, hh)).sum();
+        let pv = tm.verts[v as usize];
+        let d0 = geom::sub(tm.verts[tm.to(sector[0]) as usize], pv);
+        let a0 = d0[1].atan2(d0[0]) + 0.5 * alpha;
+        let dir = [a0.cos(), a0.sin()];
+        let perp = |x: P2| -> f64 {
+            let r = geom::sub(x, pv);
+            let s = geom::dot(r, dir);
+            if s <= 0.0 {
+                geom::norm(r)
+            } else {
+                geom::cross(dir, r).abs()
+            }
+        };
+        let sing: Vec<P2> = self
+            .singularities(tm)
+            .iter()
+            .map(|&(s, _)| tm.verts[s as usize])
+            .collect();
+        let mut choice: Option<(u32, bool)> = None;
+        let mut radius = 10.0 * h;
+        let mut par = Vec::new();
+        for _ in 0..40 {
+            let (dist, p) = self.dijkstra(tm, v, &first, radius);
+            par = p;
+            // valence-5 end within 3h
+            let mut best5: Option<(f64, u32)> = None;
+            let mut best4: Option<(f64, u32)> = None;
+            for x in 0..tm.n_verts() as u32 {
+                let d = dist[x as usize];
+                if !d.is_finite() || x == v || !self.interior_free(x) {
+                    continue;
+                }
+                let val = self.count(tm, x);
+                let px = tm.verts[x as usize];
+                // geometric distance for the choice, the path cost only for reachability
+                let d = geom::dist(px, pv);
+                if val == 5 && d <= 3.0 * h && best5.is_none_or(|(bd, _)| d < bd) {
+                    best5 = Some((d, x));
+                }
+                if val == 4 {
+                    let near_bnd = self
+                        .fans
+                        .fan(tm, x)
+                        .iter()
+                        .any(|&hh| self.fans.boundary[tm.to(hh) as usize]);
+                    let near_sing = sing.iter().any(|&s| geom::dist(s, px) < h);
+                    let score = (d - 1.5 * h).abs()
+                        + 2.0 * perp(px)
+                        + if near_bnd { 0.5 * h } else { 0.0 }
+                        + if near_sing { h } else { 0.0 };
+                    if best4.is_none_or(|(bs, _)| score < bs) {
+                        best4 = Some((score, x));
+                    }
+                }
+            }
+            choice = best5
+                .map(|(_, x)| (x, true))
+                .or(best4.map(|(_, x)| (x, false)));
+            if choice.is_some() || radius > 1e3 {
+                break;
+            }
+            radius *= 2.0;
+        }
+        let Some((w, to5)) = choice else {
+            return Err(Problem::new(
+                ProblemKind::Internal,
+                format!(
+                    "no interior vertex reachable from the low-angle corner at {:?}",
+                    tm.verts[v as usize]
+                ),
+            ));
+        };
+        let path = Self::path_to(tm, &par, v, w);
+        #[cfg(debug_assertions)]
+        let (nv0, nw0) = (self.count(tm, v), self.count(tm, w));
+        self.edit_path(tm, &path, 1);
+        #[cfg(debug_assertions)]
+        {
+            debug_assert_eq!(self.count(tm, v), nv0 + 1);
+            debug_assert_eq!(self.count(tm, w), nw0 - 1);
+        }
+        debug_assert!(
+            self.poincare_hopf(tm),
+            "Poincaré–Hopf broken by a corner fix"
+        );
+        Ok(CornerFix {
+            vertex: v,
+            end: w,
+            to_valence5: to5,
+            path,
+        })
     }
 
     /// Splits interior singularities with |4 − valence| ≥ 2 into unit ones by path edits to a regular vertex about
