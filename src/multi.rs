@@ -166,15 +166,104 @@ pub fn count_edits(
     Ok(edits)
 }
 
-/// The seamless stage with boundary counts from the steps (`steps` per vertex of `tm`, internal coordinates).
+/// Edge matrix [x1 − x0, x2 − x0] of triangle t at positions `pos`.
+fn edge_matrix(tm: &TriMesh, pos: &[P2], t: usize) -> [[f64; 2]; 2] {
+    let [i, j, k] = tm.tris[t].map(|v| pos[v as usize]);
+    let (e1, e2) = (geom::sub(j, i), geom::sub(k, i));
+    [[e1[0], e2[0]], [e1[1], e2[1]]]
+}
+
+fn mul(a: &[[f64; 2]; 2], b: &[[f64; 2]; 2]) -> [[f64; 2]; 2] {
+    let mut c = [[0.0; 2]; 2];
+    for i in 0..2 {
+        for j in 0..2 {
+            c[i][j] = a[i][0] * b[0][j] + a[i][1] * b[1][j];
+        }
+    }
+    c
+}
+
+fn det(a: &[[f64; 2]; 2]) -> f64 {
+    a[0][0] * a[1][1] - a[0][1] * a[1][0]
+}
+
+/// Unit-determinant stretch of a deformation gradient F: S/√det S with S = √(FᵀF) (the polar decomposition
+/// F = QS); None where F does not keep the orientation.
+pub fn unit_stretch(f: &[[f64; 2]; 2]) -> Option<[[f64; 2]; 2]> {
+    let d = det(f);
+    if !(d > 0.0 && d.is_finite()) {
+        return None;
+    }
+    // C = FᵀF, √C = (C + √det C·I)/√(tr C + 2√det C), det √C = det F
+    let c = [
+        [
+            f[0][0] * f[0][0] + f[1][0] * f[1][0],
+            f[0][0] * f[0][1] + f[1][0] * f[1][1],
+        ],
+        [
+            f[0][1] * f[0][0] + f[1][1] * f[1][0],
+            f[0][1] * f[0][1] + f[1][1] * f[1][1],
+        ],
+    ];
+    let s = (c[0][0] + c[1][1] + 2.0 * d).sqrt();
+    let k = 1.0 / (s * d.sqrt());
+    Some([
+        [(c[0][0] + d) * k, c[0][1] * k],
+        [c[1][0] * k, (c[1][1] + d) * k],
+    ])
+}
+
+/// Per triangle of `mesh`: the mean over the initial geometry and the steps of the unit-determinant stretch of
+/// each step's deformation gradient (the per-step models' mean; an SPD mean is always positive). `pos` per step,
+/// per vertex of `mesh`.
+pub fn mean_stretch(mesh: &TriMesh, pos: &[Vec<P2>]) -> Vec<[[f64; 2]; 2]> {
+    (0..mesh.n_tris())
+        .map(|t| {
+            let d0 = edge_matrix(mesh, &mesh.verts, t);
+            let dd = det(&d0);
+            let inv = [[d0[1][1] / dd, -d0[0][1] / dd], [-d0[1][0] / dd, d0[0][0] / dd]];
+            let mut m = [[1.0, 0.0], [0.0, 1.0]];
+            let mut n = 1.0;
+            for p in pos {
+                let f = mul(&edge_matrix(mesh, p, t), &inv);
+                if let Some(s) = unit_stretch(&f) {
+                    for i in 0..2 {
+                        for j in 0..2 {
+                            m[i][j] += s[i][j];
+                        }
+                    }
+                    n += 1.0;
+                }
+            }
+            // the mean, back to unit determinant
+            let mut r = m.map(|row| row.map(|x| x / n));
+            let sd = det(&r).max(1e-300).sqrt();
+            for row in &mut r {
+                for x in row.iter_mut() {
+                    *x /= sd;
+                }
+            }
+            r
+        })
+        .collect()
+}
+
+/// The seamless stage with boundary counts from the steps (`steps` per vertex of `tm`, internal coordinates) and,
+/// with `stretch`, integration towards the mean of the per-step models.
 pub fn seamless_stage_steps(
     tm: &TriMesh,
     steps: &[Vec<P2>],
     seed: u64,
     budget: &Budget,
+    stretch: bool,
 ) -> Result<SeamlessOutcome> {
     let hook = |mesh: &mut TriMesh, topo: &mut Topology, b: &Budget| -> Result<usize> {
-        count_edits(tm, steps, mesh, topo, b)
+        let n = count_edits(tm, steps, mesh, topo, b)?;
+        if stretch && !steps.is_empty() {
+            let pos = extend_steps(tm, steps, mesh);
+            topo.stretch = Some(mean_stretch(mesh, &pos));
+        }
+        Ok(n)
     };
     seamless_stage_with(tm, seed, budget, &hook)
 }
@@ -194,4 +283,137 @@ mod tests {
         assert_eq!(best_count(&[d(180.0), d(175.0)]).0, 2);
         assert_eq!(best_count(&[d(90.0), d(80.0)]).0, 1);
     }
+}
+
+/// Deformation gradient of triangle t from the positions `from` to `to`.
+fn grad(tm: &TriMesh, from: &[P2], to: &[P2], t: usize) -> [[f64; 2]; 2] {
+    let d0 = edge_matrix(tm, from, t);
+    let dd = det(&d0);
+    if dd == 0.0 {
+        return [[1.0, 0.0], [0.0, 1.0]];
+    }
+    let inv = [
+        [d0[1][1] / dd, -d0[0][1] / dd],
+        [-d0[1][0] / dd, d0[0][0] / dd],
+    ];
+    mul(&edge_matrix(tm, to, t), &inv)
+}
+
+/// Quality-monotone smoothing over every step (the multi-geometry form of `smooth::smooth`): an interior quad
+/// vertex moves (parallelogram-rule average in the initial geometry, and shorter steps towards it) only when the
+/// worst scaled Jacobian of its quads over the initial geometry and all steps improves. A trial position's step
+/// positions follow its origin triangle's deformation gradient; moved vertices are relocated at the end, so step
+/// positions stay exact interpolations. `steps` per step, per vertex of `tm`. Returns the number of moves.
+pub fn smooth_steps(
+    q: &mut crate::quadmesh::QuadMesh,
+    tm: &TriMesh,
+    steps: &[Vec<P2>],
+    passes: usize,
+) -> usize {
+    use crate::quality::quad_figures;
+    let n = q.verts.len();
+    let ns = steps.len() + 1;
+    let interp = |s: &[P2], (t, b): (u32, [f64; 3])| -> P2 {
+        let tri = tm.tris[t as usize];
+        let mut x = [0.0, 0.0];
+        for k in 0..3 {
+            x = geom::add(x, geom::scale(s[tri[k] as usize], b[k]));
+        }
+        x
+    };
+    // x[k][v]: position of quad vertex v at step k (k = 0: initial)
+    let mut x: Vec<Vec<P2>> = Vec::with_capacity(ns);
+    x.push(q.verts.clone());
+    for s in steps {
+        x.push(q.origin.iter().map(|&o| interp(s, o)).collect());
+    }
+    let mut incident: Vec<Vec<u32>> = vec![Vec::new(); n];
+    for (k, quad) in q.quads.iter().enumerate() {
+        for &v in quad {
+            incident[v as usize].push(k as u32);
+        }
+    }
+    let topo = crate::quality::topology(n, &q.quads);
+    let worst = |x: &[Vec<P2>], f: &[[[f64; 2]; 2]], v: usize, d: P2| -> f64 {
+        let mut w = f64::INFINITY;
+        for k in 0..ns {
+            let pv = geom::add(x[k][v], mat_vec2(&f[k], d));
+            for &qk in &incident[v] {
+                let pts = q.quads[qk as usize].map(|i| {
+                    if i as usize == v {
+                        pv
+                    } else {
+                        x[k][i as usize]
+                    }
+                });
+                w = w.min(quad_figures(pts).0);
+            }
+        }
+        w
+    };
+    let mut moved = vec![false; n];
+    let mut moves = 0;
+    for _ in 0..passes {
+        let mut changed = 0;
+        for v in 0..n {
+            if topo.on_boundary[v] || incident[v].is_empty() {
+                continue;
+            }
+            let t = q.origin[v].0 as usize;
+            let mut f = vec![[[1.0, 0.0], [0.0, 1.0]]];
+            f.extend(steps.iter().map(|s| grad(tm, &tm.verts, s, t)));
+            let old = x[0][v];
+            let before = worst(&x, &f, v, [0.0, 0.0]);
+            let mut target = [0.0, 0.0];
+            for &k in &incident[v] {
+                let quad = q.quads[k as usize];
+                let i = quad.iter().position(|&y| y == v as u32).unwrap_or(0);
+                let (a, b, c) = (
+                    x[0][quad[(i + 1) % 4] as usize],
+                    x[0][quad[(i + 2) % 4] as usize],
+                    x[0][quad[(i + 3) % 4] as usize],
+                );
+                target = geom::add(target, geom::sub(geom::add(a, c), b));
+            }
+            target = geom::scale(target, 1.0 / incident[v].len() as f64);
+            let mut best: Option<P2> = None;
+            for s in [1.0, 0.5, 0.25] {
+                let d = geom::scale(geom::sub(target, old), s);
+                if worst(&x, &f, v, d) > before + 1e-9 {
+                    best = Some(d);
+                    break;
+                }
+            }
+            if let Some(d) = best {
+                for k in 0..ns {
+                    x[k][v] = geom::add(x[k][v], mat_vec2(&f[k], d));
+                }
+                moved[v] = true;
+                changed += 1;
+            }
+        }
+        moves += changed;
+        if changed == 0 {
+            break;
+        }
+    }
+    let idx: Vec<usize> = (0..n).filter(|&v| moved[v]).collect();
+    if !idx.is_empty() {
+        let pts: Vec<P2> = idx.iter().map(|&v| x[0][v]).collect();
+        let loc = crate::pipeline::locate(tm, &pts);
+        for (&v, &(t, b)) in idx.iter().zip(&loc) {
+            if b.iter().all(|&y| y >= -1e-9) {
+                q.origin[v] = (t, b);
+                q.verts[v] = x[0][v];
+            }
+        }
+    }
+    moves
+}
+
+fn mat_vec2(m: &[[f64; 2]; 2], v: P2) -> P2 {
+    [
+        m[0][0] * v[0] + m[0][1] * v[1],
+        m[1][0] * v[0] + m[1][1] * v[1],
+    ]
 }

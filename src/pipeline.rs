@@ -710,7 +710,7 @@ fn quadcover_mesh(
     optimize: bool,
 ) -> Result<QuadcoverResult> {
     let so = if optimize {
-        crate::multi::seamless_stage_steps(&p.tm, &p.steps, seed, budget)?
+        crate::multi::seamless_stage_steps(&p.tm, &p.steps, seed, budget, true)?
     } else {
         crate::quadcover::seamless_stage(&p.tm, seed, budget)?
     };
@@ -778,7 +778,13 @@ fn quadcover_mesh(
     .map_err(|e| Problem::new(ProblemKind::Internal, format!("extraction: {e}")))?;
     timer.lap("extraction");
     let mut quads = ex.quads;
-    let moves = crate::smooth::smooth(&mut quads, &so.mesh, 20);
+    let moves = if optimize {
+        // multi-geometry: smoothing judged over every step (src/multi.rs)
+        let steps = extend_steps(&p.tm, &p.steps, &so.mesh);
+        crate::multi::smooth_steps(&mut quads, &so.mesh, &steps, 20)
+    } else {
+        crate::smooth::smooth(&mut quads, &so.mesh, 20)
+    };
     timer.lap("smoothing");
     let mut quantization = quantization;
     if let Some(o) = quantization.as_object_mut() {

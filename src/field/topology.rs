@@ -30,6 +30,9 @@ pub struct Topology {
     pub fans: Fans,
     /// Euler characteristic V − E + F of the mesh (1 − holes for a polygon domain).
     pub chi: i32,
+    /// Multi-geometry (src/multi.rs): per triangle a symmetric stretch M_t of unit determinant; the integration
+    /// then targets ∇u ≈ M_t a_t/h, ∇v ≈ M_t b_t/h instead of a_t/h, b_t/h. None: the identity.
+    pub stretch: Option<Vec<[[f64; 2]; 2]>>,
 }
 
 /// A low-angle corner (or feature kink) that was given one more quad by a path edit.
@@ -65,6 +68,7 @@ impl Topology {
             held: cf.held.clone(),
             fans: Fans::new(tm),
             chi: (v - e + f) as i32,
+            stretch: None,
         }
     }
 

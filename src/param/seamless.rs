@@ -61,6 +61,8 @@ pub struct Layout {
     pub pin_corner: u32,
     /// Per variable: elimination priority (higher stays free): boundary, singular and corner unknowns.
     pub priority: Vec<u8>,
+    /// Multi-geometry: per-triangle target stretch (Topology::stretch), read by `Integrator::new`.
+    pub stretch: Option<Vec<[[f64; 2]; 2]>>,
 }
 
 fn internal(msg: impl Into<String>) -> Problem {
@@ -242,6 +244,7 @@ pub fn layout(tm: &TriMesh, topo: &Topology) -> Result<Layout> {
         along,
         pin_corner,
         priority,
+        stretch: topo.stretch.clone(),
     })
 }
 
@@ -282,8 +285,13 @@ impl Integrator {
         let mut diag = vec![false; red.n_y];
         for t in 0..nt {
             let (g, area) = gradients(tm, t);
-            let a = [lay.theta[t].cos() / tm.h, lay.theta[t].sin() / tm.h];
-            let b = [-a[1], a[0]];
+            let a0 = [lay.theta[t].cos() / tm.h, lay.theta[t].sin() / tm.h];
+            let b0 = [-a0[1], a0[0]];
+            // multi-geometry: targets M_t a_t/h, M_t b_t/h (src/multi.rs)
+            let (a, b) = match lay.stretch.as_ref().and_then(|s| s.get(t)) {
+                Some(m) => (mat_vec(m, a0), mat_vec(m, b0)),
+                None => (a0, b0),
+            };
             let mut kl = [[0.0; 3]; 3];
             let mut bl = [[0.0; 3]; 2];
             for i in 0..3 {
@@ -624,4 +632,12 @@ impl PenalizedIntegrator {
         self.solver.solve(&mut rhs)?;
         Ok(b.red.expand(&rhs))
     }
+}
+
+/// m·v for a 2×2 matrix.
+fn mat_vec(m: &[[f64; 2]; 2], v: P2) -> P2 {
+    [
+        m[0][0] * v[0] + m[0][1] * v[1],
+        m[1][0] * v[0] + m[1][1] * v[1],
+    ]
 }
