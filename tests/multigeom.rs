@@ -1,0 +1,97 @@
+//! Multi-geometry (issue #5): the public deform case through the router, optimize against evaluate.
+
+mod common;
+use axum::http::StatusCode;
+use common::*;
+use serde_json::Value;
+
+fn bumper(mode: &str) -> Value {
+    let text = std::fs::read_to_string(format!(
+        "{}/tests/data/deform/bumper_block.json",
+        env!("CARGO_MANIFEST_DIR")
+    ))
+    .expect("case file");
+    let mut r: Value = serde_json::from_str(&text).expect("json");
+    r["options"]["steps_mode"] = Value::from(mode);
+    r
+}
+
+/// Min scaled Jacobian of every quad at positions `p` (design.md §9).
+fn min_sj(p: &[[f64; 2]], quads: &[[usize; 4]]) -> f64 {
+    let mut m = f64::INFINITY;
+    for q in quads {
+        for i in 0..4 {
+            let c = p[q[i]];
+            let a = [p[q[(i + 1) % 4]][0] - c[0], p[q[(i + 1) % 4]][1] - c[1]];
+            let b = [p[q[(i + 3) % 4]][0] - c[0], p[q[(i + 3) % 4]][1] - c[1]];
+            let s = (a[0] * b[1] - a[1] * b[0]) / (a[0].hypot(a[1]) * b[0].hypot(b[1]));
+            m = m.min(s);
+        }
+    }
+    m
+}
+
+struct Run {
+    quads: usize,
+    algorithm: String,
+    worst: f64,
+    worst_step: u64,
+    first_flat: Option<u64>,
+}
+
+async fn run(mode: &str) -> Run {
+    let app = app();
+    let a = post(&app, "/quadmesh", bumper(mode).to_string()).await;
+    assert_eq!(a.status, StatusCode::OK, "{}", String::from_utf8_lossy(&a.body));
+    let j = a.json();
+    let quads: Vec<[usize; 4]> = serde_json::from_value(j["quads"].clone()).expect("quads");
+    let steps: Vec<Vec<[f64; 2]>> = serde_json::from_value(j["steps"].clone()).expect("steps");
+    let per = j["quality"]["per_step"].as_array().cloned().unwrap_or_default();
+    assert_eq!(per.len(), 30);
+    assert_eq!(steps.len(), 30);
+    let mut worst = f64::INFINITY;
+    let mut first_flat = None;
+    for (k, s) in per.iter().enumerate() {
+        // quality.per_step agrees with the figures recomputed from the answer's own steps
+        let own = min_sj(&steps[k], &quads);
+        let rep = s["min_scaled_jacobian"].as_f64().unwrap_or(f64::NAN);
+        assert!((own - rep).abs() < 1e-6, "step {}: {own} vs {rep}", k + 1);
+        worst = worst.min(rep);
+        let bad = s["flat"].as_u64().unwrap_or(1) + s["inverted"].as_u64().unwrap_or(1);
+        if bad > 0 && first_flat.is_none() {
+            first_flat = Some(k as u64 + 1);
+        }
+    }
+    let r = Run {
+        quads: quads.len(),
+        algorithm: j["diagnostics"]["algorithm"].as_str().unwrap_or("").to_string(),
+        worst,
+        worst_step: j["quality"]["worst_step"].as_u64().unwrap_or(0),
+        first_flat,
+    };
+    assert!(j["diagnostics"].get("fallback_reason").is_none());
+    eprintln!(
+        "bumper_block {mode}: {} quads, worst min SJ {:.4} at step {}, first flat step {:?}",
+        r.quads, r.worst, r.worst_step, r.first_flat
+    );
+    r
+}
+
+#[tokio::test]
+async fn bumper_block_optimize_stays_valid_at_every_step() {
+    let r = run("optimize").await;
+    assert_eq!(r.algorithm, "quadcover");
+    assert!((555..=925).contains(&r.quads), "{} quads", r.quads);
+    assert!(r.worst > 0.3, "worst min SJ {}", r.worst);
+    assert!(r.first_flat.is_none());
+    assert!((1..=30).contains(&r.worst_step));
+}
+
+#[tokio::test]
+async fn bumper_block_evaluate_is_measured() {
+    // single-geometry quadcover carried through the steps: its bottom corners (one quad each) open to 180° and go
+    // flat (measured: first flat step 21)
+    let r = run("evaluate").await;
+    assert_eq!(r.algorithm, "quadcover");
+    assert!(r.first_flat.is_some());
+}
