@@ -188,6 +188,8 @@ struct Prepared {
     chains_input: Vec<(String, bool, Vec<Pt>)>,
     input_boundary: Vec<(P2, P2)>,
     h_user: f64,
+    /// How the steps reach the triangulation's interior (polygon input with steps).
+    steps_motion: Option<String>,
 }
 
 fn check_options(req: &MeshRequest) -> Result<(Option<f64>, f64)> {
@@ -309,13 +311,8 @@ fn prepare(
                 ));
             }
             let d = domain::validate_polygon(outer, holes, features, corner_deg)?;
-            if !steps_in.is_empty() {
-                return Err(Problem::at(
-                    ProblemKind::Unsupported,
-                    "/steps",
-                    "steps with polygon input need the interior motion (multi-geometry), which this build does not provide yet; give the steps on a triangle mesh instead",
-                ));
-            }
+            // polygon steps: positions of the input points per step (multi-geometry, src/multi.rs)
+            let steps_pts = meshinput::check_steps(steps_in, d.points.len(), &d.transform)?;
             // sizes in internal units: area_user = area·s² overflows near 1e300 and underflows near 1e-300
             let s = d.transform.scale;
             let h = h_opt.map_or((d.area / 1000.0).sqrt(), |hu| hu / s);
@@ -323,6 +320,8 @@ fn prepare(
             too_large(d.area, h, s, max_quads)?;
             boundary_too_long(&d, h, tri_size_factor, s, max_quads)?;
             let tm = triangulate(&d, h * tri_size_factor, h, budget)?;
+            let steps = crate::multi::harmonic_steps(&d, &tm, &steps_pts)?;
+            let steps_motion = (!steps.is_empty()).then(|| crate::multi::HARMONIC_MOTION.to_string());
             let mut chains_input = Vec::new();
             let strip = |p: &Vec<Pt>| -> Vec<Pt> {
                 if p.len() >= 2 && p[0] == p[p.len() - 1] {
@@ -347,10 +346,11 @@ fn prepare(
             Ok(Prepared {
                 tm,
                 transform: d.transform,
-                steps: Vec::new(),
+                steps,
                 chains_input,
                 input_boundary,
                 h_user,
+                steps_motion,
             })
         }
         g => {
@@ -466,6 +466,7 @@ fn prepare(
                 chains_input,
                 input_boundary,
                 h_user,
+                steps_motion: None,
             })
         }
     }
@@ -553,6 +554,7 @@ pub fn mesh(req: &MeshRequest, limits: &Limits, budget: &Budget) -> Result<Meshe
                             field: Some(qc.field),
                             seamless: Some(qc.seamless),
                             quantization: Some(qc.quantization),
+                            steps_motion: p.steps_motion.clone(),
                             ..Default::default()
                         };
                         let steps = extend_steps(&p.tm, &p.steps, &qc.mesh);
@@ -591,6 +593,7 @@ pub fn mesh(req: &MeshRequest, limits: &Limits, budget: &Budget) -> Result<Meshe
         target_edge_length: p.h_user,
         corners: p.tm.corners.len(),
         fallback_reason,
+        steps_motion: p.steps_motion.clone(),
         ..Default::default()
     };
     if let Some((f, s, q)) = qc_diag {

@@ -264,7 +264,7 @@ async fn bad_input_table() {
         ("unknown option", "application/json", json!({"geometry": {"type":"polygon","outer": sq}, "options": {"target_edge_lenght": 1}}).to_string(), 422, "/options"),
         ("unknown top-level field", "application/json", json!({"geometry": {"type":"polygon","outer": sq}, "stepz": []}).to_string(), 422, ""),
         ("unknown geometry type", "application/json", json!({"geometry": {"type":"circle","r": 1}}).to_string(), 422, "/geometry"),
-        ("polygon with steps", "application/json", json!({"geometry": {"type":"polygon","outer": sq}, "steps": [sq]}).to_string(), 422, "/steps"),
+        ("polygon steps wrong point count", "application/json", json!({"geometry": {"type":"polygon","outer": sq}, "steps": [[[0,0],[10,0],[10,10]]]}).to_string(), 422, "/steps/0"),
         ("corner angle out of range", "application/json", json!({"geometry": {"type":"polygon","outer": sq}, "options": {"corner_angle_deg": 200}}).to_string(), 422, "/options/corner_angle_deg"),
     ];
     let small = app_with(quadmesh::api::Config {

@@ -95,3 +95,42 @@ async fn bumper_block_evaluate_is_measured() {
     assert_eq!(r.algorithm, "quadcover");
     assert!(r.first_flat.is_some());
 }
+
+#[tokio::test]
+async fn polygon_input_with_steps_is_extended_harmonically() {
+    // a 10 x 4 strip with a hole, sheared by 20 % at the last step: the interior follows a harmonic extension
+    let outer = serde_json::json!([[0, 0], [10, 0], [10, 4], [0, 4]]);
+    let hole = serde_json::json!([[4, 1.5], [6, 1.5], [6, 2.5], [4, 2.5]]);
+    let pts: Vec<[f64; 2]> = serde_json::from_value::<Vec<[f64; 2]>>(outer.clone())
+        .expect("pts")
+        .into_iter()
+        .chain(serde_json::from_value::<Vec<[f64; 2]>>(hole.clone()).expect("pts"))
+        .collect();
+    let steps: Vec<Vec<[f64; 2]>> = (1..=3)
+        .map(|k| {
+            let s = 0.2 * k as f64 / 3.0;
+            pts.iter().map(|p| [p[0] + s * p[1], p[1]]).collect()
+        })
+        .collect();
+    let r = serde_json::json!({"geometry": {"type": "polygon", "outer": outer, "holes": [hole]},
+        "steps": steps, "options": {"target_edge_length": 0.5}});
+    let app = app();
+    let a = post(&app, "/quadmesh", r.to_string()).await;
+    assert_eq!(a.status, StatusCode::OK, "{}", String::from_utf8_lossy(&a.body));
+    let j = a.json();
+    assert_eq!(j["diagnostics"]["algorithm"], "quadcover", "{}", j["diagnostics"]);
+    assert!(j["diagnostics"]["steps_motion"]
+        .as_str()
+        .is_some_and(|s| s.starts_with("harmonic")));
+    assert_eq!(j["quality"]["per_step"].as_array().map(|s| s.len()), Some(3));
+    // an affine motion is reproduced exactly by the P1 harmonic extension
+    let v: Vec<[f64; 2]> = serde_json::from_value(j["vertices"].clone()).expect("verts");
+    let last: Vec<[f64; 2]> = serde_json::from_value(j["steps"][2].clone()).expect("steps");
+    for (p, q) in v.iter().zip(&last) {
+        assert!((q[0] - (p[0] + 0.2 * p[1])).abs() < 1e-9 && (q[1] - p[1]).abs() < 1e-9);
+    }
+    for s in j["quality"]["per_step"].as_array().into_iter().flatten() {
+        assert_eq!(s["inverted"], 0);
+        assert_eq!(s["flat"], 0);
+    }
+}
