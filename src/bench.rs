@@ -185,3 +185,99 @@ pub fn run(dir: &Path, repeat: usize) -> Result<String, String> {
     );
     Ok(out)
 }
+
+/// `quadmesh bench --deform DIR`: every case with steps, single-geometry (`steps_mode` evaluate) beside
+/// multi-geometry (optimize): quads, worst min scaled Jacobian over the steps and its step, first flat or inverted
+/// step, time (median of `repeat` runs).
+pub fn run_deform(dir: &Path, repeat: usize) -> Result<String, String> {
+    use crate::request::StepsMode;
+    let files = case_files(dir)?;
+    let mut out = String::new();
+    let _ = writeln!(
+        out,
+        "# quadmesh bench --deform: {} cases in {}, median of {repeat} runs",
+        files.len(),
+        dir.display()
+    );
+    let _ = writeln!(
+        out,
+        "{:<16} {:<9} {:<10} {:>6} {:>8} {:>5} {:>6} {:>8}",
+        "case", "mode", "algorithm", "quads", "worstSJ", "step", "flat@", "ms"
+    );
+    for f in &files {
+        let body = std::fs::read(f).map_err(|e| format!("{}: {e}", f.display()))?;
+        let req: MeshRequest = match pipeline::parse_request(&body) {
+            Ok(r) => r,
+            Err(p) => {
+                let _ = writeln!(out, "{:<16} parse error: {}", f.display(), p.detail);
+                continue;
+            }
+        };
+        let name = req.name.clone().unwrap_or_else(|| {
+            f.file_stem()
+                .map(|s| s.to_string_lossy().into_owned())
+                .unwrap_or_default()
+        });
+        for mode in [StepsMode::Evaluate, StepsMode::Optimize] {
+            let mut r = req.clone();
+            let mut o = r.options.clone().unwrap_or_default();
+            o.steps_mode = Some(mode);
+            r.options = Some(o);
+            let label = if mode == StepsMode::Evaluate {
+                "evaluate"
+            } else {
+                "optimize"
+            };
+            let mut times = Vec::new();
+            let mut last = None;
+            for _ in 0..repeat {
+                let t0 = Instant::now();
+                match pipeline::mesh(
+                    &r,
+                    &Limits::default(),
+                    &Budget::new(Duration::from_secs(300)),
+                ) {
+                    Ok(m) => {
+                        times.push(t0.elapsed().as_secs_f64() * 1e3);
+                        last = Some(m);
+                    }
+                    Err(p) => {
+                        let _ = writeln!(out, "{name:<16} {label:<9} error: {}", p.detail);
+                        break;
+                    }
+                }
+            }
+            let Some(m) = last else { continue };
+            let a = &m.answer;
+            let per = a.quality.per_step.clone().unwrap_or_default();
+            let worst = per
+                .iter()
+                .min_by(|x, y| {
+                    x.figures
+                        .min_scaled_jacobian
+                        .total_cmp(&y.figures.min_scaled_jacobian)
+                })
+                .map(|s| (s.figures.min_scaled_jacobian, s.step));
+            let flat = per
+                .iter()
+                .find(|s| s.figures.flat > 0 || s.figures.inverted > 0)
+                .map_or("-".to_string(), |s| s.step.to_string());
+            let (w, ws) = worst.unwrap_or((f64::NAN, 0));
+            let _ = writeln!(
+                out,
+                "{name:<16} {label:<9} {:<10} {:>6} {:>8.4} {:>5} {:>6} {:>8.0}{}",
+                a.diagnostics.algorithm,
+                a.quads.len(),
+                w,
+                ws,
+                flat,
+                median(&mut times),
+                a.diagnostics
+                    .fallback_reason
+                    .as_ref()
+                    .map_or(String::new(), |r| format!("  fallback: {r}"))
+            );
+        }
+    }
+    Ok(out)
+}

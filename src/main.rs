@@ -89,6 +89,9 @@ enum Cmd {
         /// Only the first half of quadcover (cross field, topology, seamless map): per-shape figures and times.
         #[arg(long)]
         seamless: bool,
+        /// Cases with steps: single-geometry (evaluate) beside multi-geometry (optimize) per case.
+        #[arg(long)]
+        deform: bool,
     },
 }
 
@@ -170,8 +173,11 @@ fn main() -> ExitCode {
             dir,
             repeat,
             seamless,
+            deform,
         } => match if seamless {
             Ok(quadmesh::quadcover::bench_seamless(&dir))
+        } else if deform {
+            quadmesh::bench::run_deform(&dir, repeat.max(1))
         } else {
             quadmesh::bench::run(&dir, repeat.max(1))
         } {
