@@ -221,7 +221,10 @@ pub fn mean_stretch(mesh: &TriMesh, pos: &[Vec<P2>]) -> Vec<[[f64; 2]; 2]> {
         .map(|t| {
             let d0 = edge_matrix(mesh, &mesh.verts, t);
             let dd = det(&d0);
-            let inv = [[d0[1][1] / dd, -d0[0][1] / dd], [-d0[1][0] / dd, d0[0][0] / dd]];
+            let inv = [
+                [d0[1][1] / dd, -d0[0][1] / dd],
+                [-d0[1][0] / dd, d0[0][0] / dd],
+            ];
             let mut m = [[1.0, 0.0], [0.0, 1.0]];
             let mut n = 1.0;
             for p in pos {
@@ -266,23 +269,6 @@ pub fn seamless_stage_steps(
         Ok(n)
     };
     seamless_stage_with(tm, seed, budget, &hook)
-}
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    #[test]
-    fn multi_count_opening_corner_gets_two() {
-        let d = |x: f64| x.to_radians();
-        // 90° opening to 180°: one quad goes flat, two stay at 45°–90°
-        let (n, w) = best_count(&[d(90.0), d(135.0), d(180.0)]);
-        assert_eq!(n, 2);
-        assert!((w - d(45.0).sin()).abs() < 1e-12);
-        // a straight boundary keeps 2, a 90° corner 1
-        assert_eq!(best_count(&[d(180.0), d(175.0)]).0, 2);
-        assert_eq!(best_count(&[d(90.0), d(80.0)]).0, 1);
-    }
 }
 
 /// Deformation gradient of triangle t from the positions `from` to `to`.
@@ -563,4 +549,21 @@ pub fn harmonic_steps(
         }
     }
     Ok(out)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn multi_count_opening_corner_gets_two() {
+        let d = |x: f64| x.to_radians();
+        // 90° opening to 180°: one quad goes flat, two stay at 45°–90°
+        let (n, w) = best_count(&[d(90.0), d(135.0), d(180.0)]);
+        assert_eq!(n, 2);
+        assert!((w - d(45.0).sin()).abs() < 1e-12);
+        // a straight boundary keeps 2, a 90° corner 1
+        assert_eq!(best_count(&[d(180.0), d(175.0)]).0, 2);
+        assert_eq!(best_count(&[d(90.0), d(80.0)]).0, 1);
+    }
 }

@@ -321,7 +321,8 @@ fn prepare(
             boundary_too_long(&d, h, tri_size_factor, s, max_quads)?;
             let tm = triangulate(&d, h * tri_size_factor, h, budget)?;
             let steps = crate::multi::harmonic_steps(&d, &tm, &steps_pts)?;
-            let steps_motion = (!steps.is_empty()).then(|| crate::multi::HARMONIC_MOTION.to_string());
+            let steps_motion =
+                (!steps.is_empty()).then(|| crate::multi::HARMONIC_MOTION.to_string());
             let mut chains_input = Vec::new();
             let strip = |p: &Vec<Pt>| -> Vec<Pt> {
                 if p.len() >= 2 && p[0] == p[p.len() - 1] {
@@ -525,7 +526,15 @@ pub fn mesh(req: &MeshRequest, limits: &Limits, budget: &Budget) -> Result<Meshe
         let optimize = !p.steps.is_empty()
             && req.options.as_ref().and_then(|o| o.steps_mode)
                 != Some(crate::request::StepsMode::Evaluate);
-        let res = quadcover_mesh(&p, seed, budget, &mut timer, &mut partial, &mut overlays, optimize);
+        let res = quadcover_mesh(
+            &p,
+            seed,
+            budget,
+            &mut timer,
+            &mut partial,
+            &mut overlays,
+            optimize,
+        );
         if res.is_err() {
             let [f, s, q] = partial;
             qc_diag = Some((

@@ -42,11 +42,19 @@ struct Run {
 async fn run(mode: &str) -> Run {
     let app = app();
     let a = post(&app, "/quadmesh", bumper(mode).to_string()).await;
-    assert_eq!(a.status, StatusCode::OK, "{}", String::from_utf8_lossy(&a.body));
+    assert_eq!(
+        a.status,
+        StatusCode::OK,
+        "{}",
+        String::from_utf8_lossy(&a.body)
+    );
     let j = a.json();
     let quads: Vec<[usize; 4]> = serde_json::from_value(j["quads"].clone()).expect("quads");
     let steps: Vec<Vec<[f64; 2]>> = serde_json::from_value(j["steps"].clone()).expect("steps");
-    let per = j["quality"]["per_step"].as_array().cloned().unwrap_or_default();
+    let per = j["quality"]["per_step"]
+        .as_array()
+        .cloned()
+        .unwrap_or_default();
     assert_eq!(per.len(), 30);
     assert_eq!(steps.len(), 30);
     let mut worst = f64::INFINITY;
@@ -64,7 +72,10 @@ async fn run(mode: &str) -> Run {
     }
     let r = Run {
         quads: quads.len(),
-        algorithm: j["diagnostics"]["algorithm"].as_str().unwrap_or("").to_string(),
+        algorithm: j["diagnostics"]["algorithm"]
+            .as_str()
+            .unwrap_or("")
+            .to_string(),
         worst,
         worst_step: j["quality"]["worst_step"].as_u64().unwrap_or(0),
         first_flat,
@@ -116,13 +127,25 @@ async fn polygon_input_with_steps_is_extended_harmonically() {
         "steps": steps, "options": {"target_edge_length": 0.5}});
     let app = app();
     let a = post(&app, "/quadmesh", r.to_string()).await;
-    assert_eq!(a.status, StatusCode::OK, "{}", String::from_utf8_lossy(&a.body));
+    assert_eq!(
+        a.status,
+        StatusCode::OK,
+        "{}",
+        String::from_utf8_lossy(&a.body)
+    );
     let j = a.json();
-    assert_eq!(j["diagnostics"]["algorithm"], "quadcover", "{}", j["diagnostics"]);
+    assert_eq!(
+        j["diagnostics"]["algorithm"], "quadcover",
+        "{}",
+        j["diagnostics"]
+    );
     assert!(j["diagnostics"]["steps_motion"]
         .as_str()
         .is_some_and(|s| s.starts_with("harmonic")));
-    assert_eq!(j["quality"]["per_step"].as_array().map(|s| s.len()), Some(3));
+    assert_eq!(
+        j["quality"]["per_step"].as_array().map(|s| s.len()),
+        Some(3)
+    );
     // an affine motion is reproduced exactly by the P1 harmonic extension
     let v: Vec<[f64; 2]> = serde_json::from_value(j["vertices"].clone()).expect("verts");
     let last: Vec<[f64; 2]> = serde_json::from_value(j["steps"][2].clone()).expect("steps");

@@ -304,7 +304,13 @@ impl Topology {
     /// One more quad in the sector `sector` of boundary vertex v (current count n) by a path edit into the domain
     /// along the sector's bisector: to a valence-5 vertex within 3h (it becomes regular), else to a regular interior
     /// vertex 1–2 h inside (it becomes valence 3).
-    pub fn raise_sector(&mut self, tm: &TriMesh, v: u32, sector: &[u32], n: i32) -> Result<CornerFix> {
+    pub fn raise_sector(
+        &mut self,
+        tm: &TriMesh,
+        v: u32,
+        sector: &[u32],
+        n: i32,
+    ) -> Result<CornerFix> {
         let h = tm.h;
         let first: Vec<u32> = sector[1..].to_vec();
         if first.is_empty() {
