@@ -566,4 +566,15 @@ mod tests {
         assert_eq!(best_count(&[d(180.0), d(175.0)]).0, 2);
         assert_eq!(best_count(&[d(90.0), d(80.0)]).0, 1);
     }
+
+    #[test]
+    fn multi_unit_stretch_drops_rotation_and_volume() {
+        // F = R(30°)·diag(4, 1): S/√det S = diag(2, 0.5)
+        let (c, s) = (30f64.to_radians().cos(), 30f64.to_radians().sin());
+        let f = [[4.0 * c, -s], [4.0 * s, c]];
+        let m = unit_stretch(&f).expect("orientation kept");
+        assert!((m[0][0] - 2.0).abs() < 1e-12 && (m[1][1] - 0.5).abs() < 1e-12);
+        assert!(m[0][1].abs() < 1e-12 && m[1][0].abs() < 1e-12);
+        assert!(unit_stretch(&[[1.0, 0.0], [0.0, -1.0]]).is_none());
+    }
 }
