@@ -188,6 +188,8 @@ struct Prepared {
     chains_input: Vec<(String, bool, Vec<Pt>)>,
     input_boundary: Vec<(P2, P2)>,
     h_user: f64,
+    /// How the steps reach the triangulation's interior (polygon input with steps).
+    steps_motion: Option<String>,
 }
 
 fn check_options(req: &MeshRequest) -> Result<(Option<f64>, f64)> {
@@ -309,13 +311,8 @@ fn prepare(
                 ));
             }
             let d = domain::validate_polygon(outer, holes, features, corner_deg)?;
-            if !steps_in.is_empty() {
-                return Err(Problem::at(
-                    ProblemKind::Unsupported,
-                    "/steps",
-                    "steps with polygon input need the interior motion (multi-geometry), which this build does not provide yet; give the steps on a triangle mesh instead",
-                ));
-            }
+            // polygon steps: positions of the input points per step (multi-geometry, src/multi.rs)
+            let steps_pts = meshinput::check_steps(steps_in, d.points.len(), &d.transform)?;
             // sizes in internal units: area_user = area·s² overflows near 1e300 and underflows near 1e-300
             let s = d.transform.scale;
             let h = h_opt.map_or((d.area / 1000.0).sqrt(), |hu| hu / s);
@@ -323,6 +320,9 @@ fn prepare(
             too_large(d.area, h, s, max_quads)?;
             boundary_too_long(&d, h, tri_size_factor, s, max_quads)?;
             let tm = triangulate(&d, h * tri_size_factor, h, budget)?;
+            let steps = crate::multi::harmonic_steps(&d, &tm, &steps_pts)?;
+            let steps_motion =
+                (!steps.is_empty()).then(|| crate::multi::HARMONIC_MOTION.to_string());
             let mut chains_input = Vec::new();
             let strip = |p: &Vec<Pt>| -> Vec<Pt> {
                 if p.len() >= 2 && p[0] == p[p.len() - 1] {
@@ -347,10 +347,11 @@ fn prepare(
             Ok(Prepared {
                 tm,
                 transform: d.transform,
-                steps: Vec::new(),
+                steps,
                 chains_input,
                 input_boundary,
                 h_user,
+                steps_motion,
             })
         }
         g => {
@@ -466,6 +467,7 @@ fn prepare(
                 chains_input,
                 input_boundary,
                 h_user,
+                steps_motion: None,
             })
         }
     }
@@ -534,7 +536,19 @@ pub fn mesh(req: &MeshRequest, limits: &Limits, budget: &Budget) -> Result<Meshe
         let p = prepare(req, limits, budget, QUADCOVER_TRI_SIZE)?;
         timer.lap("triangulate");
         let mut partial: [Option<serde_json::Value>; 3] = [None, None, None];
-        let res = quadcover_mesh(&p, seed, budget, &mut timer, &mut partial, &mut overlays);
+        // multi-geometry (src/multi.rs): steps_mode optimize, the default when steps are given
+        let optimize = !p.steps.is_empty()
+            && req.options.as_ref().and_then(|o| o.steps_mode)
+                != Some(crate::request::StepsMode::Evaluate);
+        let res = quadcover_mesh(
+            &p,
+            seed,
+            budget,
+            &mut timer,
+            &mut partial,
+            &mut overlays,
+            optimize,
+        );
         if res.is_err() {
             let [f, s, q] = partial;
             qc_diag = Some((
@@ -564,6 +578,7 @@ pub fn mesh(req: &MeshRequest, limits: &Limits, budget: &Budget) -> Result<Meshe
                             field: Some(qc.field),
                             seamless: Some(qc.seamless),
                             quantization: Some(qc.quantization),
+                            steps_motion: p.steps_motion.clone(),
                             ..Default::default()
                         };
                         let steps = extend_steps(&p.tm, &p.steps, &qc.mesh);
@@ -602,6 +617,7 @@ pub fn mesh(req: &MeshRequest, limits: &Limits, budget: &Budget) -> Result<Meshe
         target_edge_length: p.h_user,
         corners: p.tm.corners.len(),
         fallback_reason,
+        steps_motion: p.steps_motion.clone(),
         ..Default::default()
     };
     if let Some((f, s, q)) = qc_diag {
@@ -718,8 +734,13 @@ fn quadcover_mesh(
     timer: &mut Timer,
     partial: &mut [Option<serde_json::Value>; 3],
     overlays: &mut Option<(crate::io::svg::FieldOverlay, crate::io::svg::UvOverlay)>,
+    optimize: bool,
 ) -> Result<QuadcoverResult> {
-    let so = crate::quadcover::seamless_stage(&p.tm, seed, budget)?;
+    let so = if optimize {
+        crate::multi::seamless_stage_steps(&p.tm, &p.steps, seed, budget, true)?
+    } else {
+        crate::quadcover::seamless_stage(&p.tm, seed, budget)?
+    };
     *overlays = Some((
         field_overlay(p, &so),
         uv_overlay(&p.transform, &so.mesh, &so.uv),
@@ -739,6 +760,7 @@ fn quadcover_mesh(
         "corners_fixed_to_valence5": f.corners_fixed_to_valence5,
         "dipoles": f.dipoles.iter().map(|d| serde_json::json!({"from": user_pt(t, d.from), "to": user_pt(t, d.to)})).collect::<Vec<_>>(),
         "poincare_hopf": f.poincare_hopf,
+        "steps_count_edits": f.steps_count_edits,
     });
     let seamless = serde_json::to_value(&so.seamless).unwrap_or_default();
     partial[0] = Some(field.clone());
@@ -783,7 +805,13 @@ fn quadcover_mesh(
     .map_err(|e| Problem::new(ProblemKind::Internal, format!("extraction: {e}")))?;
     timer.lap("extraction");
     let mut quads = ex.quads;
-    let moves = crate::smooth::smooth(&mut quads, &so.mesh, 20);
+    let moves = if optimize {
+        // multi-geometry: smoothing judged over every step (src/multi.rs)
+        let steps = extend_steps(&p.tm, &p.steps, &so.mesh);
+        crate::multi::smooth_steps(&mut quads, &so.mesh, &steps, 20)
+    } else {
+        crate::smooth::smooth(&mut quads, &so.mesh, 20)
+    };
     timer.lap("smoothing");
     let mut quantization = quantization;
     if let Some(o) = quantization.as_object_mut() {

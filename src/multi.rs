@@ -1,0 +1,580 @@
+//! Multi-geometry (design.md §8): one quad mesh for every step of a simulation.
+//!
+//! Boundary counts from the steps: each plain boundary vertex (one sector) gets the count n ≥ 1 that maximises its
+//! worst corner over the initial geometry and the steps, min_k sin(α_k/n), where that beats its current count by
+//! `COUNT_GAIN`; the missing quads come from period-jump path edits (as for low-angle corners) and a vertex whose
+//! count changes becomes a corner (a chain break). α_k is measured at the scale of one quad: from v to the boundary
+//! vertices about h away along the boundary (or the nearer corner), at step k's positions.
+
+use crate::budget::Budget;
+use crate::field::topology::Topology;
+use crate::geom::{self, P2};
+use crate::problem::Result;
+use crate::quadcover::{seamless_stage_with, SeamlessOutcome};
+use crate::trimesh::TriMesh;
+
+/// Smallest improvement of min_k sin(α_k/n) for which a boundary count is changed.
+pub const COUNT_GAIN: f64 = 0.1;
+/// Largest count considered.
+const MAX_COUNT: i32 = 6;
+/// Largest number of path edits from the steps.
+const MAX_EDITS: usize = 64;
+
+/// Steps of the vertices of `fine` (a refinement of `coarse` whose first vertices are coarse's), by locating the
+/// added vertices in the coarse triangles (same as pipeline's `extend_steps`).
+pub fn extend_steps(coarse: &TriMesh, steps: &[Vec<P2>], fine: &TriMesh) -> Vec<Vec<P2>> {
+    if steps.is_empty() {
+        return Vec::new();
+    }
+    let n0 = coarse.n_verts();
+    let extra: Vec<P2> = fine.verts[n0..].to_vec();
+    let loc = crate::pipeline::locate(coarse, &extra);
+    steps
+        .iter()
+        .map(|s| {
+            let mut out = s[..n0].to_vec();
+            for &(t, b) in &loc {
+                let tri = coarse.tris[t as usize];
+                let mut x = [0.0, 0.0];
+                for k in 0..3 {
+                    x[0] += b[k] * s[tri[k] as usize][0];
+                    x[1] += b[k] * s[tri[k] as usize][1];
+                }
+                out.push(x);
+            }
+            out
+        })
+        .collect()
+}
+
+/// Domain-side angle at v between the boundary neighbours `prev` and `next` (domain on the left of prev → v → next).
+fn domain_angle(pos: &[P2], prev: u32, v: u32, next: u32) -> f64 {
+    let c = pos[v as usize];
+    let a = geom::sub(pos[next as usize], c);
+    let b = geom::sub(pos[prev as usize], c);
+    let ang = geom::cross(a, b).atan2(geom::dot(a, b));
+    if ang <= 0.0 {
+        ang + 2.0 * std::f64::consts::PI
+    } else {
+        ang
+    }
+}
+
+/// The worst corner of count n over the angles: min_k sin(α_k/n) (α/n > π counts as negative).
+pub fn worst_corner(alphas: &[f64], n: i32) -> f64 {
+    alphas
+        .iter()
+        .map(|&a| (a / n as f64).sin())
+        .fold(f64::INFINITY, f64::min)
+}
+
+/// The best count n ≥ 1 for the angles (the smallest on ties).
+pub fn best_count(alphas: &[f64]) -> (i32, f64) {
+    let mut best = (1, worst_corner(alphas, 1));
+    for n in 2..=MAX_COUNT {
+        let w = worst_corner(alphas, n);
+        if w > best.1 + 1e-12 {
+            best = (n, w);
+        }
+    }
+    best
+}
+
+/// Per boundary vertex of each loop (domain on the left): the loop neighbours about h away (stopping at corners).
+fn quad_scale_neighbours(tm: &TriMesh) -> Vec<(u32, u32, u32)> {
+    let mut out = Vec::new();
+    for (li, l) in tm.loops.iter().enumerate() {
+        let mut l = l.clone();
+        if tm.loop_reversed.get(li).copied().unwrap_or(false) {
+            l.reverse();
+        }
+        let m = l.len();
+        if m < 3 {
+            continue;
+        }
+        for i in 0..m {
+            let v = l[i];
+            let walk = |dir: isize| -> u32 {
+                let mut len = 0.0;
+                let mut j = i as isize;
+                let mut last = v;
+                for _ in 0..m - 1 {
+                    j = (j + dir).rem_euclid(m as isize);
+                    let w = l[j as usize];
+                    len += geom::dist(tm.verts[last as usize], tm.verts[w as usize]);
+                    last = w;
+                    if len >= tm.h || tm.corner[w as usize] {
+                        break;
+                    }
+                }
+                last
+            };
+            out.push((walk(-1), v, walk(1)));
+        }
+    }
+    out
+}
+
+/// The topology hook: raises boundary counts to the best over the steps. `steps` are per vertex of `coarse`.
+pub fn count_edits(
+    coarse: &TriMesh,
+    steps: &[Vec<P2>],
+    mesh: &mut TriMesh,
+    topo: &mut Topology,
+    budget: &Budget,
+) -> Result<usize> {
+    if steps.is_empty() {
+        return Ok(0);
+    }
+    let pos = extend_steps(coarse, steps, mesh);
+    let mut edits = 0;
+    for (prev, v, next) in quad_scale_neighbours(mesh) {
+        budget.check("topology")?;
+        let sectors = topo.sector_counts(mesh, v);
+        if sectors.len() != 1 || topo.fans.n_constrained[v as usize] != 2 {
+            continue;
+        }
+        let (sector, n_cur) = sectors.into_iter().next().unwrap_or_default();
+        if n_cur < 1 {
+            continue;
+        }
+        let mut alphas = vec![domain_angle(&mesh.verts, prev, v, next)];
+        alphas.extend(pos.iter().map(|s| domain_angle(s, prev, v, next)));
+        let (n_best, w_best) = best_count(&alphas);
+        if n_best <= n_cur || w_best < worst_corner(&alphas, n_cur) + COUNT_GAIN {
+            continue;
+        }
+        let mut sector = sector;
+        let mut n = n_cur;
+        while n < n_best && edits < MAX_EDITS {
+            match topo.raise_sector(mesh, v, &sector, n) {
+                Ok(_) => edits += 1,
+                Err(_) => break,
+            }
+            let s = topo.sector_counts(mesh, v);
+            let Some((s0, n0)) = s.into_iter().next() else {
+                break;
+            };
+            sector = s0;
+            n = n0;
+        }
+        if n != n_cur && !mesh.corner[v as usize] {
+            mesh.corner[v as usize] = true;
+            mesh.corners.push(v);
+        }
+    }
+    Ok(edits)
+}
+
+/// Edge matrix [x1 − x0, x2 − x0] of triangle t at positions `pos`.
+fn edge_matrix(tm: &TriMesh, pos: &[P2], t: usize) -> [[f64; 2]; 2] {
+    let [i, j, k] = tm.tris[t].map(|v| pos[v as usize]);
+    let (e1, e2) = (geom::sub(j, i), geom::sub(k, i));
+    [[e1[0], e2[0]], [e1[1], e2[1]]]
+}
+
+fn mul(a: &[[f64; 2]; 2], b: &[[f64; 2]; 2]) -> [[f64; 2]; 2] {
+    let mut c = [[0.0; 2]; 2];
+    for i in 0..2 {
+        for j in 0..2 {
+            c[i][j] = a[i][0] * b[0][j] + a[i][1] * b[1][j];
+        }
+    }
+    c
+}
+
+fn det(a: &[[f64; 2]; 2]) -> f64 {
+    a[0][0] * a[1][1] - a[0][1] * a[1][0]
+}
+
+/// Unit-determinant stretch of a deformation gradient F: S/√det S with S = √(FᵀF) (the polar decomposition
+/// F = QS); None where F does not keep the orientation.
+pub fn unit_stretch(f: &[[f64; 2]; 2]) -> Option<[[f64; 2]; 2]> {
+    let d = det(f);
+    if !(d > 0.0 && d.is_finite()) {
+        return None;
+    }
+    // C = FᵀF, √C = (C + √det C·I)/√(tr C + 2√det C), det √C = det F
+    let c = [
+        [
+            f[0][0] * f[0][0] + f[1][0] * f[1][0],
+            f[0][0] * f[0][1] + f[1][0] * f[1][1],
+        ],
+        [
+            f[0][1] * f[0][0] + f[1][1] * f[1][0],
+            f[0][1] * f[0][1] + f[1][1] * f[1][1],
+        ],
+    ];
+    let s = (c[0][0] + c[1][1] + 2.0 * d).sqrt();
+    let k = 1.0 / (s * d.sqrt());
+    Some([
+        [(c[0][0] + d) * k, c[0][1] * k],
+        [c[1][0] * k, (c[1][1] + d) * k],
+    ])
+}
+
+/// Per triangle of `mesh`: the mean over the initial geometry and the steps of the unit-determinant stretch of
+/// each step's deformation gradient (the per-step models' mean; an SPD mean is always positive). `pos` per step,
+/// per vertex of `mesh`.
+pub fn mean_stretch(mesh: &TriMesh, pos: &[Vec<P2>]) -> Vec<[[f64; 2]; 2]> {
+    (0..mesh.n_tris())
+        .map(|t| {
+            let d0 = edge_matrix(mesh, &mesh.verts, t);
+            let dd = det(&d0);
+            let inv = [
+                [d0[1][1] / dd, -d0[0][1] / dd],
+                [-d0[1][0] / dd, d0[0][0] / dd],
+            ];
+            let mut m = [[1.0, 0.0], [0.0, 1.0]];
+            let mut n = 1.0;
+            for p in pos {
+                let f = mul(&edge_matrix(mesh, p, t), &inv);
+                if let Some(s) = unit_stretch(&f) {
+                    for i in 0..2 {
+                        for j in 0..2 {
+                            m[i][j] += s[i][j];
+                        }
+                    }
+                    n += 1.0;
+                }
+            }
+            // the mean, back to unit determinant
+            let mut r = m.map(|row| row.map(|x| x / n));
+            let sd = det(&r).max(1e-300).sqrt();
+            for row in &mut r {
+                for x in row.iter_mut() {
+                    *x /= sd;
+                }
+            }
+            r
+        })
+        .collect()
+}
+
+/// The seamless stage with boundary counts from the steps (`steps` per vertex of `tm`, internal coordinates) and,
+/// with `stretch`, integration towards the mean of the per-step models.
+pub fn seamless_stage_steps(
+    tm: &TriMesh,
+    steps: &[Vec<P2>],
+    seed: u64,
+    budget: &Budget,
+    stretch: bool,
+) -> Result<SeamlessOutcome> {
+    let hook = |mesh: &mut TriMesh, topo: &mut Topology, b: &Budget| -> Result<usize> {
+        let n = count_edits(tm, steps, mesh, topo, b)?;
+        if stretch && !steps.is_empty() {
+            let pos = extend_steps(tm, steps, mesh);
+            topo.stretch = Some(mean_stretch(mesh, &pos));
+        }
+        Ok(n)
+    };
+    seamless_stage_with(tm, seed, budget, &hook)
+}
+
+/// Deformation gradient of triangle t from the positions `from` to `to`.
+fn grad(tm: &TriMesh, from: &[P2], to: &[P2], t: usize) -> [[f64; 2]; 2] {
+    let d0 = edge_matrix(tm, from, t);
+    let dd = det(&d0);
+    if dd == 0.0 {
+        return [[1.0, 0.0], [0.0, 1.0]];
+    }
+    let inv = [
+        [d0[1][1] / dd, -d0[0][1] / dd],
+        [-d0[1][0] / dd, d0[0][0] / dd],
+    ];
+    mul(&edge_matrix(tm, to, t), &inv)
+}
+
+/// Quality-monotone smoothing over every step (the multi-geometry form of `smooth::smooth`): an interior quad
+/// vertex moves (parallelogram-rule average in the initial geometry, and shorter steps towards it) only when the
+/// worst scaled Jacobian of its quads over the initial geometry and all steps improves. A trial position's step
+/// positions follow its origin triangle's deformation gradient; moved vertices are relocated at the end, so step
+/// positions stay exact interpolations. `steps` per step, per vertex of `tm`. Returns the number of moves.
+pub fn smooth_steps(
+    q: &mut crate::quadmesh::QuadMesh,
+    tm: &TriMesh,
+    steps: &[Vec<P2>],
+    passes: usize,
+) -> usize {
+    use crate::quality::quad_figures;
+    let n = q.verts.len();
+    let ns = steps.len() + 1;
+    let interp = |s: &[P2], (t, b): (u32, [f64; 3])| -> P2 {
+        let tri = tm.tris[t as usize];
+        let mut x = [0.0, 0.0];
+        for k in 0..3 {
+            x = geom::add(x, geom::scale(s[tri[k] as usize], b[k]));
+        }
+        x
+    };
+    // x[k][v]: position of quad vertex v at step k (k = 0: initial)
+    let mut x: Vec<Vec<P2>> = Vec::with_capacity(ns);
+    x.push(q.verts.clone());
+    for s in steps {
+        x.push(q.origin.iter().map(|&o| interp(s, o)).collect());
+    }
+    let mut incident: Vec<Vec<u32>> = vec![Vec::new(); n];
+    for (k, quad) in q.quads.iter().enumerate() {
+        for &v in quad {
+            incident[v as usize].push(k as u32);
+        }
+    }
+    let topo = crate::quality::topology(n, &q.quads);
+    let worst = |x: &[Vec<P2>], f: &[[[f64; 2]; 2]], v: usize, d: P2| -> f64 {
+        let mut w = f64::INFINITY;
+        for k in 0..ns {
+            let pv = geom::add(x[k][v], mat_vec2(&f[k], d));
+            for &qk in &incident[v] {
+                let pts = q.quads[qk as usize].map(|i| {
+                    if i as usize == v {
+                        pv
+                    } else {
+                        x[k][i as usize]
+                    }
+                });
+                w = w.min(quad_figures(pts).0);
+            }
+        }
+        w
+    };
+    let mut moved = vec![false; n];
+    let mut moves = 0;
+    for _ in 0..passes {
+        let mut changed = 0;
+        for v in 0..n {
+            if topo.on_boundary[v] || incident[v].is_empty() {
+                continue;
+            }
+            let t = q.origin[v].0 as usize;
+            let mut f = vec![[[1.0, 0.0], [0.0, 1.0]]];
+            f.extend(steps.iter().map(|s| grad(tm, &tm.verts, s, t)));
+            let old = x[0][v];
+            let before = worst(&x, &f, v, [0.0, 0.0]);
+            let mut target = [0.0, 0.0];
+            for &k in &incident[v] {
+                let quad = q.quads[k as usize];
+                let i = quad.iter().position(|&y| y == v as u32).unwrap_or(0);
+                let (a, b, c) = (
+                    x[0][quad[(i + 1) % 4] as usize],
+                    x[0][quad[(i + 2) % 4] as usize],
+                    x[0][quad[(i + 3) % 4] as usize],
+                );
+                target = geom::add(target, geom::sub(geom::add(a, c), b));
+            }
+            target = geom::scale(target, 1.0 / incident[v].len() as f64);
+            let mut best: Option<P2> = None;
+            for s in [1.0, 0.5, 0.25] {
+                let d = geom::scale(geom::sub(target, old), s);
+                if worst(&x, &f, v, d) > before + 1e-9 {
+                    best = Some(d);
+                    break;
+                }
+            }
+            if let Some(d) = best {
+                for k in 0..ns {
+                    x[k][v] = geom::add(x[k][v], mat_vec2(&f[k], d));
+                }
+                moved[v] = true;
+                changed += 1;
+            }
+        }
+        moves += changed;
+        if changed == 0 {
+            break;
+        }
+    }
+    let idx: Vec<usize> = (0..n).filter(|&v| moved[v]).collect();
+    if !idx.is_empty() {
+        let pts: Vec<P2> = idx.iter().map(|&v| x[0][v]).collect();
+        let loc = crate::pipeline::locate(tm, &pts);
+        for (&v, &(t, b)) in idx.iter().zip(&loc) {
+            if b.iter().all(|&y| y >= -1e-9) {
+                q.origin[v] = (t, b);
+                q.verts[v] = x[0][v];
+            }
+        }
+    }
+    moves
+}
+
+fn mat_vec2(m: &[[f64; 2]; 2], v: P2) -> P2 {
+    [
+        m[0][0] * v[0] + m[0][1] * v[1],
+        m[1][0] * v[0] + m[1][1] * v[1],
+    ]
+}
+
+/// What `diagnostics.steps_motion` says for polygon input with steps.
+pub const HARMONIC_MOTION: &str = "harmonic: the steps move the polygon's points; boundary and feature vertices of the triangulation follow their input segment linearly, interior vertices by a P1 Laplace solve per step with those Dirichlet values (one factorisation)";
+
+/// Polygon input with steps: per step, the position of every vertex of the triangulation `tm` of `d`. `steps` per
+/// step, per input point (d.points order, internal coordinates). Vertices on a boundary or feature segment move
+/// with the segment's ends (linear interpolation); interior vertices by a harmonic (P1 Laplace) extension.
+pub fn harmonic_steps(
+    d: &crate::domain::PolygonDomain,
+    tm: &TriMesh,
+    steps: &[Vec<P2>],
+) -> Result<Vec<Vec<P2>>> {
+    use crate::trimesh::NONE;
+    if steps.is_empty() {
+        return Ok(Vec::new());
+    }
+    let nv = tm.n_verts();
+    // input segments (point indices)
+    let mut segs: Vec<(usize, usize)> = Vec::new();
+    for ring in &d.rings {
+        for i in 0..ring.len() {
+            segs.push((ring[i], ring[(i + 1) % ring.len()]));
+        }
+    }
+    for f in &d.features {
+        for w in f.points.windows(2) {
+            segs.push((w[0], w[1]));
+        }
+    }
+    // Dirichlet vertices: (segment end a, end b, parameter s) or an input point
+    #[derive(Clone, Copy)]
+    enum Fix {
+        Free,
+        Point(usize),
+        Seg(usize, usize, f64),
+    }
+    let mut fix = vec![Fix::Free; nv];
+    for (i, &v) in tm.point_vertex.iter().enumerate() {
+        if v != NONE && (v as usize) < nv {
+            fix[v as usize] = Fix::Point(d.rep(i));
+        }
+    }
+    let mut on_constrained = vec![false; nv];
+    for h in 0..tm.opp.len() {
+        if tm.constrained[h] || tm.opp[h] == NONE {
+            on_constrained[tm.from(h as u32) as usize] = true;
+            on_constrained[tm.to(h as u32) as usize] = true;
+        }
+    }
+    for v in 0..nv {
+        if !on_constrained[v] || !matches!(fix[v], Fix::Free) {
+            continue;
+        }
+        let p = tm.verts[v];
+        let mut best = (f64::INFINITY, 0, 0, 0.0);
+        for &(a, b) in &segs {
+            let (pa, pb) = (d.points[a], d.points[b]);
+            let e = geom::sub(pb, pa);
+            let l2 = geom::dot(e, e);
+            if l2 <= 0.0 {
+                continue;
+            }
+            let s = (geom::dot(geom::sub(p, pa), e) / l2).clamp(0.0, 1.0);
+            let dist = geom::dist(p, geom::lerp(pa, pb, s));
+            if dist < best.0 {
+                best = (dist, a, b, s);
+            }
+        }
+        if best.0.is_finite() {
+            fix[v] = Fix::Seg(best.1, best.2, best.3);
+        }
+    }
+    // interior unknowns
+    let mut idx = vec![usize::MAX; nv];
+    let mut n = 0;
+    for v in 0..nv {
+        if matches!(fix[v], Fix::Free) {
+            idx[v] = n;
+            n += 1;
+        }
+    }
+    let fixed_pos = |s: &[P2], v: usize| -> P2 {
+        match fix[v] {
+            Fix::Point(i) => s[i],
+            Fix::Seg(a, b, t) => geom::lerp(s[a], s[b], t),
+            Fix::Free => tm.verts[v],
+        }
+    };
+    let mut out: Vec<Vec<P2>> = steps
+        .iter()
+        .map(|s| (0..nv).map(|v| fixed_pos(s, v)).collect())
+        .collect();
+    if n == 0 {
+        return Ok(out);
+    }
+    let mut entries = Vec::new();
+    let mut vals = Vec::new();
+    let mut local = Vec::with_capacity(tm.n_tris());
+    for t in 0..tm.n_tris() {
+        let (g, area) = crate::param::seamless::gradients(tm, t);
+        let mut k = [[0.0; 3]; 3];
+        for i in 0..3 {
+            for j in 0..3 {
+                k[i][j] = area * geom::dot(g[i], g[j]);
+            }
+        }
+        let tri = tm.tris[t];
+        for i in 0..3 {
+            for j in 0..3 {
+                let (a, b) = (idx[tri[i] as usize], idx[tri[j] as usize]);
+                if a != usize::MAX && b != usize::MAX && a >= b {
+                    entries.push((a, b));
+                    vals.push(k[i][j]);
+                }
+            }
+        }
+        local.push(k);
+    }
+    let mut solver = crate::linalg::SpdSolver::new(n, &entries)?;
+    solver.factor(&vals)?;
+    for o in out.iter_mut() {
+        let mut rhs = vec![0.0; 2 * n];
+        for (t, k) in local.iter().enumerate() {
+            let tri = tm.tris[t];
+            for i in 0..3 {
+                let a = idx[tri[i] as usize];
+                if a == usize::MAX {
+                    continue;
+                }
+                for j in 0..3 {
+                    let vj = tri[j] as usize;
+                    if idx[vj] == usize::MAX {
+                        rhs[a] -= k[i][j] * o[vj][0];
+                        rhs[n + a] -= k[i][j] * o[vj][1];
+                    }
+                }
+            }
+        }
+        solver.solve_cols(&mut rhs, 2)?;
+        for v in 0..nv {
+            if idx[v] != usize::MAX {
+                o[v] = [rhs[idx[v]], rhs[n + idx[v]]];
+            }
+        }
+    }
+    Ok(out)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn multi_count_opening_corner_gets_two() {
+        let d = |x: f64| x.to_radians();
+        // 90° opening to 180°: one quad goes flat, two stay at 45°–90°
+        let (n, w) = best_count(&[d(90.0), d(135.0), d(180.0)]);
+        assert_eq!(n, 2);
+        assert!((w - d(45.0).sin()).abs() < 1e-12);
+        // a straight boundary keeps 2, a 90° corner 1
+        assert_eq!(best_count(&[d(180.0), d(175.0)]).0, 2);
+        assert_eq!(best_count(&[d(90.0), d(80.0)]).0, 1);
+    }
+
+    #[test]
+    fn multi_unit_stretch_drops_rotation_and_volume() {
+        // F = R(30°)·diag(4, 1): S/√det S = diag(2, 0.5)
+        let (c, s) = (30f64.to_radians().cos(), 30f64.to_radians().sin());
+        let f = [[4.0 * c, -s], [4.0 * s, c]];
+        let m = unit_stretch(&f).expect("orientation kept");
+        assert!((m[0][0] - 2.0).abs() < 1e-12 && (m[1][1] - 0.5).abs() < 1e-12);
+        assert!(m[0][1].abs() < 1e-12 && m[1][0].abs() < 1e-12);
+        assert!(unit_stretch(&[[1.0, 0.0], [0.0, -1.0]]).is_none());
+    }
+}
