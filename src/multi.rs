@@ -21,7 +21,7 @@ const MAX_COUNT: i32 = 6;
 const MAX_EDITS: usize = 64;
 
 /// Steps of the vertices of `fine` (a refinement of `coarse` whose first vertices are coarse's), by locating the
-/// added vertices in the coarse triangles (same as pipeline's `extend_steps`).
+/// added vertices in the coarse triangles.
 pub fn extend_steps(coarse: &TriMesh, steps: &[Vec<P2>], fine: &TriMesh) -> Vec<Vec<P2>> {
     if steps.is_empty() {
         return Vec::new();

@@ -581,7 +581,7 @@ pub fn mesh(req: &MeshRequest, limits: &Limits, budget: &Budget) -> Result<Meshe
                             steps_motion: p.steps_motion.clone(),
                             ..Default::default()
                         };
-                        let steps = extend_steps(&p.tm, &p.steps, &qc.mesh);
+                        let steps = crate::multi::extend_steps(&p.tm, &p.steps, &qc.mesh);
                         let mut m =
                             finish(req, &p, &qc.mesh, steps, qc.quads, diag, timer, budget)?;
                         m.overlays = overlays;
@@ -807,7 +807,7 @@ fn quadcover_mesh(
     let mut quads = ex.quads;
     let moves = if optimize {
         // multi-geometry: smoothing judged over every step (src/multi.rs)
-        let steps = extend_steps(&p.tm, &p.steps, &so.mesh);
+        let steps = crate::multi::extend_steps(&p.tm, &p.steps, &so.mesh);
         crate::multi::smooth_steps(&mut quads, &so.mesh, &steps, 20)
     } else {
         crate::smooth::smooth(&mut quads, &so.mesh, 20)
@@ -828,33 +828,6 @@ fn quadcover_mesh(
         seamless,
         quantization,
     })
-}
-
-/// Steps of the vertices of `fine` (a refinement of `coarse` whose first vertices are coarse's), by locating the
-/// added vertices in the coarse triangles.
-fn extend_steps(coarse: &TriMesh, steps: &[Vec<P2>], fine: &TriMesh) -> Vec<Vec<P2>> {
-    if steps.is_empty() {
-        return Vec::new();
-    }
-    let n0 = coarse.n_verts();
-    let extra: Vec<P2> = fine.verts[n0..].to_vec();
-    let loc = locate(coarse, &extra);
-    steps
-        .iter()
-        .map(|s| {
-            let mut out = s.clone();
-            for &(t, b) in &loc {
-                let tri = coarse.tris[t as usize];
-                let mut x = [0.0, 0.0];
-                for k in 0..3 {
-                    x[0] += b[k] * s[tri[k] as usize][0];
-                    x[1] += b[k] * s[tri[k] as usize][1];
-                }
-                out.push(x);
-            }
-            out
-        })
-        .collect()
 }
 
 /// (triangle, barycentric) of each point in the mesh (the nearest triangle for points on no triangle).

@@ -349,15 +349,8 @@ impl Integrator {
         })
     }
 
-    /// Minimises the weighted energy; returns the full x.
-    pub fn solve(&mut self, w: &[f64]) -> Result<Vec<f64>> {
-        let vals: Vec<f64> = self
-            .entry_base
-            .iter()
-            .zip(&self.entry_tri)
-            .map(|(b, &t)| b * w[t as usize])
-            .collect();
-        self.solver.factor(&vals)?;
+    /// The right-hand side of the weighted normal equations in y.
+    fn rhs(&self, w: &[f64]) -> Vec<f64> {
         let mut rhs = vec![0.0; self.red.n_y];
         for (t, xs) in self.tri_x.iter().enumerate() {
             for comp in 0..2 {
@@ -373,6 +366,19 @@ impl Integrator {
                 }
             }
         }
+        rhs
+    }
+
+    /// Minimises the weighted energy; returns the full x.
+    pub fn solve(&mut self, w: &[f64]) -> Result<Vec<f64>> {
+        let vals: Vec<f64> = self
+            .entry_base
+            .iter()
+            .zip(&self.entry_tri)
+            .map(|(b, &t)| b * w[t as usize])
+            .collect();
+        self.solver.factor(&vals)?;
+        let mut rhs = self.rhs(w);
         self.solver.solve(&mut rhs)?;
         Ok(self.red.expand(&rhs))
     }
@@ -607,21 +613,7 @@ impl PenalizedIntegrator {
         );
         vals.extend(self.pen_entry.iter().map(|&(k, gg)| mu[k as usize] * gg));
         self.solver.factor(&vals)?;
-        let mut rhs = vec![0.0; b.red.n_y];
-        for (t, xs) in b.tri_x.iter().enumerate() {
-            for comp in 0..2 {
-                for i in 0..3 {
-                    let mut r = b.bloc[t][comp][i];
-                    for j in 0..3 {
-                        r -= b.kloc[t][i][j] * b.red.c[xs[3 * comp + j] as usize];
-                    }
-                    r *= w[t];
-                    for &(y, c) in &b.red.rows[xs[3 * comp + i] as usize] {
-                        rhs[y as usize] += c * r;
-                    }
-                }
-            }
-        }
+        let mut rhs = b.rhs(w);
         for (k, (g, c0)) in self.forms.iter().enumerate() {
             if mu[k] > 0.0 {
                 for &(y, c) in g {
