@@ -58,7 +58,7 @@ pub fn run(dir: &Path, repeat: usize) -> Result<String, String> {
     );
     let _ = writeln!(
         out,
-        "{:<20} {:<10} {:>6} {:>7} {:>6} {:>6} {:>5} {:>6} {:>8} | {:<9} {:>6} {:>6} {:>5} {:>8} | fallback",
+        "{:<20} {:<10} {:>6} {:>7} {:>6} {:>6} {:>5} {:>6} {:>8} | {:<9} {:>6} {:>6} {:>5} {:>8} | stage ms (quadcover run) | fallback",
         "case", "algorithm", "quads", "q/A/h2", "minSJ", "meanSJ", "irreg", "hd/h", "ms", "baseline", "quads", "minSJ", "irreg", "ms"
     );
     let mut qc = Column::default();
@@ -139,7 +139,22 @@ pub fn run(dir: &Path, repeat: usize) -> Result<String, String> {
                     q.boundary_hausdorff_rel,
                     ms
                 );
-                fallback = a.diagnostics.fallback_reason.clone().unwrap_or_default();
+                // stage times of the last run, then the fallback reason if any
+                let stages: Vec<String> = a
+                    .timings_ms
+                    .iter()
+                    .filter(|(_, &v)| v >= 0.05)
+                    .map(|(k, v)| format!("{k}={v:.1}"))
+                    .collect();
+                fallback = format!(
+                    "{}{}",
+                    stages.join(" "),
+                    a.diagnostics
+                        .fallback_reason
+                        .as_ref()
+                        .map(|r| format!(" | fallback: {r}"))
+                        .unwrap_or_default()
+                );
             } else {
                 parts[1] = format!(
                     "{:<9} {:>6} {:>6.3} {:>5} {:>8.1}",
