@@ -750,7 +750,16 @@ fn quadcover_mesh(
     timer
         .0
         .insert("integration".into(), so.timings.integration_ms);
-    timer.lap("seamless");
+    // field, topology and integration were timed inside the stage: restart the lap clock without a "seamless" entry
+    // (timings_ms sums to the total)
+    for (k, v) in [
+        ("field", so.timings.field_ms),
+        ("topology", so.timings.topology_ms),
+        ("integration", so.timings.integration_ms),
+    ] {
+        metrics::histogram!("quadmesh_stage_seconds", "stage" => k).record(v / 1e3);
+    }
+    timer.1 = Instant::now();
     let t = &p.transform;
     let f = &so.field;
     let field = serde_json::json!({
