@@ -23,6 +23,25 @@ fn median(v: &mut [f64]) -> f64 {
     }
 }
 
+/// Meshes `r` `repeat` times: the last answer and the median time in ms, or the first error's detail.
+fn mesh_repeated(r: &MeshRequest, repeat: usize) -> Result<(pipeline::Meshed, f64), String> {
+    let mut times = Vec::new();
+    let mut last = None;
+    for _ in 0..repeat.max(1) {
+        let t0 = Instant::now();
+        let m = pipeline::mesh(
+            r,
+            &Limits::default(),
+            &Budget::new(Duration::from_secs(300)),
+        )
+        .map_err(|p| p.detail)?;
+        times.push(t0.elapsed().as_secs_f64() * 1e3);
+        last = Some(m);
+    }
+    let m = last.ok_or_else(|| "no run".to_string())?;
+    Ok((m, median(&mut times)))
+}
+
 #[derive(Default)]
 struct Column {
     ok: usize,
@@ -87,30 +106,17 @@ pub fn run(dir: &Path, repeat: usize) -> Result<String, String> {
             let mut o = r.options.clone().unwrap_or_default();
             o.algorithm = Some(algo);
             r.options = Some(o);
-            let mut times = Vec::new();
-            let mut last = None;
-            for _ in 0..repeat {
-                let t0 = Instant::now();
-                match pipeline::mesh(
-                    &r,
-                    &Limits::default(),
-                    &Budget::new(Duration::from_secs(300)),
-                ) {
-                    Ok(m) => {
-                        times.push(t0.elapsed().as_secs_f64() * 1e3);
-                        last = Some(m);
-                    }
-                    Err(p) => {
-                        parts[k] = format!("error: {} ", p.detail);
-                        break;
-                    }
+            let (last, ms) = match mesh_repeated(&r, repeat) {
+                Ok(x) => x,
+                Err(detail) => {
+                    parts[k] = format!("error: {detail} ");
+                    continue;
                 }
-            }
-            let Some(m) = last else { continue };
+            };
+            let m = last;
             let a = &m.answer;
             let q = &a.quality;
             let irr = (q.irregular_interior + q.irregular_boundary) as f64;
-            let ms = median(&mut times);
             let col = if k == 0 { &mut qc } else { &mut ts };
             let valid = q.figures.inverted == 0
                 && q.figures.flat == 0
@@ -243,26 +249,13 @@ pub fn run_deform(dir: &Path, repeat: usize) -> Result<String, String> {
             } else {
                 "optimize"
             };
-            let mut times = Vec::new();
-            let mut last = None;
-            for _ in 0..repeat {
-                let t0 = Instant::now();
-                match pipeline::mesh(
-                    &r,
-                    &Limits::default(),
-                    &Budget::new(Duration::from_secs(300)),
-                ) {
-                    Ok(m) => {
-                        times.push(t0.elapsed().as_secs_f64() * 1e3);
-                        last = Some(m);
-                    }
-                    Err(p) => {
-                        let _ = writeln!(out, "{name:<16} {label:<9} error: {}", p.detail);
-                        break;
-                    }
+            let (m, ms) = match mesh_repeated(&r, repeat) {
+                Ok(x) => x,
+                Err(detail) => {
+                    let _ = writeln!(out, "{name:<16} {label:<9} error: {detail}");
+                    continue;
                 }
-            }
-            let Some(m) = last else { continue };
+            };
             let a = &m.answer;
             let per = a.quality.per_step.clone().unwrap_or_default();
             let worst = per
@@ -286,7 +279,7 @@ pub fn run_deform(dir: &Path, repeat: usize) -> Result<String, String> {
                 w,
                 ws,
                 flat,
-                median(&mut times),
+                ms,
                 a.diagnostics
                     .fallback_reason
                     .as_ref()
