@@ -194,6 +194,7 @@ fn main() -> ExitCode {
 }
 
 fn serve(listen: &str, cfg: Config) -> anyhow::Result<()> {
+    api::pool::tune_allocator();
     let rt = tokio::runtime::Builder::new_multi_thread()
         .enable_all()
         .build()?;

@@ -50,6 +50,7 @@ pub struct Pool {
 
 impl Pool {
     pub fn new(cfg: PoolConfig) -> Pool {
+        tune_allocator();
         let workers = cfg.workers.max(1);
         let (tx, rx) = sync_channel::<Job>(cfg.queue.max(1));
         let rx = Arc::new(Mutex::new(rx));
@@ -215,6 +216,23 @@ fn queue_timed_out(waited: Duration, timeout: Duration) -> Problem {
     );
     p.retry_after = Some(1);
     p
+}
+
+/// glibc's allocator settings for a long-running service, applied once before the first job: a fixed mmap
+/// threshold (glibc otherwise raises it to the largest block freed, up to 32 MiB, so the solver's big matrices
+/// land in the heaps and fragment them) and at most two arenas per core (instead of eight) so that freed memory
+/// is shared by the worker threads rather than kept per thread.
+pub fn tune_allocator() {
+    static ONCE: std::sync::Once = std::sync::Once::new();
+    ONCE.call_once(|| {
+        #[cfg(all(target_os = "linux", target_env = "gnu"))]
+        // SAFETY: mallopt only changes allocator parameters; it takes no pointers.
+        unsafe {
+            libc::mallopt(libc::M_MMAP_THRESHOLD, 256 * 1024);
+            let cores = std::thread::available_parallelism().map_or(2, |n| n.get());
+            libc::mallopt(libc::M_ARENA_MAX, (2 * cores).min(64) as libc::c_int);
+        }
+    });
 }
 
 /// Hands the freed memory of a finished job back to the OS. glibc keeps the peak of each thread's arena
