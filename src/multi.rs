@@ -48,7 +48,7 @@ pub fn extend_steps(coarse: &TriMesh, steps: &[Vec<P2>], fine: &TriMesh) -> Vec<
 }
 
 /// Domain-side angle at v between the boundary neighbours `prev` and `next` (domain on the left of prev → v → next).
-fn domain_angle(pos: &[P2], prev: u32, v: u32, next: u32) -> f64 {
+pub(crate) fn domain_angle(pos: &[P2], prev: u32, v: u32, next: u32) -> f64 {
     let c = pos[v as usize];
     let a = geom::sub(pos[next as usize], c);
     let b = geom::sub(pos[prev as usize], c);
@@ -81,7 +81,7 @@ pub fn best_count(alphas: &[f64]) -> (i32, f64) {
 }
 
 /// Per boundary vertex of each loop (domain on the left): the loop neighbours about h away (stopping at corners).
-fn quad_scale_neighbours(tm: &TriMesh) -> Vec<(u32, u32, u32)> {
+pub(crate) fn quad_scale_neighbours(tm: &TriMesh) -> Vec<(u32, u32, u32)> {
     let mut out = Vec::new();
     for (li, l) in tm.loops.iter().enumerate() {
         let mut l = l.clone();

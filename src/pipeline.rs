@@ -727,6 +727,23 @@ fn user_pt(t: &Transform, p: [f64; 2]) -> serde_json::Value {
 }
 
 /// The quadcover pipeline on a prepared triangulation: seamless map, integer grid map, extraction.
+/// An extraction message with its "internal (x, y) …" points in user coordinates.
+fn user_points(t: &Transform, msg: &str) -> String {
+    let Some((head, tail)) = msg.split_once("at internal ") else {
+        return msg.to_string();
+    };
+    let pts: Vec<String> = tail
+        .split(") (")
+        .filter_map(|s| {
+            let s = s.trim_matches(|c| c == '(' || c == ')' || c == ' ');
+            let (a, b) = s.split_once(", ")?;
+            let u = t.to_user([a.parse().ok()?, b.parse().ok()?]);
+            Some(format!("({:.4}, {:.4})", u[0], u[1]))
+        })
+        .collect();
+    format!("{head}at {}", pts.join(" "))
+}
+
 fn quadcover_mesh(
     p: &Prepared,
     seed: u64,
@@ -770,6 +787,8 @@ fn quadcover_mesh(
         "dipoles": f.dipoles.iter().map(|d| serde_json::json!({"from": user_pt(t, d.from), "to": user_pt(t, d.to)})).collect::<Vec<_>>(),
         "poincare_hopf": f.poincare_hopf,
         "steps_count_edits": f.steps_count_edits,
+        "singularities_pushed_inwards": f.pushed,
+        "singularities_snapped": f.snapped.iter().map(|&(pos, quads, valence)| serde_json::json!({"position": user_pt(t, pos), "quads": quads, "valence": valence})).collect::<Vec<_>>(),
     });
     let seamless = serde_json::to_value(&so.seamless).unwrap_or_default();
     partial[0] = Some(field.clone());
@@ -786,6 +805,10 @@ fn quadcover_mesh(
     budget.check("quantization")?;
     let qz = crate::quantize::quantize(&so, budget)?;
     timer.lap("quantization");
+    // the uv layer shows the integer grid map from here on (also when it is refused below)
+    if let Some(o) = overlays.as_mut() {
+        o.1 = uv_overlay(&p.transform, &so.mesh, &qz.uv);
+    }
     let quantization = serde_json::to_value(&qz.diag).unwrap_or_default();
     partial[2] = Some(quantization.clone());
     if qz.flipped > 0 {
@@ -811,7 +834,12 @@ fn quadcover_mesh(
         tm: &so.mesh,
         uv: qz.uv,
     })
-    .map_err(|e| Problem::new(ProblemKind::Internal, format!("extraction: {e}")))?;
+    .map_err(|e| {
+        Problem::new(
+            ProblemKind::Internal,
+            format!("extraction: {}", user_points(&p.transform, &e)),
+        )
+    })?;
     timer.lap("extraction");
     let mut quads = ex.quads;
     let moves = if optimize {

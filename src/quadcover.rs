@@ -99,6 +99,11 @@ pub struct FieldDiagnostics {
     pub poincare_hopf: bool,
     /// Multi-geometry: path edits that raised a boundary count to the best one over the steps.
     pub steps_count_edits: usize,
+    /// Singularities next to the boundary moved onto it (src/field/snap.rs): (boundary vertex position, its new
+    /// quad count, the valence the singularity had).
+    pub snapped: Vec<(crate::geom::P2, i32, i32)>,
+    /// Singularities next to the boundary that no boundary vertex could take, moved inwards.
+    pub pushed: usize,
 }
 
 #[derive(Debug, Clone, Serialize, PartialEq)]
@@ -311,6 +316,13 @@ pub fn seamless_stage_with(
     let mut edited = topo.split_high_index(&mesh)? > 0;
     let fixes = topo.fix_low_corners(&mesh, budget)?;
     edited |= !fixes.is_empty();
+    let snaps = crate::field::snap::snap_singularities(
+        &mut mesh,
+        &mut topo,
+        &fixes.iter().map(|f| f.end).collect::<Vec<_>>(),
+        budget,
+    )?;
+    edited |= !snaps.snaps.is_empty() || !snaps.pushed.is_empty();
     let steps_count_edits = hook(&mut mesh, &mut topo, budget)?;
     edited |= steps_count_edits > 0;
     let mesh = mesh;
@@ -366,6 +378,12 @@ pub fn seamless_stage_with(
         dipoles,
         poincare_hopf: topo.poincare_hopf(&mesh),
         steps_count_edits,
+        pushed: snaps.pushed.len(),
+        snapped: snaps
+            .snaps
+            .iter()
+            .map(|s| (mesh.verts[s.boundary as usize], s.count, s.valence))
+            .collect(),
     };
     let seamless = SeamlessDiagnostics {
         flipped: best.flipped,

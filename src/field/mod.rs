@@ -3,6 +3,7 @@
 
 pub mod cross;
 pub mod prep;
+pub mod snap;
 pub mod topology;
 
 use crate::geom;

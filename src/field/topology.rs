@@ -209,7 +209,13 @@ impl Topology {
     /// Dijkstra from v over unconstrained interior edges, starting along `first` (outgoing halfedges of v), passing
     /// only through regular interior vertices and plain boundary vertices (each boundary vertex costs an extra
     /// `h`). Returns (distance, parent halfedge) per vertex reached within `radius`.
-    fn dijkstra(&self, tm: &TriMesh, v: u32, first: &[u32], radius: f64) -> (Vec<f64>, Vec<u32>) {
+    pub(crate) fn dijkstra(
+        &self,
+        tm: &TriMesh,
+        v: u32,
+        first: &[u32],
+        radius: f64,
+    ) -> (Vec<f64>, Vec<u32>) {
         #[derive(PartialEq)]
         struct Item(f64, u32);
         impl Eq for Item {}
@@ -267,7 +273,7 @@ impl Topology {
         (dist, par)
     }
 
-    fn path_to(tm: &TriMesh, par: &[u32], v: u32, w: u32) -> Vec<u32> {
+    pub(crate) fn path_to(tm: &TriMesh, par: &[u32], v: u32, w: u32) -> Vec<u32> {
         let mut path = Vec::new();
         let mut x = w;
         while x != v {

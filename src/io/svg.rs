@@ -194,6 +194,12 @@ pub fn write_svg(e: &Export, layers: &Layers) -> String {
         out,
         "<svg xmlns=\"http://www.w3.org/2000/svg\" version=\"1.1\" width=\"{WIDTH}\" height=\"{height}\" viewBox=\"0 0 {WIDTH} {height}\">"
     );
+    // the world -> pixel map, for tools that zoom into a region
+    let _ = writeln!(
+        out,
+        "<!-- view: x = {:.6} + (X - {:.9e}) * {:.9e}; y = {:.6} + ({:.9e} - Y) * {:.9e} -->",
+        view.x0, view.min_x, view.s, view.y0, view.max_y, view.s
+    );
     let _ = writeln!(
         out,
         "<rect x=\"0\" y=\"0\" width=\"{WIDTH}\" height=\"{height}\" fill=\"#ffffff\"/>"
