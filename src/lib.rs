@@ -19,6 +19,7 @@ pub mod quadmesh;
 pub mod quality;
 pub mod quantize;
 pub mod request;
+pub mod sizing;
 pub mod smooth;
 pub mod tri_split;
 pub mod triangulate;

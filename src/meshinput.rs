@@ -351,6 +351,7 @@ fn build(
         corner,
         corners,
         h: 0.0,
+        size: Vec::new(),
     };
     m.check()
         .map_err(|e| Problem::new(ProblemKind::Internal, format!("mesh invariant: {e}")))?;

@@ -319,7 +319,13 @@ fn prepare(
             let h_user = h * s;
             too_large(d.area, h, s, max_quads)?;
             boundary_too_long(&d, h, tri_size_factor, s, max_quads)?;
-            let tm = triangulate(&d, h * tri_size_factor, h, budget)?;
+            // quadcover refines where one size h cannot follow the boundary (src/sizing.rs); tri-split keeps h
+            let size = if tri_size_factor == QUADCOVER_TRI_SIZE {
+                crate::sizing::SizeField::for_domain(&d, h, budget)?
+            } else {
+                crate::sizing::SizeField::uniform(h)
+            };
+            let tm = triangulate(&d, h * tri_size_factor, h, &size, budget)?;
             let steps = crate::multi::harmonic_steps(&d, &tm, &steps_pts)?;
             let steps_motion =
                 (!steps.is_empty()).then(|| crate::multi::HARMONIC_MOTION.to_string());
@@ -418,6 +424,9 @@ fn prepare(
             }
             let _ = area_user;
             tm.h = h_user / s;
+            if tri_size_factor == QUADCOVER_TRI_SIZE {
+                tm.size = crate::sizing::SizeField::for_mesh(&tm, budget)?;
+            }
             // steps per TriMesh vertex
             let mut inv = vec![u32::MAX; tm.n_verts()];
             for (i, &v) in tm.point_vertex.iter().enumerate() {

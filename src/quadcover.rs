@@ -50,7 +50,13 @@ pub fn load_shape(path: &Path) -> Result<(PolygonDomain, TriMesh)> {
         )
     })?;
     let h = h_user / d.transform.scale;
-    let tm = triangulate(&d, h / 3.0, h, &Budget::unlimited())?;
+    let tm = triangulate(
+        &d,
+        h / 3.0,
+        h,
+        &crate::sizing::SizeField::uniform(h),
+        &Budget::unlimited(),
+    )?;
     Ok((d, tm))
 }
 
@@ -297,6 +303,27 @@ pub fn seamless_stage(tm: &TriMesh, seed: u64, budget: &Budget) -> Result<Seamle
 /// mark vertices as corners of the prepared mesh. Returns the number of path edits.
 pub type TopologyHook<'a> = dyn Fn(&mut TriMesh, &mut Topology, &Budget) -> Result<usize> + 'a;
 
+/// The local quad size (src/sizing.rs) as the integration target: ∇u ≈ (h/L_t)·M_t a_t/h, i.e. the stretch
+/// M_t (identity in single geometry) scaled by h/L_t.
+fn apply_size_field(mesh: &TriMesh, topo: &mut Topology) {
+    if mesh.size.len() != mesh.verts.len() {
+        return;
+    }
+    let nt = mesh.n_tris();
+    let base = topo
+        .stretch
+        .take()
+        .unwrap_or_else(|| vec![[[1.0, 0.0], [0.0, 1.0]]; nt]);
+    topo.stretch = Some(
+        (0..nt)
+            .map(|t| {
+                let f = mesh.h / mesh.tri_size(t);
+                base[t].map(|row| row.map(|x| x * f))
+            })
+            .collect(),
+    );
+}
+
 /// `seamless_stage` with a topology hook (multi-geometry, src/multi.rs).
 pub fn seamless_stage_with(
     tm: &TriMesh,
@@ -325,6 +352,7 @@ pub fn seamless_stage_with(
     edited |= !snaps.snaps.is_empty() || !snaps.pushed.is_empty();
     let steps_count_edits = hook(&mut mesh, &mut topo, budget)?;
     edited |= steps_count_edits > 0;
+    apply_size_field(&mesh, &mut topo);
     let mesh = mesh;
     if edited {
         topo.resmooth(&mesh, budget)?;
@@ -896,7 +924,14 @@ mod feature_tests {
     ) -> SeamlessOutcome {
         let d = validate_polygon(outer, holes, feats, 30.0).expect("valid");
         let h = h_user / d.transform.scale;
-        let tm = triangulate(&d, h / 3.0, h, &Budget::unlimited()).expect("tri");
+        let tm = triangulate(
+            &d,
+            h / 3.0,
+            h,
+            &crate::sizing::SizeField::uniform(h),
+            &Budget::unlimited(),
+        )
+        .expect("tri");
         seamless_stage(&tm, 0, &Budget::unlimited()).expect("stage")
     }
 

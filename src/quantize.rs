@@ -201,7 +201,16 @@ pub fn quantize(so: &SeamlessOutcome, budget: &Budget) -> Result<Quantized> {
     // scale: least squares on a frame field that turns (curved boundaries, singularities) shrinks the map; every
     // constraint is homogeneous, so scaling x keeps it seamless and sets the uv area to area/h² (the quad count)
     let uv_area: f64 = (0..tm.n_tris()).map(|t| 0.5 * uv_det(&so.uv, t)).sum();
-    let target = tm.area() / (tm.h * tm.h);
+    // the quad count aimed at: Σ A_t det(M_t)/h² with the local size and stretch (src/sizing.rs, src/multi.rs)
+    let target = match lay.stretch.as_ref() {
+        Some(m) => (0..tm.n_tris())
+            .map(|t| {
+                let d = m[t][0][0] * m[t][1][1] - m[t][0][1] * m[t][1][0];
+                tm.tri_area(t) * d
+            })
+            .sum::<f64>(),
+        None => tm.area(),
+    } / (tm.h * tm.h);
     let scale = if uv_area > 0.0 {
         (target / uv_area).sqrt()
     } else {

@@ -6,6 +6,7 @@ use crate::budget::Budget;
 use crate::domain::PolygonDomain;
 use crate::geom::{self, P2};
 use crate::problem::{Problem, ProblemKind, Result};
+use crate::sizing::SizeField;
 use crate::trimesh::{TriMesh, NONE};
 use spade::{
     AngleLimit, ConstrainedDelaunayTriangulation, Point2, RefinementParameters, Triangulation,
@@ -14,7 +15,16 @@ use std::collections::HashSet;
 
 /// Triangulates the domain with triangles of edge length about `h_tri` (internal units); `h` is recorded as the
 /// quad size of the result.
-pub fn triangulate(d: &PolygonDomain, h_tri: f64, h: f64, budget: &Budget) -> Result<TriMesh> {
+///
+/// `size` (src/sizing.rs) refines the boundary split where the local quad size is below h (triangles of about
+/// h_tri·L/h there; the angle limit grades the interior), and becomes the mesh's per-vertex `size`.
+pub fn triangulate(
+    d: &PolygonDomain,
+    h_tri: f64,
+    h: f64,
+    size: &SizeField,
+    budget: &Budget,
+) -> Result<TriMesh> {
     budget.check("triangulate")?;
     let n_pts = d.points.len();
     // unified vertices: one per representative point
@@ -35,7 +45,16 @@ pub fn triangulate(d: &PolygonDomain, h_tri: f64, h: f64, budget: &Budget) -> Re
     let mut constraints: Vec<[usize; 2]> = Vec::new();
     let mut split = |verts: &mut Vec<P2>, a: u32, b: u32| -> Vec<u32> {
         let (pa, pb) = (verts[a as usize], verts[b as usize]);
-        let k = ((geom::dist(pa, pb) / h_tri).ceil() as usize).max(1);
+        let local = if size.is_uniform() {
+            h_tri
+        } else {
+            let l = size
+                .at(pa)
+                .min(size.at(pb))
+                .min(size.at(geom::lerp(pa, pb, 0.5)));
+            h_tri * l / h
+        };
+        let k = ((geom::dist(pa, pb) / local).ceil() as usize).max(1);
         let mut chain = vec![a];
         for j in 1..k {
             chain.push(verts.len() as u32);
@@ -215,6 +234,11 @@ pub fn triangulate(d: &PolygonDomain, h_tri: f64, h: f64, budget: &Budget) -> Re
         .map(|c| c.iter().map(|&v| remap[v as usize]).collect())
         .collect();
     let point_vertex: Vec<u32> = vert_of_point.iter().map(|&v| remap[v as usize]).collect();
+    let new_verts_size: Vec<f64> = if size.is_uniform() {
+        Vec::new()
+    } else {
+        new_verts.iter().map(|&p| size.at(p)).collect()
+    };
     let mut corner = vec![false; new_verts.len()];
     let mut corners = Vec::new();
     for p in d.corner_points() {
@@ -236,6 +260,11 @@ pub fn triangulate(d: &PolygonDomain, h_tri: f64, h: f64, budget: &Budget) -> Re
         corner,
         corners,
         h,
+        size: if size.is_uniform() {
+            Vec::new()
+        } else {
+            new_verts_size
+        },
     };
     m.check().map_err(|e| {
         Problem::new(
@@ -257,7 +286,14 @@ mod tests {
         let feats = vec![vec![[1., 2.], [2.5, 5.], [1., 8.]]];
         let d = validate_polygon(&outer, &holes, &feats, 30.0).expect("valid");
         let h = 0.5 / d.transform.scale;
-        let m = triangulate(&d, h, h, &Budget::unlimited()).expect("triangulates");
+        let m = triangulate(
+            &d,
+            h,
+            h,
+            &crate::sizing::SizeField::uniform(h),
+            &Budget::unlimited(),
+        )
+        .expect("triangulates");
         let area = m.area() * d.transform.scale.powi(2);
         assert!((area - 96.0).abs() < 1e-9, "area {area}");
         assert_eq!(m.loops.len(), 2);

@@ -31,9 +31,22 @@ pub struct TriMesh {
     pub corners: Vec<u32>,
     /// Target quad edge length, internal units.
     pub h: f64,
+    /// Per vertex: the local quad size L ≤ h (src/sizing.rs); empty where the size is h everywhere.
+    pub size: Vec<f64>,
 }
 
 impl TriMesh {
+    /// The local quad size of triangle t (the mean over its corners), h without a size field.
+    pub fn tri_size(&self, t: usize) -> f64 {
+        if self.size.len() != self.verts.len() {
+            return self.h;
+        }
+        self.tris[t]
+            .iter()
+            .map(|&v| self.size[v as usize])
+            .sum::<f64>()
+            / 3.0
+    }
     pub fn n_verts(&self) -> usize {
         self.verts.len()
     }

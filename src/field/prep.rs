@@ -69,6 +69,10 @@ pub fn try_prepare(mut tm: TriMesh) -> Result<TriMesh> {
             let [a, b, c] = tm.tris[t];
             let m = tm.verts.len() as u32;
             tm.verts.push(tm.centroid(t));
+            if tm.size.len() + 1 == tm.verts.len() {
+                let s = [a, b, c].iter().map(|&v| tm.size[v as usize]).sum::<f64>() / 3.0;
+                tm.size.push(s);
+            }
             tm.tris[t] = [a, b, m];
             new_tris.push([b, c, m]);
             new_tris.push([c, a, m]);
@@ -91,6 +95,10 @@ pub fn try_prepare(mut tm: TriMesh) -> Result<TriMesh> {
             let m = tm.verts.len() as u32;
             tm.verts
                 .push(geom::lerp(tm.verts[a as usize], tm.verts[b as usize], 0.5));
+            if tm.size.len() + 1 == tm.verts.len() {
+                let s = 0.5 * (tm.size[a as usize] + tm.size[b as usize]);
+                tm.size.push(s);
+            }
             touched[t] = true;
             tm.tris[t] = [a, m, c];
             new_tris.push([m, b, c]);
@@ -160,7 +168,14 @@ mod tests {
         let outer = vec![[0., 0.], [100., 0.], [100., 8.75]];
         let d = validate_polygon(&outer, &[], &[], 30.0).expect("valid");
         let h = 1.4 / d.transform.scale;
-        let tm = triangulate(&d, h / 3.0, h, &Budget::unlimited()).expect("tri");
+        let tm = triangulate(
+            &d,
+            h / 3.0,
+            h,
+            &crate::sizing::SizeField::uniform(h),
+            &Budget::unlimited(),
+        )
+        .expect("tri");
         let area = tm.area();
         let nv = tm.n_verts();
         let p = prepare(tm.clone());
@@ -177,7 +192,14 @@ mod tests {
     fn single_triangle_gets_barycentre() {
         let outer = vec![[0., 0.], [1., 0.], [0., 1.]];
         let d = validate_polygon(&outer, &[], &[], 30.0).expect("valid");
-        let tm = triangulate(&d, 10.0, 10.0, &Budget::unlimited()).expect("tri");
+        let tm = triangulate(
+            &d,
+            10.0,
+            10.0,
+            &crate::sizing::SizeField::uniform(10.0),
+            &Budget::unlimited(),
+        )
+        .expect("tri");
         assert_eq!(tm.n_tris(), 1);
         let p = prepare(tm);
         check_prepared(&p);

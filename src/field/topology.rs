@@ -614,7 +614,16 @@ pub(crate) mod tests {
     pub fn mesh(outer: &[[f64; 2]], holes: &[Vec<[f64; 2]>], h_user: f64) -> TriMesh {
         let d = validate_polygon(outer, holes, &[], 30.0).expect("valid");
         let h = h_user / d.transform.scale;
-        prepare(triangulate(&d, h / 3.0, h, &Budget::unlimited()).expect("tri"))
+        prepare(
+            triangulate(
+                &d,
+                h / 3.0,
+                h,
+                &crate::sizing::SizeField::uniform(h),
+                &Budget::unlimited(),
+            )
+            .expect("tri"),
+        )
     }
 
     pub fn shapes_dir() -> PathBuf {

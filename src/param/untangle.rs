@@ -469,8 +469,18 @@ pub fn untangle(
         let th = lay.theta[t];
         let (c, s) = (th.cos(), th.sin());
         let p = tm.tris[t].map(|v| tm.verts[v as usize]);
+        // the integration's target: ∇u = M a/h, ∇v = M b/h (stretch M: local size, multi-geometry), so the
+        // reference of an edge d is (a·Mᵀd, b·Mᵀd)/h
+        let m = lay.stretch.as_ref().and_then(|m| m.get(t)).copied();
         let r = |q: [f64; 2]| -> [f64; 2] {
-            let d = [q[0] - p[0][0], q[1] - p[0][1]];
+            let d0 = [q[0] - p[0][0], q[1] - p[0][1]];
+            let d = match m {
+                Some(m) => [
+                    m[0][0] * d0[0] + m[1][0] * d0[1],
+                    m[0][1] * d0[0] + m[1][1] * d0[1],
+                ],
+                None => d0,
+            };
             [(c * d[0] + s * d[1]) / tm.h, (-s * d[0] + c * d[1]) / tm.h]
         };
         let (r1, r2) = (r(p[1]), r(p[2]));
