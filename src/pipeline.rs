@@ -737,7 +737,13 @@ fn quadcover_mesh(
     optimize: bool,
 ) -> Result<QuadcoverResult> {
     let so = if optimize {
-        crate::multi::seamless_stage_steps(&p.tm, &p.steps, seed, budget, true)?
+        crate::multi::seamless_stage_steps(
+            &p.tm,
+            &p.steps,
+            seed,
+            budget,
+            crate::multi::DEFAULT_MODEL,
+        )?
     } else {
         crate::quadcover::seamless_stage(&p.tm, seed, budget)?
     };

@@ -30,9 +30,11 @@ pub struct Topology {
     pub fans: Fans,
     /// Euler characteristic V − E + F of the mesh (1 − holes for a polygon domain).
     pub chi: i32,
-    /// Multi-geometry (src/multi.rs): per triangle a symmetric stretch M_t of unit determinant; the integration
-    /// then targets ∇u ≈ M_t a_t/h, ∇v ≈ M_t b_t/h instead of a_t/h, b_t/h. None: the identity.
-    pub stretch: Option<Vec<[[f64; 2]; 2]>>,
+    /// Multi-geometry (src/multi.rs): per triangle a target model M_t (any 2×2 matrix with det > 0); the
+    /// integration then targets the uv Jacobian with rows ∇u ≈ M_t a_t/h, ∇v ≈ M_t b_t/h instead of a_t/h,
+    /// b_t/h (every Jacobian is M_t applied to the frame of θ). It does not depend on the combing nor on p.
+    /// None: the identity.
+    pub target: Option<Vec<[[f64; 2]; 2]>>,
 }
 
 /// A low-angle corner (or feature kink) that was given one more quad by a path edit.
@@ -68,7 +70,7 @@ impl Topology {
             held: cf.held.clone(),
             fans: Fans::new(tm),
             chi: (v - e + f) as i32,
-            stretch: None,
+            target: None,
         }
     }
 
@@ -536,58 +538,129 @@ impl Topology {
     /// Re-smooths θ with p fixed: minimises Σ_edges w_e (θ_t' − θ_t + p_h π/2)² with held triangles fixed.
     pub fn resmooth(&mut self, tm: &TriMesh, budget: &Budget) -> Result<()> {
         budget.check("topology")?;
+        let Some(mut sys) = ThetaSystem::new(tm, &self.held)? else {
+            return Ok(());
+        };
+        let mut rhs = sys.rhs(&self.held, &self.theta, Some(&self.p));
+        sys.solver.solve(&mut rhs)?;
+        for (i, &t) in sys.free.iter().enumerate() {
+            self.theta[t] = rhs[i];
+        }
+        Ok(())
+    }
+
+    /// Multi-geometry (design.md §8): the rotation δ_k of every triangle's cross at each step k, the same linear
+    /// re-smoothing as `resmooth` with p fixed and the held triangles at `held_delta[k]` (their edge's rotation
+    /// from the initial geometry to step k; other entries are ignored). The equations are linear and p enters
+    /// their right-hand side only, so the step-k field on the shared topology is θ_k = θ + δ_k for any p, and δ_k
+    /// is the harmonic extension of the held rotations (one factorisation for all steps; the dual-edge weights
+    /// are the initial geometry's).
+    pub fn step_rotations(
+        &self,
+        tm: &TriMesh,
+        held_delta: &[Vec<f64>],
+        budget: &Budget,
+    ) -> Result<Vec<Vec<f64>>> {
+        let sys = ThetaSystem::new(tm, &self.held)?;
+        let mut out = Vec::with_capacity(held_delta.len());
+        let mut sys = sys;
+        for d in held_delta {
+            budget.check("topology")?;
+            let mut delta: Vec<f64> = (0..tm.n_tris())
+                .map(|t| if self.held[t] { d[t] } else { 0.0 })
+                .collect();
+            if let Some(sys) = sys.as_mut() {
+                let mut rhs = sys.rhs(&self.held, &delta, None);
+                sys.solver.solve(&mut rhs)?;
+                for (i, &t) in sys.free.iter().enumerate() {
+                    delta[t] = rhs[i];
+                }
+            }
+            out.push(delta);
+        }
+        Ok(out)
+    }
+}
+
+/// The factored system of the θ re-smoothing (free triangles, dual edges with their weights).
+struct ThetaSystem {
+    free: Vec<usize>,
+    idx: Vec<usize>,
+    /// (halfedge, t, u, w) per dual edge with at least one free side
+    edges: Vec<(u32, usize, usize, f64)>,
+    solver: SpdSolver,
+}
+
+impl ThetaSystem {
+    /// None when every triangle is held.
+    fn new(tm: &TriMesh, held: &[bool]) -> Result<Option<ThetaSystem>> {
         let nt = tm.n_tris();
         let mut idx = vec![usize::MAX; nt];
-        let free: Vec<usize> = (0..nt).filter(|&t| !self.held[t]).collect();
+        let free: Vec<usize> = (0..nt).filter(|&t| !held[t]).collect();
         for (i, &t) in free.iter().enumerate() {
             idx[t] = i;
         }
         if free.is_empty() {
-            return Ok(());
+            return Ok(None);
         }
         let cen: Vec<P2> = (0..nt).map(|t| tm.centroid(t)).collect();
         let mut pattern: Vec<(usize, usize)> = (0..free.len()).map(|i| (i, i)).collect();
         let mut vals = vec![0.0; free.len()];
-        let mut rhs = vec![0.0; free.len()];
+        let mut edges = Vec::new();
         for h in 0..tm.opp.len() as u32 {
             let o = tm.opp[h as usize];
             if o == NONE || h > o {
                 continue;
             }
             let (t, u) = ((h / 3) as usize, (o / 3) as usize);
-            if self.held[t] && self.held[u] {
+            if held[t] && held[u] {
                 continue;
             }
             let w = geom::dist(tm.verts[tm.from(h) as usize], tm.verts[tm.to(h) as usize])
                 / geom::dist(cen[t], cen[u]).max(1e-300);
-            let q = self.p[h as usize] as f64 * FRAC_PI_2;
-            // stationarity in θ_t: w(θ_t − θ_u) = w q; in θ_u: w(θ_u − θ_t) = −w q
-            if !self.held[t] {
+            if !held[t] {
                 vals[idx[t]] += w;
-                rhs[idx[t]] += w * q;
-                if self.held[u] {
-                    rhs[idx[t]] += w * self.theta[u];
-                }
             }
-            if !self.held[u] {
+            if !held[u] {
                 vals[idx[u]] += w;
-                rhs[idx[u]] -= w * q;
-                if self.held[t] {
-                    rhs[idx[u]] += w * self.theta[t];
-                }
             }
-            if !self.held[t] && !self.held[u] {
+            if !held[t] && !held[u] {
                 pattern.push((idx[t].max(idx[u]), idx[t].min(idx[u])));
                 vals.push(-w);
             }
+            edges.push((h, t, u, w));
         }
-        let mut s = SpdSolver::new(free.len(), &pattern)?;
-        s.factor(&vals)?;
-        s.solve(&mut rhs)?;
-        for (i, &t) in free.iter().enumerate() {
-            self.theta[t] = rhs[i];
+        let mut solver = SpdSolver::new(free.len(), &pattern)?;
+        solver.factor(&vals)?;
+        Ok(Some(ThetaSystem {
+            free,
+            idx,
+            edges,
+            solver,
+        }))
+    }
+
+    /// Right-hand side with the held triangles at `theta` and the period jumps `p` (None: all 0).
+    fn rhs(&self, held: &[bool], theta: &[f64], p: Option<&[i32]>) -> Vec<f64> {
+        let idx = &self.idx;
+        let mut rhs = vec![0.0; self.free.len()];
+        for &(h, t, u, w) in &self.edges {
+            let q = p.map_or(0.0, |p| p[h as usize] as f64 * FRAC_PI_2);
+            // stationarity in θ_t: w(θ_t − θ_u) = w q; in θ_u: w(θ_u − θ_t) = −w q
+            if !held[t] {
+                rhs[idx[t]] += w * q;
+                if held[u] {
+                    rhs[idx[t]] += w * theta[u];
+                }
+            }
+            if !held[u] {
+                rhs[idx[u]] -= w * q;
+                if held[t] {
+                    rhs[idx[u]] += w * theta[t];
+                }
+            }
         }
-        Ok(())
+        rhs
     }
 }
 

@@ -61,8 +61,8 @@ pub struct Layout {
     pub pin_corner: u32,
     /// Per variable: elimination priority (higher stays free): boundary, singular and corner unknowns.
     pub priority: Vec<u8>,
-    /// Multi-geometry: per-triangle target stretch (Topology::stretch), read by `Integrator::new`.
-    pub stretch: Option<Vec<[[f64; 2]; 2]>>,
+    /// Multi-geometry: per-triangle target model (Topology::target), read by `Integrator::new`.
+    pub target: Option<Vec<[[f64; 2]; 2]>>,
 }
 
 fn internal(msg: impl Into<String>) -> Problem {
@@ -244,7 +244,7 @@ pub fn layout(tm: &TriMesh, topo: &Topology) -> Result<Layout> {
         along,
         pin_corner,
         priority,
-        stretch: topo.stretch.clone(),
+        target: topo.target.clone(),
     })
 }
 
@@ -287,8 +287,8 @@ impl Integrator {
             let (g, area) = gradients(tm, t);
             let a0 = [lay.theta[t].cos() / tm.h, lay.theta[t].sin() / tm.h];
             let b0 = [-a0[1], a0[0]];
-            // multi-geometry: targets M_t a_t/h, M_t b_t/h (src/multi.rs)
-            let (a, b) = match lay.stretch.as_ref().and_then(|s| s.get(t)) {
+            // multi-geometry: target Jacobian rows M_t a_t/h, M_t b_t/h (src/multi.rs)
+            let (a, b) = match lay.target.as_ref().and_then(|s| s.get(t)) {
                 Some(m) => (mat_vec(m, a0), mat_vec(m, b0)),
                 None => (a0, b0),
             };
