@@ -93,18 +93,38 @@ impl SpdSolver {
     }
     /// Solves for `k` ≤ 2 right-hand sides stored one after the other.
     pub fn solve_cols(&mut self, rhs: &mut [f64], k: usize) -> Result<()> {
-        if !self.factored || rhs.len() != k * self.n || k > 2 {
+        if k > 2 {
+            return Err(internal("solve", "more than 2 columns: use solve_many"));
+        }
+        self.solve_in(rhs, k, None)
+    }
+    /// Solves for any number `k` of right-hand sides stored one after the other, in one sweep over the factor
+    /// (with its own workspace).
+    pub fn solve_many(&mut self, rhs: &mut [f64], k: usize) -> Result<()> {
+        if k <= 2 {
+            return self.solve_in(rhs, k, None);
+        }
+        let req = self.symbolic.solve_in_place_scratch::<f64>(k, Par::Seq);
+        let mut mem = MemBuffer::try_new(req).map_err(|e| internal("workspace", e))?;
+        self.solve_in(rhs, k, Some(&mut mem))
+    }
+    fn solve_in(&mut self, rhs: &mut [f64], k: usize, mem: Option<&mut MemBuffer>) -> Result<()> {
+        if !self.factored || rhs.len() != k * self.n {
             return Err(internal(
                 "solve",
                 "called before a successful factorisation or with a wrong length",
             ));
         }
         let llt = LltRef::<'_, usize, f64>::new(&self.symbolic, &self.lval);
+        let mem = match mem {
+            Some(m) => m,
+            None => &mut self.mem,
+        };
         llt.solve_in_place_with_conj(
             Conj::No,
             MatMut::from_column_major_slice_mut(rhs, self.n, k),
             Par::Seq,
-            MemStack::new(&mut self.mem),
+            MemStack::new(mem),
         );
         Ok(())
     }

@@ -561,22 +561,37 @@ impl Topology {
         held_delta: &[Vec<f64>],
         budget: &Budget,
     ) -> Result<Vec<Vec<f64>>> {
-        let sys = ThetaSystem::new(tm, &self.held)?;
-        let mut out = Vec::with_capacity(held_delta.len());
-        let mut sys = sys;
-        for d in held_delta {
-            budget.check("topology")?;
-            let mut delta: Vec<f64> = (0..tm.n_tris())
-                .map(|t| if self.held[t] { d[t] } else { 0.0 })
-                .collect();
-            if let Some(sys) = sys.as_mut() {
-                let mut rhs = sys.rhs(&self.held, &delta, None);
-                sys.solver.solve(&mut rhs)?;
-                for (i, &t) in sys.free.iter().enumerate() {
-                    delta[t] = rhs[i];
-                }
+        budget.check("topology")?;
+        let nt = tm.n_tris();
+        let mut out: Vec<Vec<f64>> = held_delta
+            .iter()
+            .map(|d| {
+                (0..nt)
+                    .map(|t| {
+                        if self.held[t] {
+                            d.get(t).copied().unwrap_or(0.0)
+                        } else {
+                            0.0
+                        }
+                    })
+                    .collect()
+            })
+            .collect();
+        let Some(mut sys) = ThetaSystem::new(tm, &self.held)? else {
+            return Ok(out);
+        };
+        // every step's right-hand side, one solve over all of them
+        let nf = sys.free.len();
+        let mut rhs = Vec::with_capacity(nf * out.len());
+        for d in &out {
+            rhs.extend(sys.rhs(&self.held, d, None));
+        }
+        budget.check("topology")?;
+        sys.solver.solve_many(&mut rhs, out.len())?;
+        for (k, d) in out.iter_mut().enumerate() {
+            for (i, &t) in sys.free.iter().enumerate() {
+                d[t] = rhs[k * nf + i];
             }
-            out.push(delta);
         }
         Ok(out)
     }
