@@ -345,8 +345,9 @@ pub fn mean_models(
         .map(|t| {
             models.clear();
             models.push(([[1.0, 0.0], [0.0, 1.0]], 0.0));
+            let inv = inverse_edges(mesh, &mesh.verts, t);
             for (p, d) in pos.iter().zip(delta) {
-                let mut f = grad(mesh, &mesh.verts, p, t);
+                let mut f = mul(&edge_matrix(mesh, p, t), &inv);
                 let df = det(&f);
                 if !(df > 0.0 && df.is_finite()) {
                     continue;
@@ -430,18 +431,17 @@ pub fn seamless_stage_steps(
     seamless_stage_with(tm, seed, budget, &hook)
 }
 
-/// Deformation gradient of triangle t from the positions `from` to `to`.
-fn grad(tm: &TriMesh, from: &[P2], to: &[P2], t: usize) -> [[f64; 2]; 2] {
+/// The inverse of triangle t's edge matrix at `from` (the identity for a degenerate triangle).
+fn inverse_edges(tm: &TriMesh, from: &[P2], t: usize) -> [[f64; 2]; 2] {
     let d0 = edge_matrix(tm, from, t);
     let dd = det(&d0);
     if dd == 0.0 {
         return [[1.0, 0.0], [0.0, 1.0]];
     }
-    let inv = [
+    [
         [d0[1][1] / dd, -d0[0][1] / dd],
         [-d0[1][0] / dd, d0[0][0] / dd],
-    ];
-    mul(&edge_matrix(tm, to, t), &inv)
+    ]
 }
 
 /// Quality-monotone smoothing over every step (the multi-geometry form of `smooth::smooth`): an interior quad
@@ -449,14 +449,21 @@ fn grad(tm: &TriMesh, from: &[P2], to: &[P2], t: usize) -> [[f64; 2]; 2] {
 /// worst scaled Jacobian of its quads over the initial geometry and all steps improves. A trial position's step
 /// positions follow its origin triangle's deformation gradient; moved vertices are relocated at the end, so step
 /// positions stay exact interpolations. `steps` per step, per vertex of `tm`. Returns the number of moves.
+///
+/// The cost is that of the trials over every step, so: each quad's worst over the steps and its step are kept
+/// (the "before" of its vertices), a trial looks first at each quad's worst step and stops at the first quad and
+/// step not above, edge lengths are kept per quad and step (a trial recomputes the two edges at the vertex), the
+/// deformation gradients per vertex, and a vertex is tried again only when a vertex of its quads (or itself)
+/// moved since its last trial. None of this changes a decision: the result is bit for bit that of the plain loop.
 pub fn smooth_steps(
     q: &mut crate::quadmesh::QuadMesh,
     tm: &TriMesh,
     steps: &[Vec<P2>],
     passes: usize,
 ) -> usize {
-    use crate::quality::quad_figures;
+    use crate::quality::{quad_edges, quad_min_sj_of};
     let n = q.verts.len();
+    let nq = q.quads.len();
     let ns = steps.len() + 1;
     let interp = |s: &[P2], (t, b): (u32, [f64; 3])| -> P2 {
         let tri = tm.tris[t as usize];
@@ -472,47 +479,140 @@ pub fn smooth_steps(
     for s in steps {
         x.push(q.origin.iter().map(|&o| interp(s, o)).collect());
     }
-    let mut incident: Vec<Vec<u32>> = vec![Vec::new(); n];
+    // incident[v]: (quad, position of v in it)
+    let mut incident: Vec<Vec<(u32, u8)>> = vec![Vec::new(); n];
     for (k, quad) in q.quads.iter().enumerate() {
-        for &v in quad {
-            incident[v as usize].push(k as u32);
+        for (i, &v) in quad.iter().enumerate() {
+            incident[v as usize].push((k as u32, i as u8));
         }
     }
+    // star[v]: the vertices of v's quads (v included)
+    let star: Vec<Vec<u32>> = incident
+        .iter()
+        .map(|qs| {
+            let mut s: Vec<u32> = qs.iter().flat_map(|&(k, _)| q.quads[k as usize]).collect();
+            s.sort_unstable();
+            s.dedup();
+            s
+        })
+        .collect();
     let topo = crate::quality::topology(n, &q.quads);
-    let worst = |x: &[Vec<P2>], f: &[[[f64; 2]; 2]], v: usize, d: P2| -> f64 {
-        let mut w = f64::INFINITY;
-        for k in 0..ns {
-            let pv = geom::add(x[k][v], mat_vec2(&f[k], d));
-            for &qk in &incident[v] {
-                let pts = q.quads[qk as usize].map(|i| {
-                    if i as usize == v {
-                        pv
-                    } else {
-                        x[k][i as usize]
-                    }
-                });
-                w = w.min(quad_figures(pts).0);
+    // len[(qk·ns + k)·4 + j]: length of edge j of quad qk at step k; qmin[qk]: its worst over the steps
+    let mut len = vec![0.0; nq * ns * 4];
+    let mut qmin = vec![f64::INFINITY; nq];
+    let mut qarg = vec![0u32; nq];
+    for (qk, quad) in q.quads.iter().enumerate() {
+        for (k, xk) in x.iter().enumerate() {
+            let e = quad_edges(quad.map(|i| xk[i as usize]));
+            let l = e.map(geom::norm);
+            len[(qk * ns + k) * 4..(qk * ns + k) * 4 + 4].copy_from_slice(&l);
+            let s = quad_min_sj_of(&e, &l);
+            if s < qmin[qk] {
+                (qmin[qk], qarg[qk]) = (s, k as u32);
             }
         }
-        w
+    }
+    // Are all quads of v, v displaced by f[k]·d at step k, above `bar` at every step? On success `out` holds each
+    // incident quad's new worst over the steps and `out_len` the new lengths of its two edges at v, per step.
+    // (A NaN figure is skipped, as f64::min skips it.)
+    let above = |x: &[Vec<P2>],
+                 len: &[f64],
+                 f: &[[[f64; 2]; 2]],
+                 v: usize,
+                 d: P2,
+                 bar: f64,
+                 qarg: &[u32],
+                 out: &mut Vec<(f64, u32)>,
+                 out_len: &mut Vec<[f64; 2]>| {
+        let m = incident[v].len();
+        let sj_at = |k: usize, qk: u32, i: u8, pv: P2| -> ([P2; 4], [f64; 4]) {
+            let xk = &x[k];
+            let quad = q.quads[qk as usize];
+            let i = i as usize;
+            let (ip, io) = ((i + 3) % 4, (i + 2) % 4);
+            let mut p = [pv; 4];
+            p[(i + 1) % 4] = xk[quad[(i + 1) % 4] as usize];
+            p[io] = xk[quad[io] as usize];
+            p[ip] = xk[quad[ip] as usize];
+            let e = quad_edges(p);
+            let base = (qk as usize * ns + k) * 4;
+            let mut l = [len[base], len[base + 1], len[base + 2], len[base + 3]];
+            l[i] = geom::norm(e[i]);
+            l[ip] = geom::norm(e[ip]);
+            (e, l)
+        };
+        // first each quad at its current worst step, where a trial that fails mostly fails
+        for &(qk, i) in &incident[v] {
+            let k = qarg[qk as usize] as usize;
+            let (e, l) = sj_at(k, qk, i, geom::add(x[k][v], mat_vec2(&f[k], d)));
+            if quad_min_sj_of(&e, &l) <= bar {
+                return false;
+            }
+        }
+        out.clear();
+        out.resize(m, (f64::INFINITY, 0));
+        out_len.resize(m * ns, [0.0; 2]);
+        for k in 0..ns {
+            let xk = &x[k];
+            let pv = geom::add(xk[v], mat_vec2(&f[k], d));
+            for (j, &(qk, i)) in incident[v].iter().enumerate() {
+                let (e, l) = sj_at(k, qk, i, pv);
+                let s = quad_min_sj_of(&e, &l);
+                if s <= bar {
+                    return false;
+                }
+                if s < out[j].0 {
+                    out[j] = (s, k as u32);
+                }
+                let (i, ip) = (i as usize, (i as usize + 3) % 4);
+                out_len[j * ns + k] = [l[i], l[ip]];
+            }
+        }
+        true
     };
     let mut moved = vec![false; n];
     let mut moves = 0;
+    // clock: number of moves so far; moved_at[v]: clock after v's last move; tried_at[v]: clock at v's last trial
+    let mut clock = 0u64;
+    let mut moved_at = vec![0u64; n];
+    let mut tried_at: Vec<Option<u64>> = vec![None; n];
+    // per vertex: the deformation gradient of its origin triangle at every step (k = 0: the identity)
+    let mut grads: Vec<Vec<[[f64; 2]; 2]>> = vec![Vec::new(); n];
+    let mut fresh: Vec<(f64, u32)> = Vec::new();
+    let mut fresh_len: Vec<[f64; 2]> = Vec::new();
     for _ in 0..passes {
         let mut changed = 0;
         for v in 0..n {
             if topo.on_boundary[v] || incident[v].is_empty() {
                 continue;
             }
-            let t = q.origin[v].0 as usize;
-            let mut f = vec![[[1.0, 0.0], [0.0, 1.0]]];
-            f.extend(steps.iter().map(|s| grad(tm, &tm.verts, s, t)));
+            if let Some(t0) = tried_at[v] {
+                if star[v].iter().all(|&w| moved_at[w as usize] <= t0) {
+                    continue; // nothing it depends on has moved: the same trial would fail again
+                }
+            }
+            tried_at[v] = Some(clock);
+            if grads[v].is_empty() {
+                let t = q.origin[v].0 as usize;
+                let f = &mut grads[v];
+                f.push([[1.0, 0.0], [0.0, 1.0]]);
+                if det(&edge_matrix(tm, &tm.verts, t)) == 0.0 {
+                    f.extend(steps.iter().map(|_| [[1.0, 0.0], [0.0, 1.0]]));
+                } else {
+                    let inv = inverse_edges(tm, &tm.verts, t);
+                    f.extend(steps.iter().map(|s| mul(&edge_matrix(tm, s, t), &inv)));
+                }
+            }
+            let f = &grads[v];
             let old = x[0][v];
-            let before = worst(&x, &f, v, [0.0, 0.0]);
+            let before = incident[v]
+                .iter()
+                .map(|&(k, _)| qmin[k as usize])
+                .fold(f64::INFINITY, f64::min);
             let mut target = [0.0, 0.0];
-            for &k in &incident[v] {
+            for &(k, i) in &incident[v] {
                 let quad = q.quads[k as usize];
-                let i = quad.iter().position(|&y| y == v as u32).unwrap_or(0);
+                let i = i as usize;
                 let (a, b, c) = (
                     x[0][quad[(i + 1) % 4] as usize],
                     x[0][quad[(i + 2) % 4] as usize],
@@ -524,7 +624,17 @@ pub fn smooth_steps(
             let mut best: Option<P2> = None;
             for s in [1.0, 0.5, 0.25] {
                 let d = geom::scale(geom::sub(target, old), s);
-                if worst(&x, &f, v, d) > before + 1e-9 {
+                if above(
+                    &x,
+                    &len,
+                    f,
+                    v,
+                    d,
+                    before + 1e-9,
+                    &qarg,
+                    &mut fresh,
+                    &mut fresh_len,
+                ) {
                     best = Some(d);
                     break;
                 }
@@ -533,6 +643,17 @@ pub fn smooth_steps(
                 for k in 0..ns {
                     x[k][v] = geom::add(x[k][v], mat_vec2(&f[k], d));
                 }
+                for (j, &(qk, i)) in incident[v].iter().enumerate() {
+                    (qmin[qk as usize], qarg[qk as usize]) = fresh[j];
+                    let (i, ip) = (i as usize, (i as usize + 3) % 4);
+                    for k in 0..ns {
+                        let base = (qk as usize * ns + k) * 4;
+                        len[base + i] = fresh_len[j * ns + k][0];
+                        len[base + ip] = fresh_len[j * ns + k][1];
+                    }
+                }
+                clock += 1;
+                moved_at[v] = clock;
                 moved[v] = true;
                 changed += 1;
             }

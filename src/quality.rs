@@ -6,6 +6,40 @@ use crate::request::{Quality, ShapeFigures, StepQuality};
 use std::collections::HashMap;
 
 /// Per-corner figures of one quad: (min scaled Jacobian, min shape, min angle°, max angle°, edge ratio).
+/// The min scaled Jacobian of a quad alone: the first figure of `quad_figures`, bit for bit, with each edge's
+/// length computed once (the corner at i uses e_i and −e_{i−1}; negation is exact in floating point).
+pub fn quad_min_sj(p: [P2; 4]) -> f64 {
+    let e = quad_edges(p);
+    quad_min_sj_of(&e, &e.map(geom::norm))
+}
+
+/// The edge vectors e_i = p_{i+1} − p_i of a quad.
+pub fn quad_edges(p: [P2; 4]) -> [P2; 4] {
+    [
+        geom::sub(p[1], p[0]),
+        geom::sub(p[2], p[1]),
+        geom::sub(p[3], p[2]),
+        geom::sub(p[0], p[3]),
+    ]
+}
+
+/// `quad_min_sj` from the edge vectors and their lengths (`geom::norm` of each).
+pub fn quad_min_sj_of(e: &[P2; 4], l: &[f64; 4]) -> f64 {
+    let mut sj = f64::INFINITY;
+    for i in 0..4 {
+        let (a, la) = (e[i], l[i]);
+        let (b, lb) = (geom::scale(e[(i + 3) % 4], -1.0), l[(i + 3) % 4]);
+        let cr = geom::cross(a, b);
+        let s = if la > 0.0 && lb > 0.0 {
+            cr / (la * lb)
+        } else {
+            0.0
+        };
+        sj = sj.min(s);
+    }
+    sj
+}
+
 pub fn quad_figures(p: [P2; 4]) -> (f64, f64, f64, f64, f64) {
     let mut sj = f64::INFINITY;
     let mut shape = f64::INFINITY;
@@ -359,6 +393,22 @@ pub fn per_step(steps: &[Vec<P2>], quads: &[[u32; 4]]) -> (Vec<StepQuality>, Opt
 mod tests {
     use super::*;
     const SQ: [P2; 4] = [[0., 0.], [1., 0.], [1., 1.], [0., 1.]];
+    #[test]
+    fn min_sj_alone_is_bit_identical() {
+        use rand::{RngExt, SeedableRng};
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(3);
+        for _ in 0..20000 {
+            let p: [P2; 4] =
+                std::array::from_fn(|_| [rng.random_range(-1.0..1.0), rng.random_range(-1.0..1.0)]);
+            assert_eq!(
+                quad_min_sj(p).to_bits(),
+                quad_figures(p).0.to_bits(),
+                "{p:?}"
+            );
+        }
+        let deg = [[0., 0.], [0., 0.], [1., 1.], [0., 1.]];
+        assert_eq!(quad_min_sj(deg).to_bits(), quad_figures(deg).0.to_bits());
+    }
     #[test]
     fn square() {
         let (sj, sh, amin, amax, r) = quad_figures(SQ);
