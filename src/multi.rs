@@ -251,38 +251,197 @@ pub fn mean_stretch(mesh: &TriMesh, pos: &[Vec<P2>]) -> Vec<[[f64; 2]; 2]> {
         .collect()
 }
 
-/// The seamless stage with boundary counts from the steps (`steps` per vertex of `tm`, internal coordinates) and,
-/// with `stretch`, integration towards the mean of the per-step models.
+/// What the integration of a multi-geometry request targets (design.md §8).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum StepModel {
+    /// Boundary counts from the steps only; the integration targets the initial cross field.
+    Initial,
+    /// The mean over the steps of the unit-determinant stretch of the deformation gradients, applied to the
+    /// initial cross field (`mean_stretch`; the method before the per-step fields, kept for comparison).
+    MeanStretch,
+    /// One cross field per step on the shared topology, per-step models pulled back to the initial geometry,
+    /// their mean (`mean_models`); `unit`: each per-step model scaled to unit determinant.
+    PerStepField { unit: bool },
+}
+
+/// The default of multi-geometry requests (measured on bumper_block, see `mean_models`).
+pub const DEFAULT_MODEL: StepModel = StepModel::PerStepField { unit: false };
+
+/// Per step (`pos`, per vertex of `mesh`), per triangle: the rotation of the held triangles' cross from the
+/// initial geometry, i.e. of their first constrained edge (the one `cross::held_direction` holds them at), each
+/// step unwrapped from the previous one so that it moves continuously; 0 for the other triangles.
+pub fn held_rotations(mesh: &TriMesh, held: &[bool], pos: &[Vec<P2>]) -> Vec<Vec<f64>> {
+    use std::f64::consts::PI;
+    let nt = mesh.n_tris();
+    let edge: Vec<Option<(usize, usize)>> = (0..nt)
+        .map(|t| {
+            if !held.get(t).copied().unwrap_or(false) {
+                return None;
+            }
+            (0..3)
+                .map(|i| (3 * t + i) as u32)
+                .find(|&h| mesh.constrained[h as usize])
+                .map(|h| (mesh.from(h) as usize, mesh.to(h) as usize))
+        })
+        .collect();
+    let angle = |p: &[P2], (a, b): (usize, usize)| -> f64 {
+        let d = geom::sub(p[b], p[a]);
+        d[1].atan2(d[0])
+    };
+    let mut prev: Vec<f64> = (0..nt)
+        .map(|t| edge[t].map_or(0.0, |e| angle(&mesh.verts, e)))
+        .collect();
+    let mut acc = vec![0.0; nt];
+    pos.iter()
+        .map(|p| {
+            for t in 0..nt {
+                if let Some(e) = edge[t] {
+                    let phi = angle(p, e);
+                    // the step's change, in (−π, π]
+                    let mut d = (phi - prev[t]).rem_euclid(2.0 * PI);
+                    if d > PI {
+                        d -= 2.0 * PI;
+                    }
+                    acc[t] += d;
+                    prev[t] = phi;
+                }
+            }
+            acc.clone()
+        })
+        .collect()
+}
+
+/// The per-step model of a triangle: with F its deformation gradient from the initial geometry to step k and δ
+/// the rotation of its cross at that step, the step-k targets ∇ₓu = a_k/h, ∇ₓv = b_k/h (a_k = R(δ) a_0) pulled
+/// back to the initial geometry are ∇u = Fᵀ a_k/h = M a_0/h, ∇v = M b_0/h with M = Fᵀ R(δ). A rigid motion whose
+/// rotation the field follows gives M = I.
+pub fn step_model(f: &[[f64; 2]; 2], delta: f64) -> [[f64; 2]; 2] {
+    let (s, c) = delta.sin_cos();
+    let ft = [[f[0][0], f[1][0]], [f[0][1], f[1][1]]];
+    mul(&ft, &[[c, -s], [s, c]])
+}
+
+/// A mean model is accepted when its determinant is at least this fraction of the mean of the per-step ones.
+const MIN_MEAN_DET: f64 = 0.05;
+/// Weights of the most distorted steps tried, in turn, where the plain mean is not positive enough.
+const DISTORTION_WEIGHTS: [f64; 5] = [4.0, 16.0, 64.0, 256.0, 1024.0];
+
+/// Per triangle of `mesh`: the mean of the per-step models (`step_model`) over the initial geometry (M = I) and
+/// the steps (`pos` per step, per vertex of `mesh`; `delta` per step, per triangle, from
+/// `Topology::step_rotations`). `unit`: each model divided by √det F. Steps that invert the triangle are left
+/// out. Where the mean's determinant is not positive enough (below `MIN_MEAN_DET` of the per-step mean), the
+/// steps are weighted by 1 + c·d_k/max d (d_k = |FᵀF − I|, the step's deviation from a rotation) for growing c,
+/// and at worst the most distorted step's model alone is used, so every triangle's target is positive.
+/// Returns the models and the number of triangles that needed the weighting.
+pub fn mean_models(
+    mesh: &TriMesh,
+    pos: &[Vec<P2>],
+    delta: &[Vec<f64>],
+    unit: bool,
+) -> (Vec<[[f64; 2]; 2]>, usize) {
+    let mut reweighted = 0;
+    let mut models: Vec<([[f64; 2]; 2], f64)> = Vec::with_capacity(pos.len() + 1);
+    let out = (0..mesh.n_tris())
+        .map(|t| {
+            models.clear();
+            models.push(([[1.0, 0.0], [0.0, 1.0]], 0.0));
+            let inv = inverse_edges(mesh, &mesh.verts, t);
+            for (p, d) in pos.iter().zip(delta) {
+                let mut f = mul(&edge_matrix(mesh, p, t), &inv);
+                let df = det(&f);
+                if !(df > 0.0 && df.is_finite()) {
+                    continue;
+                }
+                if unit {
+                    let k = 1.0 / df.sqrt();
+                    f = f.map(|row| row.map(|x| x * k));
+                }
+                let c = mul(&[[f[0][0], f[1][0]], [f[0][1], f[1][1]]], &f);
+                let dist =
+                    ((c[0][0] - 1.0).powi(2) + 2.0 * c[0][1].powi(2) + (c[1][1] - 1.0).powi(2))
+                        .sqrt();
+                models.push((step_model(&f, d.get(t).copied().unwrap_or(0.0)), dist));
+            }
+            let mean_det = models.iter().map(|(m, _)| det(m)).sum::<f64>() / models.len() as f64;
+            let dmax = models.iter().map(|m| m.1).fold(0.0, f64::max);
+            let weighted = |c: f64| -> [[f64; 2]; 2] {
+                let mut s = [[0.0; 2]; 2];
+                let mut wsum = 0.0;
+                for (m, d) in &models {
+                    let w = if dmax > 0.0 { 1.0 + c * d / dmax } else { 1.0 };
+                    for i in 0..2 {
+                        for j in 0..2 {
+                            s[i][j] += w * m[i][j];
+                        }
+                    }
+                    wsum += w;
+                }
+                s.map(|row| row.map(|x| x / wsum))
+            };
+            let ok = |m: &[[f64; 2]; 2]| det(m) >= MIN_MEAN_DET * mean_det;
+            let m = weighted(0.0);
+            if ok(&m) {
+                return m;
+            }
+            reweighted += 1;
+            for c in DISTORTION_WEIGHTS {
+                let m = weighted(c);
+                if ok(&m) {
+                    return m;
+                }
+            }
+            models
+                .iter()
+                .max_by(|a, b| a.1.total_cmp(&b.1))
+                .map_or([[1.0, 0.0], [0.0, 1.0]], |m| m.0)
+        })
+        .collect();
+    (out, reweighted)
+}
+
+/// The seamless stage with boundary counts from the steps (`steps` per vertex of `tm`, internal coordinates) and
+/// integration towards `model`.
 pub fn seamless_stage_steps(
     tm: &TriMesh,
     steps: &[Vec<P2>],
     seed: u64,
     budget: &Budget,
-    stretch: bool,
+    model: StepModel,
 ) -> Result<SeamlessOutcome> {
     let hook = |mesh: &mut TriMesh, topo: &mut Topology, b: &Budget| -> Result<usize> {
         let n = count_edits(tm, steps, mesh, topo, b)?;
-        if stretch && !steps.is_empty() {
-            let pos = extend_steps(tm, steps, mesh);
-            topo.stretch = Some(mean_stretch(mesh, &pos));
+        if steps.is_empty() {
+            return Ok(n);
+        }
+        match model {
+            StepModel::Initial => {}
+            StepModel::MeanStretch => {
+                let pos = extend_steps(tm, steps, mesh);
+                topo.target = Some(mean_stretch(mesh, &pos));
+            }
+            StepModel::PerStepField { unit } => {
+                let pos = extend_steps(tm, steps, mesh);
+                let held = held_rotations(mesh, &topo.held, &pos);
+                let delta = topo.step_rotations(mesh, &held, b)?;
+                topo.target = Some(mean_models(mesh, &pos, &delta, unit).0);
+            }
         }
         Ok(n)
     };
     seamless_stage_with(tm, seed, budget, &hook)
 }
 
-/// Deformation gradient of triangle t from the positions `from` to `to`.
-fn grad(tm: &TriMesh, from: &[P2], to: &[P2], t: usize) -> [[f64; 2]; 2] {
+/// The inverse of triangle t's edge matrix at `from` (the identity for a degenerate triangle).
+fn inverse_edges(tm: &TriMesh, from: &[P2], t: usize) -> [[f64; 2]; 2] {
     let d0 = edge_matrix(tm, from, t);
     let dd = det(&d0);
     if dd == 0.0 {
         return [[1.0, 0.0], [0.0, 1.0]];
     }
-    let inv = [
+    [
         [d0[1][1] / dd, -d0[0][1] / dd],
         [-d0[1][0] / dd, d0[0][0] / dd],
-    ];
-    mul(&edge_matrix(tm, to, t), &inv)
+    ]
 }
 
 /// Quality-monotone smoothing over every step (the multi-geometry form of `smooth::smooth`): an interior quad
@@ -290,14 +449,21 @@ fn grad(tm: &TriMesh, from: &[P2], to: &[P2], t: usize) -> [[f64; 2]; 2] {
 /// worst scaled Jacobian of its quads over the initial geometry and all steps improves. A trial position's step
 /// positions follow its origin triangle's deformation gradient; moved vertices are relocated at the end, so step
 /// positions stay exact interpolations. `steps` per step, per vertex of `tm`. Returns the number of moves.
+///
+/// The cost is that of the trials over every step, so: each quad's worst over the steps and its step are kept
+/// (the "before" of its vertices), a trial looks first at each quad's worst step and stops at the first quad and
+/// step not above, edge lengths are kept per quad and step (a trial recomputes the two edges at the vertex), the
+/// deformation gradients per vertex, and a vertex is tried again only when a vertex of its quads (or itself)
+/// moved since its last trial. None of this changes a decision: the result is bit for bit that of the plain loop.
 pub fn smooth_steps(
     q: &mut crate::quadmesh::QuadMesh,
     tm: &TriMesh,
     steps: &[Vec<P2>],
     passes: usize,
 ) -> usize {
-    use crate::quality::quad_figures;
+    use crate::quality::{quad_edges, quad_min_sj_of};
     let n = q.verts.len();
+    let nq = q.quads.len();
     let ns = steps.len() + 1;
     let interp = |s: &[P2], (t, b): (u32, [f64; 3])| -> P2 {
         let tri = tm.tris[t as usize];
@@ -313,47 +479,140 @@ pub fn smooth_steps(
     for s in steps {
         x.push(q.origin.iter().map(|&o| interp(s, o)).collect());
     }
-    let mut incident: Vec<Vec<u32>> = vec![Vec::new(); n];
+    // incident[v]: (quad, position of v in it)
+    let mut incident: Vec<Vec<(u32, u8)>> = vec![Vec::new(); n];
     for (k, quad) in q.quads.iter().enumerate() {
-        for &v in quad {
-            incident[v as usize].push(k as u32);
+        for (i, &v) in quad.iter().enumerate() {
+            incident[v as usize].push((k as u32, i as u8));
         }
     }
+    // star[v]: the vertices of v's quads (v included)
+    let star: Vec<Vec<u32>> = incident
+        .iter()
+        .map(|qs| {
+            let mut s: Vec<u32> = qs.iter().flat_map(|&(k, _)| q.quads[k as usize]).collect();
+            s.sort_unstable();
+            s.dedup();
+            s
+        })
+        .collect();
     let topo = crate::quality::topology(n, &q.quads);
-    let worst = |x: &[Vec<P2>], f: &[[[f64; 2]; 2]], v: usize, d: P2| -> f64 {
-        let mut w = f64::INFINITY;
-        for k in 0..ns {
-            let pv = geom::add(x[k][v], mat_vec2(&f[k], d));
-            for &qk in &incident[v] {
-                let pts = q.quads[qk as usize].map(|i| {
-                    if i as usize == v {
-                        pv
-                    } else {
-                        x[k][i as usize]
-                    }
-                });
-                w = w.min(quad_figures(pts).0);
+    // len[(qk·ns + k)·4 + j]: length of edge j of quad qk at step k; qmin[qk]: its worst over the steps
+    let mut len = vec![0.0; nq * ns * 4];
+    let mut qmin = vec![f64::INFINITY; nq];
+    let mut qarg = vec![0u32; nq];
+    for (qk, quad) in q.quads.iter().enumerate() {
+        for (k, xk) in x.iter().enumerate() {
+            let e = quad_edges(quad.map(|i| xk[i as usize]));
+            let l = e.map(geom::norm);
+            len[(qk * ns + k) * 4..(qk * ns + k) * 4 + 4].copy_from_slice(&l);
+            let s = quad_min_sj_of(&e, &l);
+            if s < qmin[qk] {
+                (qmin[qk], qarg[qk]) = (s, k as u32);
             }
         }
-        w
+    }
+    // Are all quads of v, v displaced by f[k]·d at step k, above `bar` at every step? On success `out` holds each
+    // incident quad's new worst over the steps and `out_len` the new lengths of its two edges at v, per step.
+    // (A NaN figure is skipped, as f64::min skips it.)
+    let above = |x: &[Vec<P2>],
+                 len: &[f64],
+                 f: &[[[f64; 2]; 2]],
+                 v: usize,
+                 d: P2,
+                 bar: f64,
+                 qarg: &[u32],
+                 out: &mut Vec<(f64, u32)>,
+                 out_len: &mut Vec<[f64; 2]>| {
+        let m = incident[v].len();
+        let sj_at = |k: usize, qk: u32, i: u8, pv: P2| -> ([P2; 4], [f64; 4]) {
+            let xk = &x[k];
+            let quad = q.quads[qk as usize];
+            let i = i as usize;
+            let (ip, io) = ((i + 3) % 4, (i + 2) % 4);
+            let mut p = [pv; 4];
+            p[(i + 1) % 4] = xk[quad[(i + 1) % 4] as usize];
+            p[io] = xk[quad[io] as usize];
+            p[ip] = xk[quad[ip] as usize];
+            let e = quad_edges(p);
+            let base = (qk as usize * ns + k) * 4;
+            let mut l = [len[base], len[base + 1], len[base + 2], len[base + 3]];
+            l[i] = geom::norm(e[i]);
+            l[ip] = geom::norm(e[ip]);
+            (e, l)
+        };
+        // first each quad at its current worst step, where a trial that fails mostly fails
+        for &(qk, i) in &incident[v] {
+            let k = qarg[qk as usize] as usize;
+            let (e, l) = sj_at(k, qk, i, geom::add(x[k][v], mat_vec2(&f[k], d)));
+            if quad_min_sj_of(&e, &l) <= bar {
+                return false;
+            }
+        }
+        out.clear();
+        out.resize(m, (f64::INFINITY, 0));
+        out_len.resize(m * ns, [0.0; 2]);
+        for k in 0..ns {
+            let xk = &x[k];
+            let pv = geom::add(xk[v], mat_vec2(&f[k], d));
+            for (j, &(qk, i)) in incident[v].iter().enumerate() {
+                let (e, l) = sj_at(k, qk, i, pv);
+                let s = quad_min_sj_of(&e, &l);
+                if s <= bar {
+                    return false;
+                }
+                if s < out[j].0 {
+                    out[j] = (s, k as u32);
+                }
+                let (i, ip) = (i as usize, (i as usize + 3) % 4);
+                out_len[j * ns + k] = [l[i], l[ip]];
+            }
+        }
+        true
     };
     let mut moved = vec![false; n];
     let mut moves = 0;
+    // clock: number of moves so far; moved_at[v]: clock after v's last move; tried_at[v]: clock at v's last trial
+    let mut clock = 0u64;
+    let mut moved_at = vec![0u64; n];
+    let mut tried_at: Vec<Option<u64>> = vec![None; n];
+    // per vertex: the deformation gradient of its origin triangle at every step (k = 0: the identity)
+    let mut grads: Vec<Vec<[[f64; 2]; 2]>> = vec![Vec::new(); n];
+    let mut fresh: Vec<(f64, u32)> = Vec::new();
+    let mut fresh_len: Vec<[f64; 2]> = Vec::new();
     for _ in 0..passes {
         let mut changed = 0;
         for v in 0..n {
             if topo.on_boundary[v] || incident[v].is_empty() {
                 continue;
             }
-            let t = q.origin[v].0 as usize;
-            let mut f = vec![[[1.0, 0.0], [0.0, 1.0]]];
-            f.extend(steps.iter().map(|s| grad(tm, &tm.verts, s, t)));
+            if let Some(t0) = tried_at[v] {
+                if star[v].iter().all(|&w| moved_at[w as usize] <= t0) {
+                    continue; // nothing it depends on has moved: the same trial would fail again
+                }
+            }
+            tried_at[v] = Some(clock);
+            if grads[v].is_empty() {
+                let t = q.origin[v].0 as usize;
+                let f = &mut grads[v];
+                f.push([[1.0, 0.0], [0.0, 1.0]]);
+                if det(&edge_matrix(tm, &tm.verts, t)) == 0.0 {
+                    f.extend(steps.iter().map(|_| [[1.0, 0.0], [0.0, 1.0]]));
+                } else {
+                    let inv = inverse_edges(tm, &tm.verts, t);
+                    f.extend(steps.iter().map(|s| mul(&edge_matrix(tm, s, t), &inv)));
+                }
+            }
+            let f = &grads[v];
             let old = x[0][v];
-            let before = worst(&x, &f, v, [0.0, 0.0]);
+            let before = incident[v]
+                .iter()
+                .map(|&(k, _)| qmin[k as usize])
+                .fold(f64::INFINITY, f64::min);
             let mut target = [0.0, 0.0];
-            for &k in &incident[v] {
+            for &(k, i) in &incident[v] {
                 let quad = q.quads[k as usize];
-                let i = quad.iter().position(|&y| y == v as u32).unwrap_or(0);
+                let i = i as usize;
                 let (a, b, c) = (
                     x[0][quad[(i + 1) % 4] as usize],
                     x[0][quad[(i + 2) % 4] as usize],
@@ -365,7 +624,17 @@ pub fn smooth_steps(
             let mut best: Option<P2> = None;
             for s in [1.0, 0.5, 0.25] {
                 let d = geom::scale(geom::sub(target, old), s);
-                if worst(&x, &f, v, d) > before + 1e-9 {
+                if above(
+                    &x,
+                    &len,
+                    f,
+                    v,
+                    d,
+                    before + 1e-9,
+                    &qarg,
+                    &mut fresh,
+                    &mut fresh_len,
+                ) {
                     best = Some(d);
                     break;
                 }
@@ -374,6 +643,17 @@ pub fn smooth_steps(
                 for k in 0..ns {
                     x[k][v] = geom::add(x[k][v], mat_vec2(&f[k], d));
                 }
+                for (j, &(qk, i)) in incident[v].iter().enumerate() {
+                    (qmin[qk as usize], qarg[qk as usize]) = fresh[j];
+                    let (i, ip) = (i as usize, (i as usize + 3) % 4);
+                    for k in 0..ns {
+                        let base = (qk as usize * ns + k) * 4;
+                        len[base + i] = fresh_len[j * ns + k][0];
+                        len[base + ip] = fresh_len[j * ns + k][1];
+                    }
+                }
+                clock += 1;
+                moved_at[v] = clock;
                 moved[v] = true;
                 changed += 1;
             }
@@ -576,5 +856,97 @@ mod tests {
         assert!((m[0][0] - 2.0).abs() < 1e-12 && (m[1][1] - 0.5).abs() < 1e-12);
         assert!(m[0][1].abs() < 1e-12 && m[1][0].abs() < 1e-12);
         assert!(unit_stretch(&[[1.0, 0.0], [0.0, -1.0]]).is_none());
+    }
+
+    fn square() -> (TriMesh, Topology) {
+        let tm = crate::field::topology::tests::mesh(
+            &[[0., 0.], [10., 0.], [10., 6.], [0., 6.]],
+            &[],
+            1.0,
+        );
+        let cf = crate::field::cross::cross_field(&tm, &Budget::unlimited()).expect("field");
+        let topo = Topology::new(&tm, &cf);
+        (tm, topo)
+    }
+
+    #[test]
+    fn multi_rigid_step_field_follows_the_rotation() {
+        use std::f64::consts::FRAC_PI_2;
+        let (tm, topo) = square();
+        // five steps of a rigid motion turning by 0.4 rad each (2 rad in all: the held angles are unwrapped past
+        // π/2 and π), with a translation
+        let phis: Vec<f64> = (1..=5).map(|k| 0.4 * k as f64).collect();
+        let pos: Vec<Vec<P2>> = phis
+            .iter()
+            .map(|&a| {
+                let (s, c) = a.sin_cos();
+                tm.verts
+                    .iter()
+                    .map(|p| [c * p[0] - s * p[1] + 3.0, s * p[0] + c * p[1] - 1.0])
+                    .collect()
+            })
+            .collect();
+        let held = held_rotations(&tm, &topo.held, &pos);
+        let delta = topo
+            .step_rotations(&tm, &held, &Budget::unlimited())
+            .expect("step fields");
+        for (k, &phi) in phis.iter().enumerate() {
+            for t in 0..tm.n_tris() {
+                if topo.held[t] {
+                    assert!((held[k][t] - phi).abs() < 1e-12, "held {t}: {}", held[k][t]);
+                }
+                assert!((delta[k][t] - phi).abs() < 1e-9, "step {k} tri {t}");
+            }
+            // θ_k = θ + δ_k is the re-smoothing with p fixed on step k's positions, held at step k's edges
+            let mut moved = tm.clone();
+            moved.verts = pos[k].clone();
+            let mut tk = topo.clone();
+            for t in 0..tm.n_tris() {
+                if tk.held[t] {
+                    tk.theta[t] += held[k][t];
+                    let phi_e = crate::field::cross::held_direction(&moved, t).expect("edge");
+                    let r = (tk.theta[t] - phi_e) / FRAC_PI_2;
+                    assert!((r - r.round()).abs() < 1e-9, "held {t} off its step edge");
+                }
+            }
+            tk.resmooth(&moved, &Budget::unlimited()).expect("resmooth");
+            assert_eq!(tk.p, topo.p);
+            for t in 0..tm.n_tris() {
+                let th = topo.theta[t] + delta[k][t];
+                assert!((tk.theta[t] - th).abs() < 1e-9, "step {k} tri {t}");
+            }
+        }
+        // the per-step models of a rigid motion followed by the field are the initial one: J_k = J_0
+        for unit in [false, true] {
+            let (m, reweighted) = mean_models(&tm, &pos, &delta, unit);
+            assert_eq!(reweighted, 0);
+            for mt in &m {
+                for i in 0..2 {
+                    for j in 0..2 {
+                        let want = if i == j { 1.0 } else { 0.0 };
+                        assert!((mt[i][j] - want).abs() < 1e-9, "{mt:?}");
+                    }
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn multi_mean_model_weights_up_the_distorted_step() {
+        // one step stretching by diag(2, 1/2) while the field turns by π: M_1 = −diag(2, 1/2) and the plain mean
+        // (I + M_1)/2 = diag(−1/2, 1/4) is inverted; weighting the distorted step makes every target positive
+        let (tm, _) = square();
+        let pos = vec![tm
+            .verts
+            .iter()
+            .map(|p| [2.0 * p[0], 0.5 * p[1]])
+            .collect::<Vec<P2>>()];
+        let delta = vec![vec![std::f64::consts::PI; tm.n_tris()]];
+        let (m, reweighted) = mean_models(&tm, &pos, &delta, false);
+        assert_eq!(reweighted, tm.n_tris());
+        for mt in &m {
+            assert!(det(mt) >= MIN_MEAN_DET, "{mt:?}");
+            assert!(mt[0][0] < 0.0 && mt[1][1] < 0.0);
+        }
     }
 }
