@@ -303,7 +303,7 @@ pub fn seamless_stage(tm: &TriMesh, seed: u64, budget: &Budget) -> Result<Seamle
 /// mark vertices as corners of the prepared mesh. Returns the number of path edits.
 pub type TopologyHook<'a> = dyn Fn(&mut TriMesh, &mut Topology, &Budget) -> Result<usize> + 'a;
 
-/// The local quad size (src/sizing.rs) as the integration target: ∇u ≈ (h/L_t)·M_t a_t/h, i.e. the stretch
+/// The local quad size (src/sizing.rs) as the integration target: ∇u ≈ (h/L_t)·M_t a_t/h, i.e. the target model
 /// M_t (identity in single geometry) scaled by h/L_t.
 fn apply_size_field(mesh: &TriMesh, topo: &mut Topology) {
     if mesh.size.len() != mesh.verts.len() {
@@ -311,10 +311,10 @@ fn apply_size_field(mesh: &TriMesh, topo: &mut Topology) {
     }
     let nt = mesh.n_tris();
     let base = topo
-        .stretch
+        .target
         .take()
         .unwrap_or_else(|| vec![[[1.0, 0.0], [0.0, 1.0]]; nt]);
-    topo.stretch = Some(
+    topo.target = Some(
         (0..nt)
             .map(|t| {
                 let f = mesh.h / mesh.tri_size(t);

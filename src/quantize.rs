@@ -201,8 +201,8 @@ pub fn quantize(so: &SeamlessOutcome, budget: &Budget) -> Result<Quantized> {
     // scale: least squares on a frame field that turns (curved boundaries, singularities) shrinks the map; every
     // constraint is homogeneous, so scaling x keeps it seamless and sets the uv area to area/h² (the quad count)
     let uv_area: f64 = (0..tm.n_tris()).map(|t| 0.5 * uv_det(&so.uv, t)).sum();
-    // the quad count aimed at: Σ A_t det(M_t)/h² with the local size and stretch (src/sizing.rs, src/multi.rs)
-    let target = match lay.stretch.as_ref() {
+    // the quad count aimed at: Σ A_t det(M_t)/h² with the local size and the target model (src/sizing.rs, src/multi.rs)
+    let target = match lay.target.as_ref() {
         Some(m) => (0..tm.n_tris())
             .map(|t| {
                 let d = m[t][0][0] * m[t][1][1] - m[t][0][1] * m[t][1][0];

@@ -275,7 +275,10 @@ fn thickness_sources(
                 }
             }
             if best < reach && !in_wedge(p, best) {
-                out.push((p, clamp(best / THIN, h)));
+                // at the wall and across the part (its middle)
+                let l = clamp(best / THIN, h);
+                out.push((p, l));
+                out.push((geom::add(p, geom::scale(normal, 0.5 * best)), l));
             }
         }
     }
@@ -329,8 +332,13 @@ mod tests {
             &b,
         )
         .expect("field");
+        // sources every h/SAMPLES_PER_H along the walls and the middle
         let l = f.at([5.0, 0.25]);
-        assert!((l - 0.5 / THIN).abs() < 0.05, "size in the strip {l}");
+        let want = 0.5 / THIN;
+        assert!(
+            l >= want - 1e-9 && l <= want + GRADE * 0.5 / SAMPLES_PER_H + 1e-9,
+            "size in the strip {l}"
+        );
     }
 
     #[test]

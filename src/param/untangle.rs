@@ -469,9 +469,9 @@ pub fn untangle(
         let th = lay.theta[t];
         let (c, s) = (th.cos(), th.sin());
         let p = tm.tris[t].map(|v| tm.verts[v as usize]);
-        // the integration's target: ∇u = M a/h, ∇v = M b/h (stretch M: local size, multi-geometry), so the
+        // the integration's target: ∇u = M a/h, ∇v = M b/h (target model M: local size, multi-geometry), so the
         // reference of an edge d is (a·Mᵀd, b·Mᵀd)/h
-        let m = lay.stretch.as_ref().and_then(|m| m.get(t)).copied();
+        let m = lay.target.as_ref().and_then(|m| m.get(t)).copied();
         let r = |q: [f64; 2]| -> [f64; 2] {
             let d0 = [q[0] - p[0][0], q[1] - p[0][1]];
             let d = match m {
