@@ -131,7 +131,23 @@ for m in $mults; do
   kill "$sampler" 2>/dev/null || true
   wait "$sampler" 2>/dev/null || true
   sampler=""
-  sleep 2
+  # RSS at rest: once the jobs wrk left behind have finished (in flight and queued 0, at most 60 s), then 1 s
+  python3 - "$addr" <<'PY'
+import sys, time, urllib.request
+url = f"http://{sys.argv[1]}/metrics"
+end = time.time() + 60
+while time.time() < end:
+    try:
+        text = urllib.request.urlopen(url, timeout=5).read().decode()
+    except OSError:
+        break
+    vals = {l.split()[0]: float(l.split()[1]) for l in text.splitlines()
+            if l.startswith(("quadmesh_jobs_in_flight", "quadmesh_queue_depth"))}
+    if vals and all(v == 0 for v in vals.values()):
+        break
+    time.sleep(0.5)
+PY
+  sleep 1
   after=$(rss_kib)
   rss_after+=("$after")
   peak=$(sort -n "$work/rss" | tail -1)

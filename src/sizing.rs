@@ -3,6 +3,7 @@
 //! - small holes: a loop shorter than SMALL_LOOP·h gets L ≤ perimeter/SMALL_LOOP at its vertices;
 //! - thickness: a boundary point whose inward normal meets the boundary again at distance t < THIN·h gets
 //!   L ≤ t/THIN, so that the part has at least THIN quads across before rounding (and one after).
+//!
 //! The field is graded, L(x) = min_s (L_s + GRADE·|x − x_s|) ≤ h, and bounded below by MIN_FRACTION·h. It is
 //! evaluated through a grid of cells of size h, each listing the sources whose influence reaches it.
 

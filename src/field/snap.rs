@@ -213,11 +213,66 @@ fn boundary_depth(tm: &TriMesh, topo: &Topology) -> Vec<f64> {
     d
 }
 
-#[derive(PartialEq, PartialOrd, Clone, Copy)]
+#[derive(PartialEq, Clone, Copy)]
 struct OrdF(f64);
 impl Eq for OrdF {}
+impl PartialOrd for OrdF {
+    fn partial_cmp(&self, o: &Self) -> Option<std::cmp::Ordering> {
+        Some(self.cmp(o))
+    }
+}
 impl Ord for OrdF {
     fn cmp(&self, o: &Self) -> std::cmp::Ordering {
         self.0.total_cmp(&o.0)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::field::cross::cross_field;
+    use crate::field::topology::tests::shape;
+
+    /// u_channel: its concave fillets of radius 3h put valence-5 vertices about 1.2 h inside; each is snapped
+    /// onto a fillet vertex that then takes 3 quads (60° corners) and becomes a corner, Poincaré–Hopf holds.
+    #[test]
+    fn near_boundary_singularities_move_onto_the_boundary() {
+        let b = Budget::unlimited();
+        let mut tm = shape("u_channel");
+        let cf = cross_field(&tm, &b).expect("field");
+        let mut topo = Topology::new(&tm, &cf);
+        let near = |tm: &TriMesh, topo: &Topology| {
+            let bnd: Vec<P2> = (0..tm.n_verts())
+                .filter(|&v| topo.fans.boundary[v])
+                .map(|v| tm.verts[v])
+                .collect();
+            topo.singularities(tm)
+                .iter()
+                .filter(|&&(s, _)| {
+                    bnd.iter()
+                        .any(|&p| geom::dist(p, tm.verts[s as usize]) <= SNAP_DISTANCE * tm.h)
+                })
+                .count()
+        };
+        let before = near(&tm, &topo);
+        assert!(
+            before >= 2,
+            "u_channel has singularities near its fillets: {before}"
+        );
+        let n_sing = topo.singularities(&tm).len();
+        let out = snap_singularities(&mut tm, &mut topo, &[], &b).expect("snap");
+        assert!(!out.snaps.is_empty());
+        assert!(topo.poincare_hopf(&tm));
+        for s in &out.snaps {
+            assert_eq!(topo.count(&tm, s.singular), 4);
+            assert_eq!(topo.count(&tm, s.boundary), s.count);
+            assert!(tm.corner[s.boundary as usize]);
+            assert!((1..=3).contains(&s.count));
+        }
+        assert_eq!(topo.singularities(&tm).len(), n_sing - out.snaps.len());
+        assert_eq!(
+            near(&tm, &topo),
+            before - out.snaps.len() - out.pushed.len()
+        );
     }
 }

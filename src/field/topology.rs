@@ -715,10 +715,7 @@ pub(crate) mod tests {
     }
 
     pub fn shapes_dir() -> PathBuf {
-        PathBuf::from(concat!(
-            env!("CARGO_MANIFEST_DIR"),
-            "/../shared/cases/shapes"
-        ))
+        PathBuf::from(concat!(env!("CARGO_MANIFEST_DIR"), "/tests/data/shapes"))
     }
 
     /// Loads a shared shape and triangulates it at h/3 (prepared).
