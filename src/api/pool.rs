@@ -218,7 +218,8 @@ fn queue_timed_out(waited: Duration, timeout: Duration) -> Problem {
     p
 }
 
-/// glibc's allocator settings for a long-running service, applied once before the first job: a fixed mmap
+/// glibc's allocator settings for a long-running service, applied once before the first job (with a thread that
+/// returns free pages to the OS every 5 s): a fixed mmap
 /// threshold (glibc otherwise raises it to the largest block freed, up to 32 MiB, so the solver's big matrices
 /// land in the heaps and fragment them) and at most two arenas per core (instead of eight) so that freed memory
 /// is shared by the worker threads rather than kept per thread.
@@ -232,6 +233,14 @@ pub fn tune_allocator() {
             let cores = std::thread::available_parallelism().map_or(2, |n| n.get());
             libc::mallopt(libc::M_ARENA_MAX, (2 * cores).min(64) as libc::c_int);
         }
+        // the HTTP threads free memory between jobs too (answers, refused requests): trim every few seconds
+        #[cfg(all(target_os = "linux", target_env = "gnu"))]
+        let _ = std::thread::Builder::new()
+            .name("quadmesh-trim".into())
+            .spawn(|| loop {
+                std::thread::sleep(std::time::Duration::from_secs(5));
+                release_memory();
+            });
     });
 }
 
