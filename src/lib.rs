@@ -2,6 +2,7 @@
 #![allow(clippy::needless_range_loop)]
 pub mod api;
 pub mod bench;
+pub mod boundary_fit;
 pub mod budget;
 pub mod domain;
 pub mod extract;

@@ -1,0 +1,254 @@
+//! Boundary fitting of an extracted quad mesh (issue 4: the quad boundary within 0.05 h of the polyline). The
+//! extraction puts boundary quad vertices where the integer isolines meet the boundary, so a quad edge can cut across
+//! a polyline vertex that turns (a chamfer vertex, a coarse fillet): (L/2)·sin(τ/2) away for an edge of length L
+//! centred on a vertex turning by τ. Where a boundary quad edge leaves the polyline by more than `TOLERANCE`·h, one
+//! of its ends (not a corner) slides along the boundary onto the polyline vertex that is farthest from it — a
+//! triangulation vertex, so its (triangle, barycentric) origin stays exact and so do its positions at every step —
+//! when that lowers the deviation of both edges at the moved vertex and keeps every quad around it at a scaled
+//! Jacobian of at least `MIN_SJ` (or, where it was lower, no lower than before) at the initial geometry and at every
+//! step.
+
+use crate::geom::{self, P2};
+use crate::quadmesh::QuadMesh;
+use crate::quality::quad_min_sj;
+use crate::trimesh::TriMesh;
+use std::collections::HashMap;
+
+/// Deviation (in h) above which a boundary edge is refitted.
+pub const TOLERANCE: f64 = 0.04;
+/// Smallest scaled Jacobian a slide may leave in the quads around the moved vertex (or the one before, if lower).
+const MIN_SJ: f64 = 0.6;
+const PASSES: usize = 3;
+
+fn seg_dist(p: P2, a: P2, b: P2) -> f64 {
+    let d = geom::sub(b, a);
+    let l2 = geom::dot(d, d);
+    let t = if l2 > 0.0 {
+        (geom::dot(geom::sub(p, a), d) / l2).clamp(0.0, 1.0)
+    } else {
+        0.0
+    };
+    geom::dist(p, geom::add(a, geom::scale(d, t)))
+}
+
+/// Slides boundary quad vertices onto polyline vertices (see the module doc). `steps`: per step, per vertex of `tm`.
+/// Returns the number of slides.
+pub fn fit_boundary(q: &mut QuadMesh, tm: &TriMesh, steps: &[Vec<P2>]) -> usize {
+    let h = tm.h;
+    let nq = q.verts.len();
+    let mut quads_of: Vec<Vec<u32>> = vec![Vec::new(); nq];
+    for (k, quad) in q.quads.iter().enumerate() {
+        for &v in quad {
+            quads_of[v as usize].push(k as u32);
+        }
+    }
+    let is_corner = {
+        let mut c = vec![false; nq];
+        for &v in &q.corners {
+            c[v as usize] = true;
+        }
+        for f in &q.features {
+            for &v in f {
+                c[v as usize] = true; // feature vertices stay on their features
+            }
+        }
+        c
+    };
+    // per-step positions of the quad vertices, from their origins
+    let at_step = |origin: (u32, [f64; 3]), k: usize| -> P2 {
+        let tri = tm.tris[origin.0 as usize];
+        let b = origin.1;
+        let s = &steps[k];
+        (0..3).fold([0.0, 0.0], |acc, i| {
+            geom::add(acc, geom::scale(s[tri[i] as usize], b[i]))
+        })
+    };
+    let mut pos_steps: Vec<Vec<P2>> = (0..steps.len())
+        .map(|k| q.origin.iter().map(|&o| at_step(o, k)).collect())
+        .collect();
+    // worst scaled Jacobian of the quads around v over the initial geometry and the steps
+    let worst = |q: &QuadMesh, pos_steps: &[Vec<P2>], v: usize| -> f64 {
+        let mut w = f64::INFINITY;
+        for &k in &quads_of[v] {
+            let quad = q.quads[k as usize];
+            w = w.min(quad_min_sj(quad.map(|i| q.verts[i as usize])));
+            for ps in pos_steps {
+                w = w.min(quad_min_sj(quad.map(|i| ps[i as usize])));
+            }
+        }
+        w
+    };
+    // a triangle at each triangulation vertex, for the origin of a vertex moved onto it
+    let mut tri_at: Vec<(u32, usize)> = vec![(u32::MAX, 0); tm.n_verts()];
+    for (t, tri) in tm.tris.iter().enumerate() {
+        for (i, &v) in tri.iter().enumerate() {
+            if tri_at[v as usize].0 == u32::MAX {
+                tri_at[v as usize] = (t as u32, i);
+            }
+        }
+    }
+    let mut slides = 0;
+    for (li, qloop) in q.loops.clone().iter().enumerate() {
+        let Some(tloop) = tm.loops.get(li) else {
+            continue;
+        };
+        let n = tloop.len();
+        let m = qloop.len();
+        if n < 3 || m < 3 {
+            continue;
+        }
+        let index: HashMap<u32, usize> = tloop.iter().enumerate().map(|(i, &v)| (v, i)).collect();
+        // parameter of a quad vertex along the triangulation loop (index + fraction), from its origin
+        let param = |origin: (u32, [f64; 3])| -> Option<f64> {
+            let tri = tm.tris[origin.0 as usize];
+            let on: Vec<(usize, f64)> = (0..3)
+                .filter(|&i| origin.1[i] > 1e-12)
+                .filter_map(|i| index.get(&tri[i]).map(|&j| (j, origin.1[i])))
+                .collect();
+            match on.as_slice() {
+                [(j, _)] => Some(*j as f64),
+                [(i, bi), (j, bj)] => {
+                    let (i, j, bj) = if (i + 1) % n == *j {
+                        (*i, *j, *bj)
+                    } else if (j + 1) % n == *i {
+                        (*j, *i, *bi)
+                    } else {
+                        return None;
+                    };
+                    let _ = j;
+                    Some(i as f64 + bj / (bi + bj))
+                }
+                _ => None,
+            }
+        };
+        for _ in 0..PASSES {
+            let mut moved = false;
+            for e in 0..m {
+                let (a, b) = (qloop[e] as usize, qloop[(e + 1) % m] as usize);
+                let (Some(sa), Some(sb)) = (param(q.origin[a]), param(q.origin[b])) else {
+                    continue;
+                };
+                // the triangulation vertices strictly between a and b along the loop
+                let mut between = Vec::new();
+                let mut j = (sa.floor() as usize + 1) % n;
+                let span = (sb - sa).rem_euclid(n as f64);
+                for _ in 0..n {
+                    let dj = (j as f64 - sa).rem_euclid(n as f64);
+                    if dj <= 0.0 || dj >= span {
+                        break;
+                    }
+                    between.push(tloop[j]);
+                    j = (j + 1) % n;
+                }
+                let (pa, pb) = (q.verts[a], q.verts[b]);
+                let Some((dev, p)) = between
+                    .iter()
+                    .map(|&v| (seg_dist(tm.verts[v as usize], pa, pb), v))
+                    .max_by(|x, y| x.0.total_cmp(&y.0))
+                else {
+                    continue;
+                };
+                if dev <= TOLERANCE * h {
+                    continue;
+                }
+                // try moving a or b onto p; keep the better one that helps
+                let mut best: Option<(f64, usize, (u32, [f64; 3]))> = None;
+                for v in [a, b] {
+                    if is_corner[v] || !q.on_boundary[v] {
+                        continue;
+                    }
+                    let (t, i) = tri_at[p as usize];
+                    if t == u32::MAX {
+                        continue;
+                    }
+                    let mut bary = [0.0; 3];
+                    bary[i] = 1.0;
+                    let origin = (t, bary);
+                    // the deviation of the two boundary edges at v, before and after
+                    let k = qloop.iter().position(|&x| x as usize == v).unwrap_or(0);
+                    let (u, w) = (qloop[(k + m - 1) % m] as usize, qloop[(k + 1) % m] as usize);
+                    let dev_of = |q: &QuadMesh, v_pos: P2, v_param: f64| -> f64 {
+                        let mut d = 0.0f64;
+                        for (x, y) in [(u, v), (v, w)] {
+                            let (px, py) = (
+                                if x == v { v_pos } else { q.verts[x] },
+                                if y == v { v_pos } else { q.verts[y] },
+                            );
+                            let (Some(s0), Some(s1)) = (
+                                param(q.origin[x]).or(Some(0.0)),
+                                param(q.origin[y]).or(Some(0.0)),
+                            ) else {
+                                continue;
+                            };
+                            let s0 = if x == v { v_param } else { s0 };
+                            let s1 = if y == v { v_param } else { s1 };
+                            let span = (s1 - s0).rem_euclid(n as f64);
+                            let mut j = (s0.floor() as usize + 1) % n;
+                            for _ in 0..n {
+                                let dj = (j as f64 - s0).rem_euclid(n as f64);
+                                if dj <= 0.0 || dj >= span {
+                                    break;
+                                }
+                                d = d.max(seg_dist(tm.verts[tloop[j] as usize], px, py));
+                                j = (j + 1) % n;
+                            }
+                        }
+                        d
+                    };
+                    let Some(sv) = param(q.origin[v]) else {
+                        continue;
+                    };
+                    let before = dev_of(q, q.verts[v], sv);
+                    // p must stay between v's neighbours along the loop
+                    let (Some(su), Some(sw)) = (param(q.origin[u]), param(q.origin[w])) else {
+                        continue;
+                    };
+                    let sp = index[&p] as f64;
+                    let inside = {
+                        let a = (sp - su).rem_euclid(n as f64);
+                        let b = (sw - su).rem_euclid(n as f64);
+                        a > 0.0 && a < b
+                    };
+                    if !inside {
+                        continue;
+                    }
+                    let old = (q.verts[v], q.origin[v]);
+                    let sj_before = worst(q, &pos_steps, v);
+                    q.verts[v] = tm.verts[p as usize];
+                    q.origin[v] = origin;
+                    let old_steps: Vec<P2> = pos_steps.iter().map(|ps| ps[v]).collect();
+                    for (ps, s) in pos_steps.iter_mut().zip(steps) {
+                        ps[v] = s[p as usize];
+                    }
+                    let sj_after = worst(q, &pos_steps, v);
+                    let after = dev_of(q, q.verts[v], index[&p] as f64);
+                    // undo (the choice is made below)
+                    q.verts[v] = old.0;
+                    q.origin[v] = old.1;
+                    for (ps, s) in pos_steps.iter_mut().zip(&old_steps) {
+                        ps[v] = *s;
+                    }
+                    if after < before && sj_after >= MIN_SJ.min(sj_before) {
+                        let score = after;
+                        if best.is_none_or(|(bs, _, _)| score < bs) {
+                            best = Some((score, v, origin));
+                        }
+                    }
+                }
+                if let Some((_, v, origin)) = best {
+                    q.verts[v] = tm.verts[p as usize];
+                    q.origin[v] = origin;
+                    for (ps, s) in pos_steps.iter_mut().zip(steps) {
+                        ps[v] = s[p as usize];
+                    }
+                    slides += 1;
+                    moved = true;
+                }
+            }
+            if !moved {
+                break;
+            }
+        }
+    }
+    slides
+}
