@@ -719,8 +719,11 @@ fn uv_overlay(t: &Transform, tm: &TriMesh, uv: &[[f64; 2]]) -> crate::io::svg::U
 /// `quality.boundary_hausdorff_rel`; the target is 0.05).
 const QUADCOVER_MAX_HAUSDORFF: f64 = 0.25;
 
-/// Triangle size of the quadcover stages relative to h (about 20 triangles per quad).
-const QUADCOVER_TRI_SIZE: f64 = 1.0 / 3.0;
+/// Triangle size of the quadcover stages relative to h (about 2.5 triangles per quad; finer where the size field
+/// asks). Measured on the 30 shared shapes (`quadmesh bench`, release): h/3 gave 28 / 30 without fallback, median
+/// min SJ 0.768, 15 / 28 within 0.05 h, median 388 ms; 0.5 h 28, 0.754, 17, 156 ms; 0.75 h 28, 0.778, 16, 62 ms;
+/// 0.9 h 29, 0.759, 17 / 29, 44 ms; 1.0 h 27, 0.760, 17, 36 ms.
+const QUADCOVER_TRI_SIZE: f64 = 0.9;
 
 struct QuadcoverResult {
     mesh: TriMesh,

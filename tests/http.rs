@@ -453,7 +453,7 @@ async fn every_shared_shape_meshes_with_the_default_algorithm() {
         fallback.join("\n")
     );
     assert!(
-        quadcover.len() >= 28,
+        quadcover.len() >= 29,
         "quadcover on only {} shapes: {quadcover:?}",
         quadcover.len()
     );
