@@ -189,10 +189,13 @@ fn thickness_sources(
 ) -> Result<()> {
     // segments in a grid of cells of size h
     let mut segs: Vec<(P2, P2)> = Vec::new();
-    for r in rings {
+    // per segment: (ring, index in the ring)
+    let mut seg_at: Vec<(usize, usize)> = Vec::new();
+    for (ri, r) in rings.iter().enumerate() {
         let n = r.points.len();
         for i in 0..n {
             segs.push((r.points[i], r.points[(i + 1) % n]));
+            seg_at.push((ri, i));
         }
     }
     let key = |p: P2| ((p[0] / h).floor() as i64, (p[1] / h).floor() as i64);
@@ -212,8 +215,8 @@ fn thickness_sources(
         }
     }
     // acute corners (domain angle β < 90°): the sides of a wedge are not a thin part (the corner takes one quad)
-    let mut wedges: Vec<(P2, f64)> = Vec::new();
-    for r in rings {
+    let mut wedges: Vec<(usize, usize, P2, f64)> = Vec::new();
+    for (ri, r) in rings.iter().enumerate() {
         let n = r.points.len();
         for i in 0..n {
             if !r.corner[i] || n < 3 {
@@ -227,14 +230,27 @@ fn thickness_sources(
             let (u, v) = (geom::sub(b, a), geom::sub(c, b));
             let beta = std::f64::consts::PI - geom::cross(u, v).atan2(geom::dot(u, v));
             if beta < std::f64::consts::FRAC_PI_2 {
-                wedges.push((b, (0.5 * beta).sin()));
+                wedges.push((ri, i, b, (0.5 * beta).sin()));
             }
         }
     }
-    let in_wedge = |p: P2, t: f64| {
-        wedges
-            .iter()
-            .any(|&(c, s)| geom::dist(p, c) * 2.0 * s <= 1.5 * t)
+    // a ray from one side of a wedge to the other: both segments within WEDGE_SIDE segments of its corner, along
+    // its ring, and the width consistent with the opening
+    const WEDGE_SIDE: usize = 4;
+    let in_wedge = |k: usize, s: usize, p: P2, t: f64| {
+        let near = |seg: usize, ri: usize, ci: usize| {
+            let (r, i) = seg_at[seg];
+            let n = rings[ri].points.len();
+            // segment i joins points i and i + 1: its distance from corner ci in segments
+            r == ri && {
+                let fwd = (ci + n - i) % n; // corner after the segment
+                let back = (i + n - ci) % n; // corner before the segment
+                fwd <= WEDGE_SIDE || back <= WEDGE_SIDE
+            }
+        };
+        wedges.iter().any(|&(ri, ci, c, sn)| {
+            near(k, ri, ci) && near(s, ri, ci) && geom::dist(p, c) * 2.0 * sn <= 1.5 * t
+        })
     };
     let reach = THIN * h;
     let cells = (reach / h).ceil() as i64;
@@ -255,6 +271,7 @@ fn thickness_sources(
             let p = geom::lerp(a, b, (j as f64 + 0.5) / m as f64);
             let c = key(p);
             let mut best = f64::INFINITY;
+            let mut best_seg = usize::MAX;
             for cx in c.0 - cells..=c.0 + cells {
                 for cy in c.1 - cells..=c.1 + cells {
                     let Some(list) = grid.get(&(cx, cy)) else {
@@ -270,12 +287,13 @@ fn thickness_sources(
                             let e = geom::sub(q1, q0);
                             if geom::dot(e, d) < 0.0 && t < best {
                                 best = t;
+                                best_seg = s as usize;
                             }
                         }
                     }
                 }
             }
-            if best < reach && !in_wedge(p, best) {
+            if best < reach && !in_wedge(k, best_seg, p, best) {
                 // at the wall and across the part (its middle)
                 let l = clamp(best / THIN, h);
                 out.push((p, l));
