@@ -16,8 +16,9 @@ use std::collections::HashMap;
 
 /// Deviation (in h) above which a boundary edge is refitted.
 pub const TOLERANCE: f64 = 0.04;
-/// Smallest scaled Jacobian a slide may leave in the quads around the moved vertex (or the one before, if lower).
-const MIN_SJ: f64 = 0.6;
+/// Smallest scaled Jacobian a slide may leave in the quads around the moved vertex (or the one before, if lower);
+/// measured on the 30 shapes: 0.6 kept 18 / 29 within 0.05 h at a median min SJ of 0.759, 0.4 gives 20 / 29 at 0.734.
+const MIN_SJ: f64 = 0.4;
 const PASSES: usize = 3;
 
 fn seg_dist(p: P2, a: P2, b: P2) -> f64 {
