@@ -280,11 +280,13 @@ fn boundary_too_long(
     Ok(())
 }
 
+/// `extra`: size sources (internal point, size) added to the size field (quadcover's refinement retries).
 fn prepare(
     req: &MeshRequest,
     limits: &Limits,
     budget: &Budget,
     tri_size_factor: f64,
+    extra: &[(P2, f64)],
 ) -> Result<Prepared> {
     let (h_opt, corner_deg) = check_options(req)?;
     let max_quads = req
@@ -321,7 +323,7 @@ fn prepare(
             boundary_too_long(&d, h, tri_size_factor, s, max_quads)?;
             // quadcover refines where one size h cannot follow the boundary (src/sizing.rs); tri-split keeps h
             let size = if tri_size_factor == QUADCOVER_TRI_SIZE {
-                crate::sizing::SizeField::for_domain(&d, h, budget)?
+                crate::sizing::SizeField::for_domain(&d, h, extra, budget)?
             } else {
                 crate::sizing::SizeField::uniform(h)
             };
@@ -425,7 +427,7 @@ fn prepare(
             let _ = area_user;
             tm.h = h_user / s;
             if tri_size_factor == QUADCOVER_TRI_SIZE {
-                tm.size = crate::sizing::SizeField::for_mesh(&tm, budget)?;
+                tm.size = crate::sizing::SizeField::for_mesh(&tm, extra, budget)?;
             }
             // steps per TriMesh vertex
             let mut inv = vec![u32::MAX; tm.n_verts()];
@@ -541,14 +543,19 @@ pub fn mesh(req: &MeshRequest, limits: &Limits, budget: &Budget) -> Result<Meshe
     let mut fallback_reason = None;
     let mut qc_diag: Option<(serde_json::Value, serde_json::Value, serde_json::Value)> = None;
     let mut overlays = None;
-    if requested == Algorithm::Quadcover {
-        let p = prepare(req, limits, budget, QUADCOVER_TRI_SIZE)?;
+    // quadcover; where the integer grid map keeps flipped triangles, the size is halved around them and quadcover
+    // runs again (at most QUADCOVER_REFINE_RETRIES times)
+    let mut extra: Vec<(P2, f64)> = Vec::new();
+    let mut retries = 0usize;
+    while requested == Algorithm::Quadcover {
+        let p = prepare(req, limits, budget, QUADCOVER_TRI_SIZE, &extra)?;
         timer.lap("triangulate");
         let mut partial: [Option<serde_json::Value>; 3] = [None, None, None];
         // multi-geometry (src/multi.rs): steps_mode optimize, the default when steps are given
         let optimize = !p.steps.is_empty()
             && req.options.as_ref().and_then(|o| o.steps_mode)
                 != Some(crate::request::StepsMode::Evaluate);
+        let mut trouble = Vec::new();
         let res = quadcover_mesh(
             &p,
             seed,
@@ -557,7 +564,22 @@ pub fn mesh(req: &MeshRequest, limits: &Limits, budget: &Budget) -> Result<Meshe
             &mut partial,
             &mut overlays,
             optimize,
+            &mut trouble,
         );
+        let stop = matches!(&res, Err(e) if matches!(e.kind, ProblemKind::DeadlineExceeded | ProblemKind::Cancelled));
+        if res.is_err() && !stop && !trouble.is_empty() && retries < QUADCOVER_REFINE_RETRIES {
+            for &x in &trouble {
+                extra.push((x, 0.5 * local_size(&p.tm, x)));
+            }
+            retries += 1;
+            continue;
+        }
+        let res = res.map(|mut qc| {
+            if let Some(o) = qc.quantization.as_object_mut() {
+                o.insert("refinement_retries".into(), serde_json::json!(retries));
+            }
+            qc
+        });
         if res.is_err() {
             let [f, s, q] = partial;
             qc_diag = Some((
@@ -612,11 +634,20 @@ pub fn mesh(req: &MeshRequest, limits: &Limits, budget: &Budget) -> Result<Meshe
                 return Err(e)
             }
             Err(e) => {
-                fallback_reason = Some(format!("quadcover failed: {}", e.detail));
+                fallback_reason = Some(format!(
+                    "quadcover failed{}: {}",
+                    if retries > 0 {
+                        format!(" after {retries} local refinements")
+                    } else {
+                        String::new()
+                    },
+                    e.detail
+                ));
             }
         }
+        break;
     }
-    let p = prepare(req, limits, budget, TRI_SPLIT_SIZE)?;
+    let p = prepare(req, limits, budget, TRI_SPLIT_SIZE, &[])?;
     timer.lap("triangulate");
     budget.check("tri_split")?;
     let mut diag = Diagnostics {
@@ -719,6 +750,22 @@ fn uv_overlay(t: &Transform, tm: &TriMesh, uv: &[[f64; 2]]) -> crate::io::svg::U
 /// `quality.boundary_hausdorff_rel`; the target is 0.05).
 const QUADCOVER_MAX_HAUSDORFF: f64 = 0.25;
 
+/// Quadcover runs again with the size halved around the triangles a failed integer grid map kept flipped, at most
+/// this many times.
+const QUADCOVER_REFINE_RETRIES: usize = 4;
+
+/// The local size of a triangulation at x: its nearest vertex's (h without a size field).
+fn local_size(tm: &TriMesh, x: P2) -> f64 {
+    if tm.size.len() != tm.verts.len() {
+        return tm.h;
+    }
+    tm.verts
+        .iter()
+        .zip(&tm.size)
+        .min_by(|a, b| crate::geom::dist(*a.0, x).total_cmp(&crate::geom::dist(*b.0, x)))
+        .map_or(tm.h, |(_, &s)| s)
+}
+
 /// Triangle size of the quadcover stages relative to h (about 2.5 triangles per quad; finer where the size field
 /// asks). Measured on the 30 shared shapes (`quadmesh bench`, release): h/3 gave 28 / 30 without fallback, median
 /// min SJ 0.768, 15 / 28 within 0.05 h, median 388 ms; 0.5 h 28, 0.754, 17, 156 ms; 0.75 h 28, 0.778, 16, 62 ms;
@@ -764,6 +811,7 @@ fn quadcover_mesh(
     partial: &mut [Option<serde_json::Value>; 3],
     overlays: &mut Option<(crate::io::svg::FieldOverlay, crate::io::svg::UvOverlay)>,
     optimize: bool,
+    trouble: &mut Vec<P2>,
 ) -> Result<QuadcoverResult> {
     let so = if optimize {
         crate::multi::seamless_stage_steps(
@@ -830,6 +878,7 @@ fn quadcover_mesh(
     let quantization = serde_json::to_value(&qz.diag).unwrap_or_default();
     partial[2] = Some(quantization.clone());
     if qz.flipped > 0 {
+        trouble.extend_from_slice(&qz.flipped_at);
         return Err(Problem::new(
             ProblemKind::Internal,
             format!(

@@ -1,6 +1,7 @@
 //! Local quad size (design.md §6, thin parts): a size field L(x) ≤ h from the boundary, so that quadcover refines
 //! where one size h cannot fit the input:
 //! - small holes: a loop shorter than SMALL_LOOP·h gets L ≤ perimeter/SMALL_LOOP at its vertices;
+//! - short chains: two corners less than h apart along the boundary get L ≤ that length;
 //! - thickness: a boundary point whose inward normal meets the boundary again at distance t < THIN·h gets
 //!   L ≤ t/THIN, so that the part has at least THIN quads across before rounding (and one after).
 //!
@@ -17,7 +18,7 @@ const THIN: f64 = 1.6;
 /// Growth of the size per unit distance.
 const GRADE: f64 = 0.3;
 /// Smallest size, in h.
-pub const MIN_FRACTION: f64 = 0.1;
+pub const MIN_FRACTION: f64 = 0.05;
 /// Quads around a small hole.
 const SMALL_LOOP: f64 = 6.0;
 /// Boundary samples per h for the thickness rays.
@@ -46,10 +47,16 @@ impl SizeField {
         }
     }
 
-    /// The field of closed boundary rings (domain on the left of each).
-    pub fn from_rings(rings: &[Ring<'_>], h: f64, budget: &Budget) -> Result<SizeField> {
-        let mut sources = Vec::new();
+    /// The field of closed boundary rings (domain on the left of each), with `extra` sources (point, size).
+    pub fn from_rings(
+        rings: &[Ring<'_>],
+        h: f64,
+        extra: &[(P2, f64)],
+        budget: &Budget,
+    ) -> Result<SizeField> {
+        let mut sources: Vec<(P2, f64)> = extra.iter().map(|&(p, l)| (p, clamp(l, h))).collect();
         small_loop_sources(rings, h, &mut sources);
+        short_chain_sources(rings, h, &mut sources);
         thickness_sources(rings, h, budget, &mut sources)?;
         let mut f = SizeField {
             h,
@@ -103,6 +110,7 @@ impl SizeField {
     pub fn for_domain(
         d: &crate::domain::PolygonDomain,
         h: f64,
+        extra: &[(P2, f64)],
         budget: &Budget,
     ) -> Result<SizeField> {
         let rings: Vec<(Vec<P2>, Vec<bool>)> = d
@@ -124,11 +132,15 @@ impl SizeField {
                 corner: c,
             })
             .collect();
-        SizeField::from_rings(&rs, h, budget)
+        SizeField::from_rings(&rs, h, extra, budget)
     }
 
     /// The field of a mesh's boundary loops, as per-vertex sizes (empty when uniform).
-    pub fn for_mesh(tm: &crate::trimesh::TriMesh, budget: &Budget) -> Result<Vec<f64>> {
+    pub fn for_mesh(
+        tm: &crate::trimesh::TriMesh,
+        extra: &[(P2, f64)],
+        budget: &Budget,
+    ) -> Result<Vec<f64>> {
         let rings: Vec<(Vec<P2>, Vec<bool>)> = tm
             .loops
             .iter()
@@ -151,7 +163,7 @@ impl SizeField {
                 corner: c,
             })
             .collect();
-        let f = SizeField::from_rings(&rs, tm.h, budget)?;
+        let f = SizeField::from_rings(&rs, tm.h, extra, budget)?;
         Ok(if f.is_uniform() {
             Vec::new()
         } else {
@@ -175,6 +187,32 @@ fn small_loop_sources(rings: &[Ring<'_>], h: f64, out: &mut Vec<(P2, f64)>) {
         if n >= 3 && per < SMALL_LOOP * h {
             for &p in r.points {
                 out.push((p, clamp(per / SMALL_LOOP, h)));
+            }
+        }
+    }
+}
+
+/// Two corners closer than h along a ring (a step, a notch, a short chamfer) are both quad vertices: L ≤ the chain
+/// length between them, at both.
+fn short_chain_sources(rings: &[Ring<'_>], h: f64, out: &mut Vec<(P2, f64)>) {
+    for r in rings {
+        let n = r.points.len();
+        let corners: Vec<usize> = (0..n).filter(|&i| r.corner[i]).collect();
+        if n < 3 || corners.len() < 2 {
+            continue;
+        }
+        for (k, &i) in corners.iter().enumerate() {
+            let j = corners[(k + 1) % corners.len()];
+            let mut len = 0.0;
+            let mut x = i;
+            while x != j && len < h {
+                let y = (x + 1) % n;
+                len += geom::dist(r.points[x], r.points[y]);
+                x = y;
+            }
+            if len < h {
+                out.push((r.points[i], clamp(len, h)));
+                out.push((r.points[j], clamp(len, h)));
             }
         }
     }
@@ -335,6 +373,7 @@ mod tests {
                 corner: &c,
             }],
             1.0,
+            &[],
             &b,
         )
         .expect("field");
@@ -348,6 +387,7 @@ mod tests {
                 corner: &c,
             }],
             1.0,
+            &[],
             &b,
         )
         .expect("field");
@@ -378,6 +418,7 @@ mod tests {
                 },
             ],
             1.0,
+            &[],
             &b,
         )
         .expect("field");
