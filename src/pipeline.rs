@@ -547,7 +547,7 @@ pub fn mesh(req: &MeshRequest, limits: &Limits, budget: &Budget) -> Result<Meshe
     // runs again (at most QUADCOVER_REFINE_RETRIES times)
     let mut extra: Vec<(P2, f64)> = Vec::new();
     let mut retries = 0usize;
-    while requested == Algorithm::Quadcover {
+    while requested == Algorithm::Quadcover && retries <= QUADCOVER_REFINE_RETRIES {
         let p = prepare(req, limits, budget, QUADCOVER_TRI_SIZE, &extra)?;
         timer.lap("triangulate");
         let mut partial: [Option<serde_json::Value>; 3] = [None, None, None];
@@ -803,6 +803,8 @@ fn user_points(t: &Transform, msg: &str) -> String {
     format!("{head}at {}", pts.join(" "))
 }
 
+// the out-parameters (partial diagnostics, overlays, trouble spots) survive a failed run for the fallback answer
+#[allow(clippy::too_many_arguments)]
 fn quadcover_mesh(
     p: &Prepared,
     seed: u64,
