@@ -6,7 +6,6 @@ use crate::domain::{validate_polygon, PolygonDomain};
 use crate::field::prep::try_prepare;
 use crate::problem::{Problem, ProblemKind, Result};
 use crate::request::{Geometry, MeshRequest};
-use crate::triangulate::triangulate;
 use crate::trimesh::TriMesh;
 use std::path::Path;
 
@@ -50,13 +49,7 @@ pub fn load_shape(path: &Path) -> Result<(PolygonDomain, TriMesh)> {
         )
     })?;
     let h = h_user / d.transform.scale;
-    let tm = triangulate(
-        &d,
-        h / 3.0,
-        h,
-        &crate::sizing::SizeField::uniform(h),
-        &Budget::unlimited(),
-    )?;
+    let tm = crate::triangulate::triangulate_uniform(&d, h / 3.0, h, &Budget::unlimited())?;
     Ok((d, tm))
 }
 
@@ -914,7 +907,6 @@ mod profile {
 mod feature_tests {
     use super::*;
     use crate::domain::validate_polygon;
-    use crate::triangulate::triangulate;
 
     fn run(
         outer: &[[f64; 2]],
@@ -924,14 +916,8 @@ mod feature_tests {
     ) -> SeamlessOutcome {
         let d = validate_polygon(outer, holes, feats, 30.0).expect("valid");
         let h = h_user / d.transform.scale;
-        let tm = triangulate(
-            &d,
-            h / 3.0,
-            h,
-            &crate::sizing::SizeField::uniform(h),
-            &Budget::unlimited(),
-        )
-        .expect("tri");
+        let tm = crate::triangulate::triangulate_uniform(&d, h / 3.0, h, &Budget::unlimited())
+            .expect("tri");
         seamless_stage(&tm, 0, &Budget::unlimited()).expect("stage")
     }
 

@@ -106,6 +106,23 @@ impl SizeField {
         self.sources.len()
     }
 
+    /// `from_rings` of (points, corner flags) pairs.
+    fn from_owned_rings(
+        rings: &[(Vec<P2>, Vec<bool>)],
+        h: f64,
+        extra: &[(P2, f64)],
+        budget: &Budget,
+    ) -> Result<SizeField> {
+        let rs: Vec<Ring<'_>> = rings
+            .iter()
+            .map(|(p, c)| Ring {
+                points: p,
+                corner: c,
+            })
+            .collect();
+        SizeField::from_rings(&rs, h, extra, budget)
+    }
+
     /// The field of a polygon domain's rings (corners as the domain defines them).
     pub fn for_domain(
         d: &crate::domain::PolygonDomain,
@@ -125,14 +142,7 @@ impl SizeField {
                 )
             })
             .collect();
-        let rs: Vec<Ring<'_>> = rings
-            .iter()
-            .map(|(p, c)| Ring {
-                points: p,
-                corner: c,
-            })
-            .collect();
-        SizeField::from_rings(&rs, h, extra, budget)
+        SizeField::from_owned_rings(&rings, h, extra, budget)
     }
 
     /// The field of a mesh's boundary loops, as per-vertex sizes (empty when uniform).
@@ -156,14 +166,7 @@ impl SizeField {
                 )
             })
             .collect();
-        let rs: Vec<Ring<'_>> = rings
-            .iter()
-            .map(|(p, c)| Ring {
-                points: p,
-                corner: c,
-            })
-            .collect();
-        let f = SizeField::from_rings(&rs, tm.h, extra, budget)?;
+        let f = SizeField::from_owned_rings(&rings, tm.h, extra, budget)?;
         Ok(if f.is_uniform() {
             Vec::new()
         } else {
@@ -363,34 +366,24 @@ mod tests {
         (points.to_vec(), vec![true; points.len()])
     }
 
+    /// The field of rings (points, corner flags) at h = 1.
+    fn field(rings: &[(&[P2], &[bool])]) -> SizeField {
+        let rs: Vec<Ring<'_>> = rings
+            .iter()
+            .map(|&(points, corner)| Ring { points, corner })
+            .collect();
+        SizeField::from_rings(&rs, 1.0, &[], &Budget::unlimited()).expect("field")
+    }
+
     #[test]
     fn a_wide_square_is_uniform_and_a_thin_strip_is_refined() {
-        let b = Budget::unlimited();
         let (p, c) = ring(&[[0.0, 0.0], [10.0, 0.0], [10.0, 10.0], [0.0, 10.0]]);
-        let f = SizeField::from_rings(
-            &[Ring {
-                points: &p,
-                corner: &c,
-            }],
-            1.0,
-            &[],
-            &b,
-        )
-        .expect("field");
+        let f = field(&[(&p, &c)]);
         assert!(f.is_uniform());
         assert_eq!(f.at([5.0, 5.0]), 1.0);
         // a 10 x 0.5 strip at h = 1: 0.5 / THIN across
         let (p, c) = ring(&[[0.0, 0.0], [10.0, 0.0], [10.0, 0.5], [0.0, 0.5]]);
-        let f = SizeField::from_rings(
-            &[Ring {
-                points: &p,
-                corner: &c,
-            }],
-            1.0,
-            &[],
-            &b,
-        )
-        .expect("field");
+        let f = field(&[(&p, &c)]);
         // sources every h/SAMPLES_PER_H along the walls and the middle
         let l = f.at([5.0, 0.25]);
         let want = 0.5 / THIN;
@@ -402,26 +395,10 @@ mod tests {
 
     #[test]
     fn a_small_hole_is_refined_and_the_field_grades() {
-        let b = Budget::unlimited();
         let (o, oc) = ring(&[[0.0, 0.0], [10.0, 0.0], [10.0, 10.0], [0.0, 10.0]]);
         // a hole of perimeter 1.2 at h = 1 (clockwise: domain on the left)
         let (p, c) = ring(&[[5.0, 5.0], [5.0, 5.3], [5.3, 5.3], [5.3, 5.0]]);
-        let f = SizeField::from_rings(
-            &[
-                Ring {
-                    points: &o,
-                    corner: &oc,
-                },
-                Ring {
-                    points: &p,
-                    corner: &c,
-                },
-            ],
-            1.0,
-            &[],
-            &b,
-        )
-        .expect("field");
+        let f = field(&[(&o, &oc), (&p, &c)]);
         let l = f.at([5.0, 5.0]);
         assert!((l - 1.2 / SMALL_LOOP).abs() < 1e-12, "size at the hole {l}");
         // graded: at distance d the size is at most L + GRADE d, and h far away

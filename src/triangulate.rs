@@ -13,6 +13,16 @@ use spade::{
 };
 use std::collections::HashSet;
 
+/// `triangulate` with the size h everywhere.
+pub fn triangulate_uniform(
+    d: &PolygonDomain,
+    h_tri: f64,
+    h: f64,
+    budget: &Budget,
+) -> Result<TriMesh> {
+    triangulate(d, h_tri, h, &SizeField::uniform(h), budget)
+}
+
 /// Triangulates the domain with triangles of edge length about `h_tri` (internal units); `h` is recorded as the
 /// quad size of the result.
 ///
@@ -286,14 +296,8 @@ mod tests {
         let feats = vec![vec![[1., 2.], [2.5, 5.], [1., 8.]]];
         let d = validate_polygon(&outer, &holes, &feats, 30.0).expect("valid");
         let h = 0.5 / d.transform.scale;
-        let m = triangulate(
-            &d,
-            h,
-            h,
-            &crate::sizing::SizeField::uniform(h),
-            &Budget::unlimited(),
-        )
-        .expect("triangulates");
+        let m = crate::triangulate::triangulate_uniform(&d, h, h, &Budget::unlimited())
+            .expect("triangulates");
         let area = m.area() * d.transform.scale.powi(2);
         assert!((area - 96.0).abs() < 1e-9, "area {area}");
         assert_eq!(m.loops.len(), 2);

@@ -144,7 +144,6 @@ mod tests {
     use super::*;
     use crate::budget::Budget;
     use crate::domain::validate_polygon;
-    use crate::triangulate::triangulate;
 
     pub(crate) fn check_prepared(tm: &TriMesh) {
         tm.check().expect("invariants");
@@ -168,14 +167,8 @@ mod tests {
         let outer = vec![[0., 0.], [100., 0.], [100., 8.75]];
         let d = validate_polygon(&outer, &[], &[], 30.0).expect("valid");
         let h = 1.4 / d.transform.scale;
-        let tm = triangulate(
-            &d,
-            h / 3.0,
-            h,
-            &crate::sizing::SizeField::uniform(h),
-            &Budget::unlimited(),
-        )
-        .expect("tri");
+        let tm = crate::triangulate::triangulate_uniform(&d, h / 3.0, h, &Budget::unlimited())
+            .expect("tri");
         let area = tm.area();
         let nv = tm.n_verts();
         let p = prepare(tm.clone());
@@ -192,14 +185,8 @@ mod tests {
     fn single_triangle_gets_barycentre() {
         let outer = vec![[0., 0.], [1., 0.], [0., 1.]];
         let d = validate_polygon(&outer, &[], &[], 30.0).expect("valid");
-        let tm = triangulate(
-            &d,
-            10.0,
-            10.0,
-            &crate::sizing::SizeField::uniform(10.0),
-            &Budget::unlimited(),
-        )
-        .expect("tri");
+        let tm = crate::triangulate::triangulate_uniform(&d, 10.0, 10.0, &Budget::unlimited())
+            .expect("tri");
         assert_eq!(tm.n_tris(), 1);
         let p = prepare(tm);
         check_prepared(&p);

@@ -696,21 +696,14 @@ pub(crate) mod tests {
     use crate::domain::validate_polygon;
     use crate::field::cross::{cross_field, held_direction};
     use crate::field::prep::prepare;
-    use crate::triangulate::triangulate;
     use std::path::PathBuf;
 
     pub fn mesh(outer: &[[f64; 2]], holes: &[Vec<[f64; 2]>], h_user: f64) -> TriMesh {
         let d = validate_polygon(outer, holes, &[], 30.0).expect("valid");
         let h = h_user / d.transform.scale;
         prepare(
-            triangulate(
-                &d,
-                h / 3.0,
-                h,
-                &crate::sizing::SizeField::uniform(h),
-                &Budget::unlimited(),
-            )
-            .expect("tri"),
+            crate::triangulate::triangulate_uniform(&d, h / 3.0, h, &Budget::unlimited())
+                .expect("tri"),
         )
     }
 
