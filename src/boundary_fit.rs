@@ -253,3 +253,67 @@ pub fn fit_boundary(q: &mut QuadMesh, tm: &TriMesh, steps: &[Vec<P2>]) -> usize 
     }
     slides
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::budget::Budget;
+
+    /// Largest distance of the triangulation's boundary vertices from the quad boundary chains, in h.
+    fn deviation(q: &QuadMesh, tm: &TriMesh) -> f64 {
+        let mut segs = Vec::new();
+        for l in &q.loops {
+            for i in 0..l.len() {
+                segs.push((
+                    q.verts[l[i] as usize],
+                    q.verts[l[(i + 1) % l.len()] as usize],
+                ));
+            }
+        }
+        tm.loops
+            .iter()
+            .flatten()
+            .map(|&v| {
+                segs.iter()
+                    .map(|&(a, b)| seg_dist(tm.verts[v as usize], a, b))
+                    .fold(f64::INFINITY, f64::min)
+            })
+            .fold(0.0, f64::max)
+            / tm.h
+    }
+
+    /// seal_ucup's chamfered corners (30° polyline vertices, not corners) are cut by the extracted quad edges; the
+    /// fit slides quad vertices onto them, lowers the deviation, and keeps every quad counter-clockwise and convex.
+    #[test]
+    fn slides_lower_the_deviation_and_keep_the_quads_valid() {
+        let path = crate::field::topology::tests::shapes_dir().join("seal_ucup.json");
+        let (_, tm) = crate::quadcover::load_shape(&path).expect("shape");
+        let b = Budget::unlimited();
+        let so = crate::quadcover::seamless_stage(&tm, 0, &b).expect("seamless");
+        let qz = crate::quantize::quantize(&so, &b).expect("quantize");
+        assert_eq!(qz.flipped, 0);
+        let ex = crate::extract::extract(&crate::extract::IntegerGridMap {
+            tm: &so.mesh,
+            uv: qz.uv,
+        })
+        .expect("extract");
+        let mut q = ex.quads;
+        let before = deviation(&q, &so.mesh);
+        let slides = fit_boundary(&mut q, &so.mesh, &[]);
+        let after = deviation(&q, &so.mesh);
+        assert!(slides > 0, "nothing slid (deviation {before:.3} h)");
+        assert!(after < before, "deviation {before:.3} -> {after:.3} h");
+        for (k, quad) in q.quads.iter().enumerate() {
+            let sj = quad_min_sj(quad.map(|i| q.verts[i as usize]));
+            assert!(sj > 0.0, "quad {k} has SJ {sj}");
+        }
+        // the moved vertices sit exactly on their origins
+        for (v, &(t, bary)) in q.origin.iter().enumerate() {
+            let tri = so.mesh.tris[t as usize];
+            let p = (0..3).fold([0.0, 0.0], |acc, i| {
+                geom::add(acc, geom::scale(so.mesh.verts[tri[i] as usize], bary[i]))
+            });
+            assert!(geom::dist(p, q.verts[v]) < 1e-9 * so.mesh.h);
+        }
+    }
+}
