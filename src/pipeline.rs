@@ -166,6 +166,7 @@ impl Meshed {
     }
 }
 
+#[derive(Clone)]
 struct Timer(BTreeMap<String, f64>, Instant);
 impl Timer {
     fn new() -> Self {
@@ -547,6 +548,9 @@ pub fn mesh(req: &MeshRequest, limits: &Limits, budget: &Budget) -> Result<Meshe
     // runs again (at most QUADCOVER_REFINE_RETRIES times)
     let mut extra: Vec<(P2, f64)> = Vec::new();
     let mut retries = 0usize;
+    // a valid mesh whose boundary is more than QUADCOVER_BOUNDARY_TARGET·h off the input, kept while one more run
+    // refines along its long boundary edges; the better of the two is answered
+    let mut best: Option<(f64, Meshed)> = None;
     while requested == Algorithm::Quadcover && retries <= QUADCOVER_REFINE_RETRIES {
         let p = prepare(req, limits, budget, QUADCOVER_TRI_SIZE, &extra)?;
         timer.lap("triangulate");
@@ -599,7 +603,7 @@ pub fn mesh(req: &MeshRequest, limits: &Limits, budget: &Budget) -> Result<Meshe
                 )?;
                 timer.lap("validate");
                 match check {
-                    Ok(_) => {
+                    Ok(hd) => {
                         let diag = Diagnostics {
                             requested_algorithm: requested.as_str().to_string(),
                             algorithm: Algorithm::Quadcover.as_str().to_string(),
@@ -613,10 +617,32 @@ pub fn mesh(req: &MeshRequest, limits: &Limits, budget: &Budget) -> Result<Meshe
                             ..Default::default()
                         };
                         let steps = crate::multi::extend_steps(&p.tm, &p.steps, &qc.mesh);
-                        let mut m =
-                            finish(req, &p, &qc.mesh, steps, qc.quads, diag, timer, budget)?;
-                        m.overlays = overlays;
-                        return Ok(m);
+                        let long = long_boundary_edges(&qc.quads, &p.tm);
+                        let mut m = finish(
+                            req,
+                            &p,
+                            &qc.mesh,
+                            steps,
+                            qc.quads,
+                            diag,
+                            timer.clone(),
+                            budget,
+                        )?;
+                        m.overlays = overlays.take();
+                        if hd > QUADCOVER_BOUNDARY_TARGET
+                            && best.is_none()
+                            && !long.is_empty()
+                            && retries < QUADCOVER_REFINE_RETRIES
+                        {
+                            extra.extend(long);
+                            best = Some((hd, m));
+                            retries += 1;
+                            continue;
+                        }
+                        return Ok(match best {
+                            Some((bh, bm)) if bh <= hd => bm,
+                            _ => m,
+                        });
                     }
                     Err(e) => {
                         fallback_reason =
@@ -631,7 +657,10 @@ pub fn mesh(req: &MeshRequest, limits: &Limits, budget: &Budget) -> Result<Meshe
                     ProblemKind::DeadlineExceeded | ProblemKind::Cancelled
                 ) =>
             {
-                return Err(e)
+                return match best {
+                    Some((_, bm)) if e.kind == ProblemKind::DeadlineExceeded => Ok(bm),
+                    _ => Err(e),
+                };
             }
             Err(e) => {
                 fallback_reason = Some(format!(
@@ -644,6 +673,9 @@ pub fn mesh(req: &MeshRequest, limits: &Limits, budget: &Budget) -> Result<Meshe
                     e.detail
                 ));
             }
+        }
+        if let Some((_, bm)) = best {
+            return Ok(bm);
         }
         break;
     }
@@ -753,6 +785,31 @@ const QUADCOVER_MAX_HAUSDORFF: f64 = 0.25;
 /// Quadcover runs again with the size halved around the triangles a failed integer grid map kept flipped, at most
 /// this many times.
 const QUADCOVER_REFINE_RETRIES: usize = 4;
+
+/// Boundary deviation (in h) above which quadcover runs once more, refined along its long boundary edges.
+const QUADCOVER_BOUNDARY_TARGET: f64 = 0.05;
+
+/// Size sources along the boundary quad edges longer than 1.25 times the local size (the map compressed the
+/// boundary, on round shapes): size local²/length at their ends and middle.
+fn long_boundary_edges(q: &QuadMesh, tm: &TriMesh) -> Vec<(P2, f64)> {
+    let mut out = Vec::new();
+    for l in &q.loops {
+        for i in 0..l.len() {
+            let (a, b) = (
+                q.verts[l[i] as usize],
+                q.verts[l[(i + 1) % l.len()] as usize],
+            );
+            let mid = crate::geom::lerp(a, b, 0.5);
+            let local = local_size(tm, mid);
+            let len = crate::geom::dist(a, b);
+            if len > 1.25 * local {
+                let s = local * local / len;
+                out.extend([(a, s), (mid, s), (b, s)]);
+            }
+        }
+    }
+    out
+}
 
 /// The local size of a triangulation at x: its nearest vertex's (h without a size field).
 fn local_size(tm: &TriMesh, x: P2) -> f64 {
