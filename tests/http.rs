@@ -14,13 +14,7 @@ fn square_req() -> Value {
 async fn square_meshes_with_quadcover_by_default() {
     let app = app();
     let a = post(&app, "/quadmesh", square_req().to_string()).await;
-    assert_eq!(
-        a.status,
-        StatusCode::OK,
-        "{}",
-        String::from_utf8_lossy(&a.body)
-    );
-    let j = a.json();
+    let j = a.ok_json();
     assert_eq!(j["name"], "sq");
     assert_eq!(
         j["diagnostics"]["algorithm"], "quadcover",
@@ -157,13 +151,7 @@ async fn triangle_input_with_steps_is_carried_exactly() {
     let step = json!([[0, 0], [2, 0], [2, 1], [0, 1]]);
     let r = json!({"geometry": {"type": "triangles", "vertices": verts, "triangles": [[0,1,2],[0,2,3]]}, "steps": [step], "options": {"algorithm": "tri-split"}});
     let a = post(&app, "/quadmesh", r.to_string()).await;
-    assert_eq!(
-        a.status,
-        StatusCode::OK,
-        "{}",
-        String::from_utf8_lossy(&a.body)
-    );
-    let j = a.json();
+    let j = a.ok_json();
     let n = j["vertices"].as_array().map_or(0, |v| v.len());
     assert_eq!(j["steps"].as_array().map(|s| s.len()), Some(1));
     assert_eq!(j["steps"][0].as_array().map(|s| s.len()), Some(n));
@@ -185,12 +173,7 @@ async fn quad_input_is_split_and_meshed() {
     let app = app();
     let r = json!({"geometry": {"type": "quads", "vertices": [[0,0],[1,0],[2,0],[0,1],[1,1],[2,1]], "quads": [[0,1,4,3],[1,2,5,4]]}, "options": {"algorithm": "tri-split"}});
     let a = post(&app, "/quadmesh", r.to_string()).await;
-    assert_eq!(
-        a.status,
-        StatusCode::OK,
-        "{}",
-        String::from_utf8_lossy(&a.body)
-    );
+    a.assert_ok();
     assert_eq!(a.json()["diagnostics"]["triangles"], 4);
 }
 

@@ -1,7 +1,6 @@
 //! Multi-geometry (issue #5): the public deform case through the router, optimize against evaluate.
 
 mod common;
-use axum::http::StatusCode;
 use common::*;
 use serde_json::Value;
 
@@ -42,13 +41,7 @@ struct Run {
 async fn run(mode: &str) -> Run {
     let app = app();
     let a = post(&app, "/quadmesh", bumper(mode).to_string()).await;
-    assert_eq!(
-        a.status,
-        StatusCode::OK,
-        "{}",
-        String::from_utf8_lossy(&a.body)
-    );
-    let j = a.json();
+    let j = a.ok_json();
     let quads: Vec<[usize; 4]> = serde_json::from_value(j["quads"].clone()).expect("quads");
     let steps: Vec<Vec<[f64; 2]>> = serde_json::from_value(j["steps"].clone()).expect("steps");
     let per = j["quality"]["per_step"]
@@ -127,13 +120,7 @@ async fn polygon_input_with_steps_is_extended_harmonically() {
         "steps": steps, "options": {"target_edge_length": 0.5}});
     let app = app();
     let a = post(&app, "/quadmesh", r.to_string()).await;
-    assert_eq!(
-        a.status,
-        StatusCode::OK,
-        "{}",
-        String::from_utf8_lossy(&a.body)
-    );
-    let j = a.json();
+    let j = a.ok_json();
     assert_eq!(
         j["diagnostics"]["algorithm"], "quadcover",
         "{}",

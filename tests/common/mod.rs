@@ -21,6 +21,20 @@ pub struct Answer {
 }
 
 impl Answer {
+    /// Asserts a 200 answer (showing the body otherwise).
+    pub fn assert_ok(&self) {
+        assert_eq!(
+            self.status,
+            StatusCode::OK,
+            "{}",
+            String::from_utf8_lossy(&self.body)
+        );
+    }
+    /// The JSON of a 200 answer.
+    pub fn ok_json(&self) -> serde_json::Value {
+        self.assert_ok();
+        self.json()
+    }
     pub fn json(&self) -> serde_json::Value {
         serde_json::from_slice(&self.body).unwrap_or(serde_json::Value::Null)
     }
