@@ -69,6 +69,21 @@ fn internal(msg: impl Into<String>) -> Problem {
     Problem::new(ProblemKind::Internal, msg)
 }
 
+impl Layout {
+    /// The u variables of triangle t's three corners, then its v variables.
+    pub fn tri_vars(&self, t: usize) -> [u32; 6] {
+        let c = [3 * t, 3 * t + 1, 3 * t + 2];
+        [
+            self.corner_var[c[0]][0],
+            self.corner_var[c[1]][0],
+            self.corner_var[c[2]][0],
+            self.corner_var[c[0]][1],
+            self.corner_var[c[1]][1],
+            self.corner_var[c[2]][1],
+        ]
+    }
+}
+
 pub fn layout(tm: &TriMesh, topo: &Topology) -> Result<Layout> {
     let nt = tm.n_tris();
     let nh = tm.opp.len();
@@ -301,15 +316,7 @@ impl Integrator {
                 bl[0][i] = 2.0 * area * geom::dot(g[i], a);
                 bl[1][i] = 2.0 * area * geom::dot(g[i], b);
             }
-            let c = [3 * t, 3 * t + 1, 3 * t + 2];
-            let xs = [
-                lay.corner_var[c[0]][0],
-                lay.corner_var[c[1]][0],
-                lay.corner_var[c[2]][0],
-                lay.corner_var[c[0]][1],
-                lay.corner_var[c[1]][1],
-                lay.corner_var[c[2]][1],
-            ];
+            let xs = lay.tri_vars(t);
             for comp in 0..2 {
                 for i in 0..3 {
                     for j in 0..3 {

@@ -427,17 +427,7 @@ pub fn untangle(
             }
         }
     }
-    let xs_of = |t: usize| -> [u32; 6] {
-        let c = [3 * t, 3 * t + 1, 3 * t + 2];
-        [
-            lay.corner_var[c[0]][0],
-            lay.corner_var[c[1]][0],
-            lay.corner_var[c[2]][0],
-            lay.corner_var[c[0]][1],
-            lay.corner_var[c[1]][1],
-            lay.corner_var[c[2]][1],
-        ]
-    };
+    let xs_of = |t: usize| lay.tri_vars(t);
     // moving y: those of region triangles
     let mut pos_of_y = vec![u32::MAX; red.n_y];
     let mut free = Vec::new();
@@ -555,17 +545,7 @@ mod tests {
             *v += 0.3 * ((i * 7919 % 13) as f64 / 13.0 - 0.5);
         }
         let x = red.expand(&y);
-        let xs_all = |t: usize| {
-            let c = [3 * t, 3 * t + 1, 3 * t + 2];
-            [
-                lay.corner_var[c[0]][0],
-                lay.corner_var[c[1]][0],
-                lay.corner_var[c[2]][0],
-                lay.corner_var[c[0]][1],
-                lay.corner_var[c[1]][1],
-                lay.corner_var[c[2]][1],
-            ]
-        };
+        let xs_all = |t: usize| lay.tri_vars(t);
         let mut tris = Vec::new();
         for t in 0..tm.n_tris() {
             tris.push((xs_all(t), [[1.3, 0.2], [-0.1, 0.9]], 0.5));
