@@ -552,6 +552,7 @@ pub fn mesh(req: &MeshRequest, limits: &Limits, budget: &Budget) -> Result<Meshe
     // refines along its long boundary edges; the better of the two is answered
     let mut best: Option<(f64, Meshed)> = None;
     while requested == Algorithm::Quadcover && retries <= QUADCOVER_REFINE_RETRIES {
+        let attempt_start = Instant::now();
         let p = prepare(req, limits, budget, QUADCOVER_TRI_SIZE, &extra)?;
         timer.lap("triangulate");
         let mut partial: [Option<serde_json::Value>; 3] = [None, None, None];
@@ -571,7 +572,18 @@ pub fn mesh(req: &MeshRequest, limits: &Limits, budget: &Budget) -> Result<Meshe
             &mut trouble,
         );
         let stop = matches!(&res, Err(e) if matches!(e.kind, ProblemKind::DeadlineExceeded | ProblemKind::Cancelled));
-        if res.is_err() && !stop && !trouble.is_empty() && retries < QUADCOVER_REFINE_RETRIES {
+        // another run only for local trouble and when three more runs like this one fit before the deadline
+        let time_for_more = budget
+            .deadline()
+            .checked_duration_since(Instant::now())
+            .is_some_and(|left| left > 3 * attempt_start.elapsed());
+        if res.is_err()
+            && !stop
+            && !trouble.is_empty()
+            && trouble.len() <= QUADCOVER_REFINE_MAX_SPOTS
+            && time_for_more
+            && retries < QUADCOVER_REFINE_RETRIES
+        {
             for &x in &trouble {
                 extra.push((x, 0.5 * local_size(&p.tm, x)));
             }
@@ -629,8 +641,13 @@ pub fn mesh(req: &MeshRequest, limits: &Limits, budget: &Budget) -> Result<Meshe
                             budget,
                         )?;
                         m.overlays = overlays.take();
+                        let time_for_more = budget
+                            .deadline()
+                            .checked_duration_since(Instant::now())
+                            .is_some_and(|left| left > 3 * attempt_start.elapsed());
                         if hd > QUADCOVER_BOUNDARY_TARGET
                             && best.is_none()
+                            && time_for_more
                             && !long.is_empty()
                             && retries < QUADCOVER_REFINE_RETRIES
                         {
@@ -785,6 +802,9 @@ const QUADCOVER_MAX_HAUSDORFF: f64 = 0.25;
 /// Quadcover runs again with the size halved around the triangles a failed integer grid map kept flipped, at most
 /// this many times.
 const QUADCOVER_REFINE_RETRIES: usize = 4;
+/// Refinement retries only for local trouble: at most this many flipped triangles (thousands of flips, as on a
+/// 1:128 sliver, are not a thin spot, and refining around each of them multiplies the triangulation).
+const QUADCOVER_REFINE_MAX_SPOTS: usize = 64;
 
 /// Boundary deviation (in h) above which quadcover runs once more, refined along its long boundary edges.
 const QUADCOVER_BOUNDARY_TARGET: f64 = 0.05;

@@ -310,6 +310,33 @@ async fn slivers_of_relative_width_1e_12_are_refused_or_meshed_fast() {
     }
 }
 
+/// A 1:128 sliver triangle at the default size (found by the polygon fuzzer): quadcover's integer grid map keeps
+/// thousands of flipped triangles, and refining around each of them multiplied the triangulation (83 s in a release
+/// build before the refinement retries were limited to local trouble and to the time left). Now one quadcover run,
+/// then tri-split with the reason, well inside the deadline.
+#[tokio::test]
+async fn a_sliver_that_quadcover_cannot_map_falls_back_within_its_deadline() {
+    let app = app();
+    let mut r = poly(
+        json!([[0.0, -1.0], [-1.0, 127.0], [0.0, 0.0]]),
+        json!([]),
+        json!([]),
+        None,
+    );
+    r["options"]["deadline_ms"] = json!(20_000);
+    let t = Instant::now();
+    let a = post(&app, "/quadmesh", r.to_string()).await;
+    let j = a.ok_json();
+    assert!(t.elapsed() < Duration::from_secs(21), "{:?}", t.elapsed());
+    let d = &j["diagnostics"];
+    if d["algorithm"] == "tri-split" {
+        assert!(
+            d["fallback_reason"].as_str().is_some_and(|s| !s.is_empty()),
+            "{d}"
+        );
+    }
+}
+
 /// Triangulating a long thin strip with many boundary points is quadratic in the triangulator's bulk load
 /// (spade `try_bulk_load_cdt` on near-collinear points), one call with no deadline check inside:
 /// a 1 x 1e-12 strip at h = 1e-5 (200,000 quads, inside the limits) holds its worker about 10 s.

@@ -66,9 +66,12 @@ fuzz_target!(|inp: Input| {
     let Ok(req) = pipeline::parse_request(body.as_bytes()) else {
         return;
     };
+    // at most 1000 boundary segments: spade checks its hull after every bulk insertion when built for fuzzing
+    // (cfg(fuzzing)), quadratic in the hull, which made a 1:128 sliver with ~3800 boundary points time out only here
+    // (138 ms in a release build)
     let limits = Limits {
         max_vertices: 5_000,
-        max_quads: 5_000,
+        max_quads: 1_000,
         ..Limits::default()
     };
     let _ = pipeline::mesh(&req, &limits, &Budget::new(Duration::from_millis(500)));

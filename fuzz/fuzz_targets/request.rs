@@ -12,7 +12,7 @@ fuzz_target!(|data: &[u8]| {
     };
     let limits = Limits {
         max_vertices: 5_000,
-        max_quads: 5_000,
+        max_quads: 1_000,
         ..Limits::default()
     };
     let _ = pipeline::mesh(&req, &limits, &Budget::new(Duration::from_millis(500)));
