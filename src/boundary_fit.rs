@@ -290,7 +290,7 @@ mod tests {
         let (_, tm) = crate::quadcover::load_shape(&path).expect("shape");
         let b = Budget::unlimited();
         let so = crate::quadcover::seamless_stage(&tm, 0, &b).expect("seamless");
-        let qz = crate::quantize::quantize(&so, &b).expect("quantize");
+        let qz = crate::quantize::quantize(&so, &b, false).expect("quantize");
         assert_eq!(qz.flipped, 0);
         let ex = crate::extract::extract(&crate::extract::IntegerGridMap {
             tm: &so.mesh,

@@ -545,15 +545,18 @@ pub fn mesh(req: &MeshRequest, limits: &Limits, budget: &Budget) -> Result<Meshe
     let mut qc_diag: Option<(serde_json::Value, serde_json::Value, serde_json::Value)> = None;
     let mut overlays = None;
     // quadcover; where the integer grid map keeps flipped triangles, the size is halved around them and quadcover
-    // runs again (at most QUADCOVER_REFINE_RETRIES times)
+    // runs again (at most QUADCOVER_REFINE_RETRIES times); a valid mesh whose boundary is more than
+    // QUADCOVER_BOUNDARY_TARGET·h off the input, or a failed run, moves on to the next of QUADCOVER_VARIANTS while
+    // time is left; the valid mesh closest to the boundary is answered
     let mut extra: Vec<(P2, f64)> = Vec::new();
     let mut retries = 0usize;
-    // a valid mesh whose boundary is more than QUADCOVER_BOUNDARY_TARGET·h off the input, kept while one more run
-    // refines along its long boundary edges; the better of the two is answered
+    let mut variant = 0usize;
     let mut best: Option<(f64, Meshed)> = None;
-    while requested == Algorithm::Quadcover && retries <= QUADCOVER_REFINE_RETRIES {
+    while requested == Algorithm::Quadcover {
         let attempt_start = Instant::now();
-        let p = prepare(req, limits, budget, QUADCOVER_TRI_SIZE, &extra)?;
+        let tuning = QUADCOVER_VARIANTS[variant];
+        let mut p = prepare(req, limits, budget, QUADCOVER_TRI_SIZE, &extra)?;
+        p.tm.boundary_weight = tuning.boundary_weight;
         timer.lap("triangulate");
         let mut partial: [Option<serde_json::Value>; 3] = [None, None, None];
         // multi-geometry (src/multi.rs): steps_mode optimize, the default when steps are given
@@ -569,14 +572,16 @@ pub fn mesh(req: &MeshRequest, limits: &Limits, budget: &Budget) -> Result<Meshe
             &mut partial,
             &mut overlays,
             optimize,
+            tuning.soft_vertices,
             &mut trouble,
         );
         let stop = matches!(&res, Err(e) if matches!(e.kind, ProblemKind::DeadlineExceeded | ProblemKind::Cancelled));
-        // another run only for local trouble and when three more runs like this one fit before the deadline
+        // another run only while three more runs like this one fit before the deadline
         let time_for_more = budget
             .deadline()
             .checked_duration_since(Instant::now())
             .is_some_and(|left| left > 3 * attempt_start.elapsed());
+        // refinement only for local trouble
         if res.is_err()
             && !stop
             && !trouble.is_empty()
@@ -590,9 +595,11 @@ pub fn mesh(req: &MeshRequest, limits: &Limits, budget: &Budget) -> Result<Meshe
             retries += 1;
             continue;
         }
+        let next = !stop && time_for_more && variant + 1 < QUADCOVER_VARIANTS.len();
         let res = res.map(|mut qc| {
             if let Some(o) = qc.quantization.as_object_mut() {
                 o.insert("refinement_retries".into(), serde_json::json!(retries));
+                o.insert("variant".into(), serde_json::json!(variant));
             }
             qc
         });
@@ -629,7 +636,6 @@ pub fn mesh(req: &MeshRequest, limits: &Limits, budget: &Budget) -> Result<Meshe
                             ..Default::default()
                         };
                         let steps = crate::multi::extend_steps(&p.tm, &p.steps, &qc.mesh);
-                        let long = long_boundary_edges(&qc.quads, &p.tm);
                         let mut m = finish(
                             req,
                             &p,
@@ -641,25 +647,17 @@ pub fn mesh(req: &MeshRequest, limits: &Limits, budget: &Budget) -> Result<Meshe
                             budget,
                         )?;
                         m.overlays = overlays.take();
-                        let time_for_more = budget
-                            .deadline()
-                            .checked_duration_since(Instant::now())
-                            .is_some_and(|left| left > 3 * attempt_start.elapsed());
-                        if hd > QUADCOVER_BOUNDARY_TARGET
-                            && best.is_none()
-                            && time_for_more
-                            && !long.is_empty()
-                            && retries < QUADCOVER_REFINE_RETRIES
-                        {
-                            extra.extend(long);
+                        if best.as_ref().is_none_or(|(bh, _)| hd < *bh) {
                             best = Some((hd, m));
-                            retries += 1;
+                        }
+                        if hd > QUADCOVER_BOUNDARY_TARGET && next {
+                            variant += 1;
                             continue;
                         }
-                        return Ok(match best {
-                            Some((bh, bm)) if bh <= hd => bm,
-                            _ => m,
-                        });
+                        if let Some((_, bm)) = best {
+                            return Ok(bm);
+                        }
+                        break;
                     }
                     Err(e) => {
                         fallback_reason =
@@ -690,6 +688,11 @@ pub fn mesh(req: &MeshRequest, limits: &Limits, budget: &Budget) -> Result<Meshe
                     e.detail
                 ));
             }
+        }
+        // a failed variant: the next one
+        if next {
+            variant += 1;
+            continue;
         }
         if let Some((_, bm)) = best {
             return Ok(bm);
@@ -806,30 +809,37 @@ const QUADCOVER_REFINE_RETRIES: usize = 4;
 /// 1:128 sliver, are not a thin spot, and refining around each of them multiplies the triangulation).
 const QUADCOVER_REFINE_MAX_SPOTS: usize = 64;
 
-/// Boundary deviation (in h) above which quadcover runs once more, refined along its long boundary edges.
+/// Boundary deviation (in h) above which quadcover runs again with the next variant.
 const QUADCOVER_BOUNDARY_TARGET: f64 = 0.05;
 
-/// Size sources along the boundary quad edges longer than 1.25 times the local size (the map compressed the
-/// boundary, on round shapes): size local²/length at their ends and middle.
-fn long_boundary_edges(q: &QuadMesh, tm: &TriMesh) -> Vec<(P2, f64)> {
-    let mut out = Vec::new();
-    for l in &q.loops {
-        for i in 0..l.len() {
-            let (a, b) = (
-                q.verts[l[i] as usize],
-                q.verts[l[(i + 1) % l.len()] as usize],
-            );
-            let mid = crate::geom::lerp(a, b, 0.5);
-            let local = local_size(tm, mid);
-            let len = crate::geom::dist(a, b);
-            if len > 1.25 * local {
-                let s = local * local / len;
-                out.extend([(a, s), (mid, s), (b, s)]);
-            }
-        }
-    }
-    out
+/// One way of running quadcover: the boundary triangles' weight in the integration (src/param/seamless.rs) and
+/// whether the polyline vertices that turn are asked to be quad vertices (src/quantize.rs).
+#[derive(Debug, Clone, Copy)]
+struct Tuning {
+    boundary_weight: f64,
+    soft_vertices: bool,
 }
+
+/// Tried in this order while the boundary is more than QUADCOVER_BOUNDARY_TARGET·h off or a run fails.
+const QUADCOVER_VARIANTS: [Tuning; 4] = [
+    Tuning {
+        boundary_weight: 50.0,
+        soft_vertices: true,
+    },
+    Tuning {
+        boundary_weight: 50.0,
+        soft_vertices: false,
+    },
+    Tuning {
+        boundary_weight: 1.0,
+        soft_vertices: true,
+    },
+    Tuning {
+        boundary_weight: 1.0,
+        soft_vertices: false,
+    },
+];
+
 
 /// The local size of a triangulation at x: its nearest vertex's (h without a size field).
 fn local_size(tm: &TriMesh, x: P2) -> f64 {
@@ -890,6 +900,7 @@ fn quadcover_mesh(
     partial: &mut [Option<serde_json::Value>; 3],
     overlays: &mut Option<(crate::io::svg::FieldOverlay, crate::io::svg::UvOverlay)>,
     optimize: bool,
+    soft_vertices: bool,
     trouble: &mut Vec<P2>,
 ) -> Result<QuadcoverResult> {
     let so = if optimize {
@@ -948,7 +959,7 @@ fn quadcover_mesh(
         ));
     }
     budget.check("quantization")?;
-    let qz = crate::quantize::quantize(&so, budget)?;
+    let qz = crate::quantize::quantize(&so, budget, soft_vertices)?;
     timer.lap("quantization");
     // the uv layer shows the integer grid map from here on (also when it is refused below)
     if let Some(o) = overlays.as_mut() {

@@ -18,8 +18,15 @@ use std::collections::{BTreeMap, HashMap, HashSet};
 #[derive(Debug, Clone)]
 struct Form {
     terms: Vec<(u32, f64)>,
-    #[allow(dead_code)]
+    /// 0 chain constant, 1 singular vertex, 2 corner, 3 cut translation, 4 soft boundary vertex.
     kind: u8,
+}
+
+impl Form {
+    /// A soft candidate is rounded only where that adds no flip; the others are always held.
+    fn soft(&self) -> bool {
+        self.kind == SOFT
+    }
 }
 
 impl Form {
@@ -46,6 +53,9 @@ pub struct QuantDiagnostics {
     pub uv_area: f64,
     /// Newton iterations of the foldover-free backstop.
     pub untangle_iterations: usize,
+    /// Polyline vertices that turn (not corners) asked to be quad vertices, and those rounded without a flip.
+    pub soft_vertices: usize,
+    pub soft_vertices_held: usize,
     /// Factor applied to the seamless map so that its uv area is area/h².
     pub scale: f64,
 }
@@ -56,6 +66,208 @@ pub struct Quantized {
     /// Centroids (internal coordinates) of the triangles still flipped.
     pub flipped_at: Vec<[f64; 2]>,
     pub diag: QuantDiagnostics,
+}
+
+/// Kind of a soft candidate: the along-chain coordinate of a polyline vertex that turns (src: `soft_vertices`).
+const SOFT: u8 = 4;
+
+/// A boundary or feature vertex turning by more than this (not a corner) is asked to be a quad vertex: a quad edge
+/// of length h that skips it with its ends h/2 either side passes h/4·sin φ from it, 0.05 h at 11.5°, and boundary
+/// quads are up to 1.3 h long.
+const SOFT_TURN_DEG: f64 = 6.0;
+
+/// Soft candidates and the integers chosen for them, with the integers chosen for corner coordinates.
+struct SoftPlan {
+    softs: Vec<(Form, f64)>,
+    corners: HashMap<u32, f64>,
+}
+
+/// The along-chain coordinates of the polyline vertices that turn by more than SOFT_TURN_DEG, each a soft integer
+/// candidate so that a quad vertex lands on it and the quad boundary follows the polyline (issue: boundary within
+/// 0.05 h). Per chain, the soft vertices and the corners get distinct increasing integers (`assign_chain`); a corner
+/// may round away from its nearest integer when that gives a turning vertex between two corners its own grid line.
+fn soft_vertices(tm: &TriMesh, so: &SeamlessOutcome, x: &[f64]) -> SoftPlan {
+    let lay = &so.layout;
+    let nv = tm.n_verts();
+    let mut nb: Vec<Vec<u32>> = vec![Vec::new(); nv];
+    for h in 0..tm.opp.len() as u32 {
+        if !tm.constrained[h as usize] {
+            continue;
+        }
+        let (a, b) = (tm.from(h), tm.to(h));
+        if !nb[a as usize].contains(&b) {
+            nb[a as usize].push(b);
+        }
+        if !nb[b as usize].contains(&a) {
+            nb[b as usize].push(a);
+        }
+    }
+    let turn = |v: usize| -> f64 {
+        if nb[v].len() != 2 {
+            return 0.0;
+        }
+        let p = tm.verts[v];
+        let d0 = crate::geom::sub(p, tm.verts[nb[v][0] as usize]);
+        let d1 = crate::geom::sub(tm.verts[nb[v][1] as usize], p);
+        crate::geom::cross(d0, d1)
+            .atan2(crate::geom::dot(d0, d1))
+            .abs()
+    };
+    // per chain (its constant's variable): its corners and turning vertices, each variable once per chain
+    let mut chains: BTreeMap<u32, Vec<ChainItem>> = BTreeMap::new();
+    let mut seen: HashSet<(u32, u32)> = HashSet::new();
+    let min_turn = SOFT_TURN_DEG.to_radians();
+    for h in 0..tm.opp.len() as u32 {
+        let k = lay.along[h as usize];
+        if k < 0 {
+            continue;
+        }
+        let chain = lay.corner_var[h as usize][k as usize];
+        for (v, c) in [(tm.from(h), h), (tm.to(h), TriMesh::next(h))] {
+            let var = lay.corner_var[c as usize][1 - k as usize];
+            let corner = tm.corner[v as usize];
+            let weight = if corner { 0.0 } else { turn(v as usize).sin() };
+            if (corner || weight > min_turn.sin()) && seen.insert((chain, var)) {
+                chains.entry(chain).or_default().push(ChainItem {
+                    x: x[var as usize],
+                    weight,
+                    var,
+                    corner,
+                });
+            }
+        }
+    }
+    let mut plan = SoftPlan {
+        softs: Vec::new(),
+        corners: HashMap::new(),
+    };
+    for (_, mut items) in chains {
+        if !items.iter().any(|it| !it.corner) {
+            continue;
+        }
+        items.sort_by(|a, b| a.x.total_cmp(&b.x));
+        for (k, i) in assign_chain(&items, &plan.corners) {
+            let it = &items[k];
+            if it.corner {
+                plan.corners.insert(it.var, i);
+            } else {
+                plan.softs.push((
+                    Form {
+                        terms: vec![(it.var, 1.0)],
+                        kind: SOFT,
+                    },
+                    i,
+                ));
+            }
+        }
+    }
+    plan
+}
+
+/// A vertex on a chain: its along-chain coordinate, how much it turns (sin φ) and its variable.
+struct ChainItem {
+    x: f64,
+    weight: f64,
+    var: u32,
+    corner: bool,
+}
+
+/// Reach of a soft vertex's integer from its coordinate, and of a corner's.
+const SOFT_REACH: f64 = 0.75;
+const CORNER_REACH: f64 = 0.6;
+/// Cost per unit of rounding distance, against a gain of sin φ per soft vertex kept.
+const SOFT_COST: f64 = 0.5;
+const CORNER_COST: f64 = 0.5;
+/// Most soft vertices left out between two kept ones.
+const SOFT_SKIP: usize = 6;
+
+/// Distinct increasing integers for the vertices of one chain (sorted by x): every corner keeps one (its nearest,
+/// or a neighbour within CORNER_REACH; the one already chosen on another chain if any), each soft vertex its
+/// nearest or a neighbour within SOFT_REACH, or none. Maximises Σ sin φ − cost·Σ |x − i| by dynamic programming
+/// (at most SOFT_SKIP soft vertices left out between two kept ones). Returns (item, integer) for the kept ones.
+fn assign_chain(items: &[ChainItem], fixed: &HashMap<u32, f64>) -> Vec<(usize, f64)> {
+    const MUST: f64 = 1e6;
+    let n = items.len();
+    let options: Vec<Vec<f64>> = items
+        .iter()
+        .map(|it| {
+            if let Some(&i) = fixed.get(&it.var) {
+                return vec![i];
+            }
+            let r = it.x.round();
+            let reach = if it.corner { CORNER_REACH } else { SOFT_REACH };
+            let mut o: Vec<f64> = [r, r - 1.0, r + 1.0]
+                .into_iter()
+                .filter(|o| *o == r || (it.x - o).abs() < reach)
+                .collect();
+            o.sort_by(f64::total_cmp);
+            o
+        })
+        .collect();
+    let gain = |k: usize, o: f64| {
+        let it = &items[k];
+        if it.corner {
+            MUST - CORNER_COST * (it.x - o).abs()
+        } else {
+            it.weight - SOFT_COST * (it.x - o).abs()
+        }
+    };
+    let skippable = |r: std::ops::Range<usize>| {
+        r.len() <= SOFT_SKIP && items[r].iter().all(|it| !it.corner)
+    };
+    // best[k][a]: best score of a prefix whose last kept vertex is k at options[k][a]; from[k][a] its predecessor
+    let mut best: Vec<Vec<f64>> = options
+        .iter()
+        .map(|o| vec![f64::NEG_INFINITY; o.len()])
+        .collect();
+    let mut from: Vec<Vec<Option<(usize, usize)>>> =
+        options.iter().map(|o| vec![None; o.len()]).collect();
+    for k in 0..n {
+        if skippable(0..k) {
+            for (a, &ok) in options[k].iter().enumerate() {
+                best[k][a] = gain(k, ok);
+            }
+        }
+        for j in (0..k).rev() {
+            if !skippable(j + 1..k) {
+                break;
+            }
+            for (b, &oj) in options[j].iter().enumerate() {
+                if best[j][b] == f64::NEG_INFINITY {
+                    continue;
+                }
+                for (a, &ok) in options[k].iter().enumerate() {
+                    let s = best[j][b] + gain(k, ok);
+                    if ok > oj && s > best[k][a] {
+                        best[k][a] = s;
+                        from[k][a] = Some((j, b));
+                    }
+                }
+            }
+        }
+    }
+    let mut end: Option<(usize, usize)> = None;
+    let mut end_score = f64::NEG_INFINITY;
+    for k in 0..n {
+        if !skippable(k + 1..n) {
+            continue;
+        }
+        for (a, &s) in best[k].iter().enumerate() {
+            if s > end_score {
+                end_score = s;
+                end = Some((k, a));
+            }
+        }
+    }
+    let mut out = Vec::new();
+    let mut cur = end;
+    while let Some((k, a)) = cur {
+        if gain(k, options[k][a]) > 0.0 {
+            out.push((k, options[k][a]));
+        }
+        cur = from[k][a];
+    }
+    out
 }
 
 /// Stiffness of a rounded integer in the intermediate solves (the energy's entries are O(1)).
@@ -174,30 +386,10 @@ impl RankTest {
     }
 }
 
-pub fn quantize(so: &SeamlessOutcome, budget: &Budget) -> Result<Quantized> {
+/// `soft`: ask the polyline vertices that turn to be quad vertices (`soft_vertices`).
+pub fn quantize(so: &SeamlessOutcome, budget: &Budget, soft: bool) -> Result<Quantized> {
     let tm = &so.mesh;
     let lay = &so.layout;
-    let cands = candidates(tm, so);
-    let mut diag = QuantDiagnostics {
-        candidates: cands.len(),
-        ..Default::default()
-    };
-    // independent subset, in priority order
-    // the rank test needs only the elimination, not a factorisation
-    let base =
-        crate::param::constraints::eliminate(lay.n_vars, &lay.relations, &lay.priority, 1e-9)?;
-    let mut rank = RankTest::new();
-    let mut free: Vec<usize> = Vec::new();
-    for (i, f) in cands.iter().enumerate() {
-        if i % 256 == 0 {
-            budget.check("quantization")?;
-        }
-        if rank.add(f, &base.rows) {
-            free.push(i);
-        }
-    }
-    drop(base);
-    diag.integer_variables = free.len();
     // scale: least squares on a frame field that turns (curved boundaries, singularities) shrinks the map; every
     // constraint is homogeneous, so scaling x keeps it seamless and sets the uv area to area/h² (the quad count)
     let uv_area: f64 = (0..tm.n_tris()).map(|t| 0.5 * uv_det(&so.uv, t)).sum();
@@ -216,13 +408,57 @@ pub fn quantize(so: &SeamlessOutcome, budget: &Budget) -> Result<Quantized> {
     } else {
         1.0
     };
-    diag.scale = scale;
+    let x0: Vec<f64> = so.x.iter().map(|v| v * scale).collect();
+    // the soft candidates come last, so the rank test keeps exactly the same held set before them
+    let mut cands = candidates(tm, so);
+    // per candidate: the integer a soft one was assigned (the others take the nearest)
+    let plan = if soft {
+        soft_vertices(tm, so, &x0)
+    } else {
+        SoftPlan {
+            softs: Vec::new(),
+            corners: HashMap::new(),
+        }
+    };
+    let mut assigned: Vec<Option<f64>> = cands
+        .iter()
+        .map(|f| match f.terms[..] {
+            [(var, a)] if a == 1.0 => plan.corners.get(&var).copied(),
+            _ => None,
+        })
+        .collect();
+    for (f, i) in plan.softs {
+        cands.push(f);
+        assigned.push(Some(i));
+    }
+    let round_to = |i: usize, v: f64| assigned[i].unwrap_or(v.round());
+    let mut diag = QuantDiagnostics {
+        candidates: cands.len(),
+        scale,
+        ..Default::default()
+    };
+    // independent subset, in priority order
+    // the rank test needs only the elimination, not a factorisation
+    let base =
+        crate::param::constraints::eliminate(lay.n_vars, &lay.relations, &lay.priority, 1e-9)?;
+    let mut rank = RankTest::new();
+    let mut free: Vec<usize> = Vec::new();
+    for (i, f) in cands.iter().enumerate() {
+        if i % 256 == 0 {
+            budget.check("quantization")?;
+        }
+        if rank.add(f, &base.rows) {
+            free.push(i);
+        }
+    }
+    drop(base);
+    diag.integer_variables = free.iter().filter(|&&i| !cands[i].soft()).count();
     // the integration target follows the scale: gradients a·scale/h
     let mut scaled = tm.clone();
     scaled.h = tm.h / scale;
     let tm = &scaled;
     // greedy rounding in batches
-    let mut x: Vec<f64> = so.x.iter().map(|v| v * scale).collect();
+    let mut x = x0;
     let mut todo: Vec<usize> = free.clone();
     // the seamless stage's weights already keep the unrounded map positive; intermediate solves hold the rounded
     // integers by stiff penalties in one fixed pattern (numeric refactorisation only)
@@ -237,78 +473,104 @@ pub fn quantize(so: &SeamlessOutcome, budget: &Budget) -> Result<Quantized> {
         Ok((flipped(&corner_uv(lay, &x)).len(), x))
     };
     let mut flips_now = flipped(&corner_uv(lay, &x)).len();
-    // first everything at once; if that flips triangles, free the integers near the flips and round only those
-    // greedily (the trouble is local: a thin part, a tight corner)
-    {
-        let m_all = vec![PENALTY; free.len()];
-        let t_all: Vec<f64> = free.iter().map(|&i| cands[i].eval(&x).round()).collect();
-        let (f, xa) = solve(&m_all, &t_all)?;
+    let is_soft: Vec<bool> = free.iter().map(|&i| cands[i].soft()).collect();
+    let softs: Vec<usize> = free
+        .iter()
+        .zip(&is_soft)
+        .filter(|(_, &s)| s)
+        .map(|(&i, _)| i)
+        .collect();
+    let t_all: Vec<f64> = free
+        .iter()
+        .map(|&i| round_to(i, cands[i].eval(&x)))
+        .collect();
+    // first everything at once (soft vertices included, then without them); if that flips triangles, free the
+    // held integers near the flips and round only those greedily (the trouble is local: a thin part, a tight
+    // corner), the soft vertices after them
+    let mut last_try: Option<Vec<f64>> = None;
+    for with_soft in [true, false] {
+        if !with_soft && softs.is_empty() {
+            break;
+        }
+        let m: Vec<f64> = is_soft
+            .iter()
+            .map(|&s| if s && !with_soft { 0.0 } else { PENALTY })
+            .collect();
+        let (f, xa) = solve(&m, &t_all)?;
         diag.rounding_batches += 1;
         if f <= flips_now {
             flips_now = f;
             x = xa;
-            mu = m_all;
-            target = t_all;
-            todo.clear();
-        } else {
-            let uv = corner_uv(lay, &xa);
-            let bad: Vec<[f64; 2]> = flipped(&uv).iter().map(|&t| tm.centroid(t)).collect();
-            let mut var_pos: HashMap<u32, [f64; 2]> = HashMap::new();
-            for c in 0..tm.opp.len() {
-                for comp in 0..2 {
-                    var_pos
-                        .entry(lay.corner_var[c][comp])
-                        .or_insert(tm.verts[tm.from(c as u32) as usize]);
-                }
+            mu = m;
+            target = t_all.clone();
+            todo = if with_soft { Vec::new() } else { softs.clone() };
+            last_try = None;
+            break;
+        }
+        diag.undone_batches += 1;
+        last_try = Some(xa);
+    }
+    if let Some(xa) = last_try {
+        let uv = corner_uv(lay, &xa);
+        let bad: Vec<[f64; 2]> = flipped(&uv).iter().map(|&t| tm.centroid(t)).collect();
+        let mut var_pos: HashMap<u32, [f64; 2]> = HashMap::new();
+        for c in 0..tm.opp.len() {
+            for comp in 0..2 {
+                var_pos
+                    .entry(lay.corner_var[c][comp])
+                    .or_insert(tm.verts[tm.from(c as u32) as usize]);
             }
-            let radius = 3.0 * tm.h;
-            let near: Vec<bool> = free
-                .iter()
-                .map(|&i| {
-                    cands[i].terms.iter().any(|&(v, _)| {
+        }
+        let radius = 3.0 * tm.h;
+        let near: Vec<bool> = free
+            .iter()
+            .map(|&i| {
+                cands[i].soft()
+                    || cands[i].terms.iter().any(|&(v, _)| {
                         var_pos.get(&v).is_some_and(|p| {
                             bad.iter().any(|b| crate::geom::dist(*b, *p) <= radius)
                         })
                     })
-                })
-                .collect();
-            let m2: Vec<f64> = near
+            })
+            .collect();
+        let m2: Vec<f64> = near
+            .iter()
+            .map(|&n| if n { 0.0 } else { PENALTY })
+            .collect();
+        let (f2, x2) = solve(&m2, &t_all)?;
+        diag.rounding_batches += 1;
+        if f2 <= flips_now {
+            flips_now = f2;
+            x = x2;
+            mu = m2;
+            target = t_all;
+            todo = free
                 .iter()
-                .map(|&n| if n { 0.0 } else { PENALTY })
+                .zip(&near)
+                .filter(|(_, &n)| n)
+                .map(|(&i, _)| i)
                 .collect();
-            let (f2, x2) = solve(&m2, &t_all)?;
-            diag.rounding_batches += 1;
-            if f2 <= flips_now {
-                flips_now = f2;
-                x = x2;
-                mu = m2;
-                target = t_all;
-                todo = free
-                    .iter()
-                    .zip(&near)
-                    .filter(|(_, &n)| n)
-                    .map(|(&i, _)| i)
-                    .collect();
-            } else {
-                diag.undone_batches += 1;
-            }
+        } else {
+            diag.undone_batches += 1;
         }
     }
     while !todo.is_empty() {
         budget.check("quantization")?;
-        let mut errs: Vec<(f64, usize, f64)> = todo
+        let mut errs: Vec<(bool, f64, usize, f64)> = todo
             .iter()
             .map(|&i| {
                 let v = cands[i].eval(&x);
-                ((v - v.round()).abs(), i, v)
+                (cands[i].soft(), (v - round_to(i, v)).abs(), i, v)
             })
             .collect();
-        errs.sort_by(|a, b| a.0.total_cmp(&b.0));
-        // a batch: the smallest rounding errors, their sum at most BATCH_ERROR; halved while it adds flips
+        // the held integers first, each kind by its rounding error
+        errs.sort_by(|a, b| a.0.cmp(&b.0).then(a.1.total_cmp(&b.1)));
+        // a batch: the smallest rounding errors of one kind, their sum at most BATCH_ERROR; halved while it adds
+        // flips
         let mut sum = 0.0;
         let mut batch = Vec::new();
-        for &(e, i, v) in &errs {
-            if !batch.is_empty() && sum + e > BATCH_ERROR {
+        for &(soft, e, i, v) in &errs {
+            if !batch.is_empty() && (sum + e > BATCH_ERROR || soft != errs[0].0) {
                 break;
             }
             sum += e;
@@ -321,10 +583,10 @@ pub fn quantize(so: &SeamlessOutcome, budget: &Budget) -> Result<Quantized> {
             let (mut m2, mut t2) = (mu.clone(), target.clone());
             for &(i, v) in &batch[..size] {
                 m2[slot[&i]] = PENALTY;
-                t2[slot[&i]] = v.round();
+                t2[slot[&i]] = round_to(i, v);
             }
             let (f, xn) = solve(&m2, &t2)?;
-            if f <= flips_now || (size == 1 && batch.len() == 1 && f == flips_now) {
+            if f <= flips_now {
                 flips_now = f;
                 x = xn;
                 mu = m2;
@@ -337,8 +599,13 @@ pub fn quantize(so: &SeamlessOutcome, budget: &Budget) -> Result<Quantized> {
                 size /= 2;
                 continue;
             }
-            // one element that adds flips: the other way round when that is close enough and better
             let (i, v) = batch[0];
+            if cands[i].soft() {
+                // a soft vertex that adds flips stays free
+                done = vec![i];
+                break;
+            }
+            // one held integer that adds flips: the other way round when that is close enough and better
             let far = if v > v.round() {
                 v.round() + 1.0
             } else {
@@ -361,9 +628,12 @@ pub fn quantize(so: &SeamlessOutcome, budget: &Budget) -> Result<Quantized> {
         }
         todo.retain(|i| !done.contains(i));
     }
+    diag.soft_vertices = softs.len();
+    diag.soft_vertices_held = softs.iter().filter(|&&i| mu[slot[&i]] > 0.0).count();
     let fixed: Vec<Relation> = free
         .iter()
         .enumerate()
+        .filter(|&(k, _)| mu[k] > 0.0)
         .map(|(k, &i)| Relation::new(cands[i].terms.clone(), target[k]))
         .collect();
     // final solve with every integer held, reweighting against flips
@@ -394,6 +664,7 @@ pub fn quantize(so: &SeamlessOutcome, budget: &Budget) -> Result<Quantized> {
     let uv = corner_uv(lay, &res.x);
     diag.max_integer_error = cands
         .iter()
+        .filter(|f| !f.soft())
         .map(|f| {
             let v = f.eval(&res.x);
             (v - v.round()).abs()

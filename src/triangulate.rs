@@ -275,6 +275,7 @@ pub fn triangulate(
         } else {
             new_verts_size
         },
+        boundary_weight: 1.0,
     };
     m.check().map_err(|e| {
         Problem::new(

@@ -497,7 +497,7 @@ pub fn vertex_triangles(tm: &TriMesh) -> Vec<Vec<u32>> {
     vt
 }
 
-/// Solves, then raises the weights of flipped triangles (×2.5) and their vertex ring (×1.25), capped, until none
+/// Solves (boundary triangles at `tm.boundary_weight`), then raises the weights of flipped triangles (×2.5) and their vertex ring (×1.25), capped, until none
 /// is flipped or the iterations run out; keeps the solve with fewest flips.
 pub fn integrate(
     tm: &TriMesh,
@@ -506,7 +506,15 @@ pub fn integrate(
     budget: &Budget,
 ) -> Result<Integration> {
     let vt = vertex_triangles(tm);
-    let mut w = vec![1.0; tm.n_tris()];
+    let mut w: Vec<f64> = (0..tm.n_tris())
+        .map(|t| {
+            if (0..3).any(|i| tm.constrained[3 * t + i]) {
+                tm.boundary_weight
+            } else {
+                1.0
+            }
+        })
+        .collect();
     let mut best: Option<Integration> = None;
     for it in 0..=MAX_REWEIGHT {
         budget.check("seamless integration")?;
