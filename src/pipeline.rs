@@ -485,16 +485,16 @@ fn prepare(
     }
 }
 
-/// Checks a quad mesh before it may be returned; Err says what failed.
 /// Checks a quad mesh before it may be returned: Ok(Err(reason)) when it fails, Err(problem) when the budget ran out.
 pub fn validate_quads(
     q: &QuadMesh,
     tm: &TriMesh,
     input_boundary: &[(P2, P2)],
     hausdorff_rel_max: f64,
+    min_sj: f64,
     budget: &Budget,
 ) -> Result<std::result::Result<f64, String>> {
-    if let Err(e) = q.check() {
+    if let Err(e) = q.check_with(min_sj) {
         return Ok(Err(e));
     }
     budget.check("validate")?;
@@ -552,7 +552,7 @@ pub fn mesh(req: &MeshRequest, limits: &Limits, budget: &Budget) -> Result<Meshe
     let mut retries = 0usize;
     let mut variant = 0usize;
     let mut best: Option<(f64, Meshed)> = None;
-    while requested == Algorithm::Quadcover {
+    while requested == Algorithm::Quadcover && variant < QUADCOVER_VARIANTS.len() {
         let attempt_start = Instant::now();
         let tuning = QUADCOVER_VARIANTS[variant];
         let mut p = prepare(req, limits, budget, QUADCOVER_TRI_SIZE, &extra)?;
@@ -574,6 +574,14 @@ pub fn mesh(req: &MeshRequest, limits: &Limits, budget: &Budget) -> Result<Meshe
             optimize,
             tuning.soft_vertices,
             &mut trouble,
+        );
+        tracing::debug!(
+            variant,
+            retries,
+            triangles = p.tm.n_tris(),
+            ms = attempt_start.elapsed().as_secs_f64() * 1e3,
+            error = res.as_ref().err().map(|e| e.detail.as_str()).unwrap_or(""),
+            "quadcover attempt"
         );
         let stop = matches!(&res, Err(e) if matches!(e.kind, ProblemKind::DeadlineExceeded | ProblemKind::Cancelled));
         // another run only while three more runs like this one fit before the deadline
@@ -618,6 +626,7 @@ pub fn mesh(req: &MeshRequest, limits: &Limits, budget: &Budget) -> Result<Meshe
                     &qc.mesh,
                     &p.input_boundary,
                     QUADCOVER_MAX_HAUSDORFF,
+                    crate::quadmesh::MIN_CORNER_SJ,
                     budget,
                 )?;
                 timer.lap("validate");
@@ -720,7 +729,7 @@ pub fn mesh(req: &MeshRequest, limits: &Limits, budget: &Budget) -> Result<Meshe
     let q = tri_split(&p.tm);
     timer.lap("tri_split");
     budget.check("validate")?;
-    validate_quads(&q, &p.tm, &p.input_boundary, 1e-9, budget)?.map_err(|e| {
+    validate_quads(&q, &p.tm, &p.input_boundary, 1e-9, 0.0, budget)?.map_err(|e| {
         Problem::new(
             ProblemKind::Internal,
             format!("the tri-split mesh failed its check: {e}"),
@@ -839,7 +848,6 @@ const QUADCOVER_VARIANTS: [Tuning; 4] = [
         soft_vertices: false,
     },
 ];
-
 
 /// The local size of a triangulation at x: its nearest vertex's (h without a size field).
 fn local_size(tm: &TriMesh, x: P2) -> f64 {

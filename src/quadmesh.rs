@@ -3,6 +3,10 @@
 
 use crate::geom::{self, P2};
 
+/// Scaled Jacobian at or below which the quality report counts a quad as flat; quadcover meshes must be above it
+/// (a degenerate input meshed by tri-split may not be, and says so).
+pub const MIN_CORNER_SJ: f64 = 1e-6;
+
 #[derive(Debug, Clone)]
 pub struct QuadMesh {
     /// Vertex positions (internal coordinates).
@@ -30,9 +34,14 @@ impl QuadMesh {
             .collect();
         geom::loop_area(&p)
     }
-    /// Checks that the mesh is an all-quad, manifold mesh with every quad strictly convex-cornered and CCW, and
-    /// that every quad edge is used at most twice with opposite orientation.
+    /// `check_with(0.0)`.
     pub fn check(&self) -> Result<(), String> {
+        self.check_with(0.0)
+    }
+    /// Checks that the mesh is an all-quad, manifold mesh with every quad strictly convex-cornered and CCW (every
+    /// corner's scaled Jacobian above `min_sj`; MIN_CORNER_SJ refuses every quad the quality report calls flat), and
+    /// that every quad edge is used at most twice with opposite orientation.
+    pub fn check_with(&self, min_sj: f64) -> Result<(), String> {
         let mut seen = std::collections::HashSet::with_capacity(self.quads.len() * 4);
         for (q, quad) in self.quads.iter().enumerate() {
             for i in 0..4 {
@@ -40,15 +49,17 @@ impl QuadMesh {
                     return Err(format!("quad {q} has a vertex out of range"));
                 }
                 let (a, b, c) = (quad[(i + 3) % 4], quad[i], quad[(i + 1) % 4]);
-                let cr = geom::orient(
+                let (pa, pb, pc) = (
                     self.verts[a as usize],
                     self.verts[b as usize],
                     self.verts[c as usize],
                 );
-                if cr <= 0.0 {
+                // the corner's scaled Jacobian: above the flat threshold of the quality report (src/quality.rs)
+                let cr = geom::orient(pa, pb, pc) / (geom::dist(pa, pb) * geom::dist(pb, pc));
+                if cr.is_nan() || cr <= min_sj {
                     let p = self.verts[b as usize];
                     return Err(format!(
-                        "quad {q} has a corner at internal ({:.4}, {:.4}) that is not strictly convex (cross {cr:.2e})",
+                        "quad {q} has a corner at internal ({:.4}, {:.4}) that is not strictly convex (scaled Jacobian {cr:.2e})",
                         p[0], p[1]
                     ));
                 }

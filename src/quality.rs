@@ -106,9 +106,9 @@ pub fn shape_figures(verts: &[P2], quads: &[[u32; 4]]) -> ShapeFigures {
         f.min_angle_deg = f.min_angle_deg.min(amin);
         f.max_angle_deg = f.max_angle_deg.max(amax);
         f.max_edge_ratio = f.max_edge_ratio.max(ratio);
-        if sj < -1e-6 {
+        if sj < -crate::quadmesh::MIN_CORNER_SJ {
             f.inverted += 1;
-        } else if sj.abs() <= 1e-6 {
+        } else if sj.abs() <= crate::quadmesh::MIN_CORNER_SJ {
             f.flat += 1;
         }
     }

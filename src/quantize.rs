@@ -86,7 +86,9 @@ struct SoftPlan {
 /// candidate so that a quad vertex lands on it and the quad boundary follows the polyline (issue: boundary within
 /// 0.05 h). Per chain, the soft vertices and the corners get distinct increasing integers (`assign_chain`); a corner
 /// may round away from its nearest integer when that gives a turning vertex between two corners its own grid line.
-fn soft_vertices(tm: &TriMesh, so: &SeamlessOutcome, x: &[f64]) -> SoftPlan {
+/// With `soft` false the plan is empty. (Giving the corners of corner-only chains distinct integers the same way
+/// was measured: it moved slotted_plate from 0.035 to 0.156 h off the boundary, and did not mend seal_door_bulb.)
+fn soft_vertices(tm: &TriMesh, so: &SeamlessOutcome, x: &[f64], soft: bool) -> SoftPlan {
     let lay = &so.layout;
     let nv = tm.n_verts();
     let mut nb: Vec<Vec<u32>> = vec![Vec::new(); nv];
@@ -127,7 +129,7 @@ fn soft_vertices(tm: &TriMesh, so: &SeamlessOutcome, x: &[f64]) -> SoftPlan {
             let var = lay.corner_var[c as usize][1 - k as usize];
             let corner = tm.corner[v as usize];
             let weight = if corner { 0.0 } else { turn(v as usize).sin() };
-            if (corner || weight > min_turn.sin()) && seen.insert((chain, var)) {
+            if (corner || (soft && weight > min_turn.sin())) && seen.insert((chain, var)) {
                 chains.entry(chain).or_default().push(ChainItem {
                     x: x[var as usize],
                     weight,
@@ -141,12 +143,13 @@ fn soft_vertices(tm: &TriMesh, so: &SeamlessOutcome, x: &[f64]) -> SoftPlan {
         softs: Vec::new(),
         corners: HashMap::new(),
     };
-    for (_, mut items) in chains {
-        if !items.iter().any(|it| !it.corner) {
+    for mut items in chains.into_values() {
+        if items.iter().all(|it| it.corner) {
             continue;
         }
         items.sort_by(|a, b| a.x.total_cmp(&b.x));
-        for (k, i) in assign_chain(&items, &plan.corners) {
+        let got = assign_chain(&items, &plan.corners);
+        for (k, i) in got {
             let it = &items[k];
             if it.corner {
                 plan.corners.insert(it.var, i);
@@ -212,9 +215,8 @@ fn assign_chain(items: &[ChainItem], fixed: &HashMap<u32, f64>) -> Vec<(usize, f
             it.weight - SOFT_COST * (it.x - o).abs()
         }
     };
-    let skippable = |r: std::ops::Range<usize>| {
-        r.len() <= SOFT_SKIP && items[r].iter().all(|it| !it.corner)
-    };
+    let skippable =
+        |r: std::ops::Range<usize>| r.len() <= SOFT_SKIP && items[r].iter().all(|it| !it.corner);
     // best[k][a]: best score of a prefix whose last kept vertex is k at options[k][a]; from[k][a] its predecessor
     let mut best: Vec<Vec<f64>> = options
         .iter()
@@ -412,18 +414,11 @@ pub fn quantize(so: &SeamlessOutcome, budget: &Budget, soft: bool) -> Result<Qua
     // the soft candidates come last, so the rank test keeps exactly the same held set before them
     let mut cands = candidates(tm, so);
     // per candidate: the integer a soft one was assigned (the others take the nearest)
-    let plan = if soft {
-        soft_vertices(tm, so, &x0)
-    } else {
-        SoftPlan {
-            softs: Vec::new(),
-            corners: HashMap::new(),
-        }
-    };
+    let plan = soft_vertices(tm, so, &x0, soft);
     let mut assigned: Vec<Option<f64>> = cands
         .iter()
         .map(|f| match f.terms[..] {
-            [(var, a)] if a == 1.0 => plan.corners.get(&var).copied(),
+            [(var, 1.0)] => plan.corners.get(&var).copied(),
             _ => None,
         })
         .collect();
