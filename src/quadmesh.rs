@@ -73,3 +73,31 @@ impl QuadMesh {
         Ok(())
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn one_quad(top: f64) -> QuadMesh {
+        QuadMesh {
+            verts: vec![[0.0, 0.0], [1.0, 0.0], [2.0, top], [1.0, 1.0]],
+            quads: vec![[0, 1, 2, 3]],
+            origin: vec![(0, [1.0, 0.0, 0.0]); 4],
+            loops: Vec::new(),
+            features: Vec::new(),
+            corners: Vec::new(),
+            on_boundary: vec![true; 4],
+        }
+    }
+
+    #[test]
+    fn a_corner_at_the_flat_threshold_is_refused_only_by_the_strict_check() {
+        // the corner at (1, 0) turns by 1e-9: convex, but a quad the quality report calls flat
+        let q = one_quad(1e-9);
+        assert!(q.check().is_ok());
+        let e = q.check_with(MIN_CORNER_SJ).expect_err("flat corner");
+        assert!(e.contains("(1.0000, 0.0000)"), "{e}");
+        assert!(one_quad(0.2).check_with(MIN_CORNER_SJ).is_ok());
+        assert!(one_quad(-1e-9).check().is_err());
+    }
+}

@@ -677,3 +677,84 @@ pub fn quantize(so: &SeamlessOutcome, budget: &Budget, soft: bool) -> Result<Qua
         diag,
     })
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn item(x: f64, corner: bool, deg: f64) -> ChainItem {
+        ChainItem {
+            x,
+            weight: if corner { 0.0 } else { deg.to_radians().sin() },
+            var: (x * 1000.0).abs() as u32,
+            corner,
+        }
+    }
+
+    /// The kept integers increase with x, each within its reach, every corner kept.
+    fn check(items: &[ChainItem], got: &[(usize, f64)]) {
+        let mut got = got.to_vec();
+        got.sort_by_key(|g| g.0);
+        for w in got.windows(2) {
+            assert!(w[1].1 > w[0].1, "not increasing: {got:?}");
+        }
+        for &(k, i) in &got {
+            let reach = if items[k].corner {
+                CORNER_REACH
+            } else {
+                SOFT_REACH
+            };
+            assert!(
+                i == items[k].x.round() || (items[k].x - i).abs() < reach,
+                "{k} at {i}"
+            );
+        }
+        for (k, it) in items.iter().enumerate() {
+            if it.corner {
+                assert!(got.iter().any(|g| g.0 == k), "corner {k} left out");
+            }
+        }
+    }
+
+    #[test]
+    fn a_compressed_fillet_keeps_most_vertices_on_distinct_lines() {
+        // six 20° vertices 0.72–0.77 apart (u_channel's fillet at weight 1 has this spacing): nearest rounding
+        // alone gives -3 twice; five distinct lines fit within reach
+        let xs = [-5.01, -4.24, -3.52, -2.81, -2.09, -1.34];
+        let items: Vec<ChainItem> = xs.iter().map(|&x| item(x, false, 20.0)).collect();
+        let got = assign_chain(&items, &HashMap::new());
+        check(&items, &got);
+        assert!(got.len() >= 5, "{got:?}");
+    }
+
+    #[test]
+    fn a_corner_moves_to_give_a_turning_vertex_between_two_corners_its_line() {
+        // two corners 1.35 apart with a 21° vertex between them: nearest rounding gives the corners -23 and -22
+        let items = vec![
+            item(-22.94, true, 0.0),
+            item(-22.21, false, 21.0),
+            item(-21.59, true, 0.0),
+        ];
+        let got = assign_chain(&items, &HashMap::new());
+        check(&items, &got);
+        let at = |k: usize| got.iter().find(|g| g.0 == k).map(|g| g.1);
+        assert_eq!(at(0), Some(-23.0));
+        assert_eq!(at(1), Some(-22.0));
+        assert_eq!(at(2), Some(-21.0));
+        // a corner already fixed by another chain stays where it is, and the vertex then has no line
+        let fixed: HashMap<u32, f64> = [(items[2].var, -22.0)].into_iter().collect();
+        let got = assign_chain(&items, &fixed);
+        check(&items, &got);
+        assert_eq!(got.iter().find(|g| g.0 == 2).map(|g| g.1), Some(-22.0));
+        assert!(!got.iter().any(|g| g.0 == 1), "{got:?}");
+    }
+
+    #[test]
+    fn vertices_closer_than_a_line_apart_never_share_one() {
+        let xs = [0.1, 0.3, 0.45, 0.6, 0.9, 1.2];
+        let items: Vec<ChainItem> = xs.iter().map(|&x| item(x, false, 30.0)).collect();
+        let got = assign_chain(&items, &HashMap::new());
+        check(&items, &got);
+        assert!((2..=3).contains(&got.len()), "{got:?}");
+    }
+}
