@@ -404,6 +404,16 @@ pub fn extract(igm: &IntegerGridMap) -> Result<Extracted, String> {
             }
         }
     }
+    let pos = |g: u32| {
+        let (t, b) = points[g as usize].origin;
+        let tri = tm.tris[t as usize];
+        (0..3).fold([0.0, 0.0], |a, k| {
+            [
+                a[0] + b[k] * tm.verts[tri[k] as usize][0],
+                a[1] + b[k] * tm.verts[tri[k] as usize][1],
+            ]
+        })
+    };
     let mut quads: Vec<[u32; 4]> = Vec::new();
     let mut seen = vec![false; edges.len()];
     for e0 in 0..edges.len() {
@@ -427,14 +437,7 @@ pub fn extract(igm: &IntegerGridMap) -> Result<Extracted, String> {
                 .iter()
                 .take(8)
                 .map(|&c| {
-                    let (t, b) = points[edges[c as usize].0 as usize].origin;
-                    let tri = tm.tris[t as usize];
-                    let p = (0..3).fold([0.0, 0.0], |a, k| {
-                        [
-                            a[0] + b[k] * tm.verts[tri[k] as usize][0],
-                            a[1] + b[k] * tm.verts[tri[k] as usize][1],
-                        ]
-                    });
+                    let p = pos(edges[c as usize].0);
                     format!("({:.4}, {:.4})", p[0], p[1])
                 })
                 .collect();
@@ -457,7 +460,11 @@ pub fn extract(igm: &IntegerGridMap) -> Result<Extracted, String> {
             let (g, _, _) = edges[e];
             let (g2, _, _) = arrival[e];
             if !(points[g as usize].on_boundary && points[g2 as usize].on_boundary) {
-                return Err("an interior quad edge has no face on its left".into());
+                let (a, b) = (pos(g), pos(g2));
+                return Err(format!(
+                    "an interior quad edge has no face on its left at internal ({:.4}, {:.4}) ({:.4}, {:.4})",
+                    a[0], a[1], b[0], b[1]
+                ));
             }
         }
     }
