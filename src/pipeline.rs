@@ -551,7 +551,9 @@ pub fn mesh(req: &MeshRequest, limits: &Limits, budget: &Budget) -> Result<Meshe
     let mut extra: Vec<(P2, f64)> = Vec::new();
     let mut retries = 0usize;
     let mut variant = 0usize;
-    let mut best: Option<(f64, Meshed)> = None;
+    // the valid mesh closest to the boundary: deviation, answer, its variant, the input points it is farthest from
+    let mut best: Option<(f64, Meshed, usize, Vec<P2>)> = None;
+    let mut boundary_runs = 0usize;
     while requested == Algorithm::Quadcover && variant < QUADCOVER_VARIANTS.len() {
         let attempt_start = Instant::now();
         let tuning = QUADCOVER_VARIANTS[variant];
@@ -603,7 +605,9 @@ pub fn mesh(req: &MeshRequest, limits: &Limits, budget: &Budget) -> Result<Meshe
             retries += 1;
             continue;
         }
-        let next = !stop && time_for_more && variant + 1 < QUADCOVER_VARIANTS.len();
+        // the variants in order, not after a boundary re-run
+        let next =
+            !stop && time_for_more && variant + 1 < QUADCOVER_VARIANTS.len() && boundary_runs == 0;
         let res = res.map(|mut qc| {
             if let Some(o) = qc.quantization.as_object_mut() {
                 o.insert("refinement_retries".into(), serde_json::json!(retries));
@@ -645,6 +649,15 @@ pub fn mesh(req: &MeshRequest, limits: &Limits, budget: &Budget) -> Result<Meshe
                             ..Default::default()
                         };
                         let steps = crate::multi::extend_steps(&p.tm, &p.steps, &qc.mesh);
+                        let off = if hd > QUADCOVER_BOUNDARY_TARGET {
+                            deviating_points(
+                                &qc.quads,
+                                &p.input_boundary,
+                                QUADCOVER_BOUNDARY_TARGET * p.tm.h,
+                            )
+                        } else {
+                            Vec::new()
+                        };
                         let mut m = finish(
                             req,
                             &p,
@@ -656,15 +669,25 @@ pub fn mesh(req: &MeshRequest, limits: &Limits, budget: &Budget) -> Result<Meshe
                             budget,
                         )?;
                         m.overlays = overlays.take();
-                        if best.as_ref().is_none_or(|(bh, _)| hd < *bh) {
-                            best = Some((hd, m));
+                        if best.as_ref().is_none_or(|b| hd < b.0) {
+                            best = Some((hd, m, variant, off));
                         }
                         if hd > QUADCOVER_BOUNDARY_TARGET && next {
                             variant += 1;
                             continue;
                         }
-                        if let Some((_, bm)) = best {
-                            return Ok(bm);
+                        if let Some(b) = best {
+                            if let Some(v) = boundary_rerun(&b, &mut boundary_runs, time_for_more) {
+                                extra.extend(
+                                    b.3.iter().map(|&x| {
+                                        (x, QUADCOVER_BOUNDARY_SIZE * local_size(&p.tm, x))
+                                    }),
+                                );
+                                variant = v;
+                                best = Some(b);
+                                continue;
+                            }
+                            return Ok(b.1);
                         }
                         break;
                     }
@@ -682,7 +705,7 @@ pub fn mesh(req: &MeshRequest, limits: &Limits, budget: &Budget) -> Result<Meshe
                 ) =>
             {
                 return match best {
-                    Some((_, bm)) if e.kind == ProblemKind::DeadlineExceeded => Ok(bm),
+                    Some(b) if e.kind == ProblemKind::DeadlineExceeded => Ok(b.1),
                     _ => Err(e),
                 };
             }
@@ -703,8 +726,17 @@ pub fn mesh(req: &MeshRequest, limits: &Limits, budget: &Budget) -> Result<Meshe
             variant += 1;
             continue;
         }
-        if let Some((_, bm)) = best {
-            return Ok(bm);
+        if let Some(b) = best {
+            if let Some(v) = boundary_rerun(&b, &mut boundary_runs, time_for_more && !stop) {
+                extra.extend(
+                    b.3.iter()
+                        .map(|&x| (x, QUADCOVER_BOUNDARY_SIZE * local_size(&p.tm, x))),
+                );
+                variant = v;
+                best = Some(b);
+                continue;
+            }
+            return Ok(b.1);
         }
         break;
     }
@@ -848,6 +880,55 @@ const QUADCOVER_VARIANTS: [Tuning; 4] = [
         soft_vertices: false,
     },
 ];
+
+/// After the variants, quadcover runs at most this many times more with the best mesh's variant and the size
+/// reduced (×QUADCOVER_BOUNDARY_SIZE) at the input points the best mesh's boundary is farthest from.
+const QUADCOVER_BOUNDARY_RUNS: usize = 3;
+const QUADCOVER_BOUNDARY_SIZE: f64 = 0.6;
+
+/// The variant to run once more for the boundary, if the best mesh is off and runs and time are left.
+fn boundary_rerun(
+    best: &(f64, Meshed, usize, Vec<P2>),
+    runs: &mut usize,
+    time_for_more: bool,
+) -> Option<usize> {
+    if best.0 <= QUADCOVER_BOUNDARY_TARGET
+        || best.3.is_empty()
+        || !time_for_more
+        || *runs >= QUADCOVER_BOUNDARY_RUNS
+    {
+        return None;
+    }
+    *runs += 1;
+    Some(best.2)
+}
+
+/// The input boundary points (segment ends) farther than `limit` from the quad mesh's boundary.
+fn deviating_points(q: &QuadMesh, input_boundary: &[(P2, P2)], limit: f64) -> Vec<P2> {
+    let edges: Vec<(P2, P2)> = q
+        .loops
+        .iter()
+        .chain(q.features.iter())
+        .flat_map(|l| {
+            let closed = q.loops.iter().any(|x| std::ptr::eq(x, l));
+            let n = l.len();
+            let m = if closed { n } else { n.saturating_sub(1) };
+            (0..m).map(move |i| (l[i], l[(i + 1) % n]))
+        })
+        .map(|(a, b)| (q.verts[a as usize], q.verts[b as usize]))
+        .collect();
+    let mut out: Vec<P2> = Vec::new();
+    for &(a, _) in input_boundary {
+        let d = edges
+            .iter()
+            .map(|&(u, v)| crate::geom::point_segment_distance(a, u, v))
+            .fold(f64::INFINITY, f64::min);
+        if d > limit && !out.contains(&a) {
+            out.push(a);
+        }
+    }
+    out
+}
 
 /// The local size of a triangulation at x: its nearest vertex's (h without a size field).
 fn local_size(tm: &TriMesh, x: P2) -> f64 {
