@@ -636,6 +636,7 @@ pub fn mesh(req: &MeshRequest, limits: &Limits, budget: &Budget) -> Result<Meshe
                 timer.lap("validate");
                 match check {
                     Ok(hd) => {
+                        tracing::debug!(variant, hd, "quadcover valid mesh");
                         let diag = Diagnostics {
                             requested_algorithm: requested.as_str().to_string(),
                             algorithm: Algorithm::Quadcover.as_str().to_string(),
