@@ -639,6 +639,38 @@ pub fn smooth_steps(
                     break;
                 }
             }
+            // a vertex of a bad quad the average does not help: trial steps in eight directions, a fraction of
+            // its shortest edge long (untangles a corner the extraction left folded, as beside a tiny step)
+            if best.is_none() && before < BAD_QUAD {
+                let rmin = incident[v]
+                    .iter()
+                    .map(|&(qk, i)| {
+                        let base = qk as usize * ns * 4;
+                        let (i, ip) = (i as usize, (i as usize + 3) % 4);
+                        len[base + i].min(len[base + ip])
+                    })
+                    .fold(f64::INFINITY, f64::min);
+                'trials: for r in [0.5, 0.25, 0.1] {
+                    for j in 0..8 {
+                        let a = j as f64 * std::f64::consts::FRAC_PI_4;
+                        let d = [r * rmin * a.cos(), r * rmin * a.sin()];
+                        if above(
+                            &x,
+                            &len,
+                            f,
+                            v,
+                            d,
+                            before + 1e-9,
+                            &qarg,
+                            &mut fresh,
+                            &mut fresh_len,
+                        ) {
+                            best = Some(d);
+                            break 'trials;
+                        }
+                    }
+                }
+            }
             if let Some(d) = best {
                 for k in 0..ns {
                     x[k][v] = geom::add(x[k][v], mat_vec2(&f[k], d));
@@ -676,6 +708,9 @@ pub fn smooth_steps(
     }
     moves
 }
+
+/// Worst scaled Jacobian below which a vertex the parallelogram average cannot improve tries directional steps.
+const BAD_QUAD: f64 = 0.2;
 
 fn mat_vec2(m: &[[f64; 2]; 2], v: P2) -> P2 {
     [

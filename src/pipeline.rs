@@ -693,6 +693,7 @@ pub fn mesh(req: &MeshRequest, limits: &Limits, budget: &Budget) -> Result<Meshe
                         break;
                     }
                     Err(e) => {
+                        tracing::debug!(variant, error = %e, "quadcover mesh failed its check");
                         fallback_reason =
                             Some(format!("the quadcover mesh failed its check ({e})"));
                         qc_diag = Some((qc.field, qc.seamless, qc.quantization));

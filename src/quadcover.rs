@@ -334,6 +334,7 @@ pub fn seamless_stage_with(
     let mut topo = Topology::new(&mesh, &cf);
     check_ph(&mesh, &topo, "after the cross field")?;
     let mut edited = topo.split_high_index(&mesh)? > 0;
+    edited |= topo.straighten_steps(&mesh) > 0;
     let fixes = topo.fix_low_corners(&mesh, budget)?;
     edited |= !fixes.is_empty();
     let snaps = crate::field::snap::snap_singularities(

@@ -16,6 +16,14 @@ use crate::trimesh::{TriMesh, NONE};
 use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use std::cmp::Ordering;
+
+/// A boundary edge between two corners shorter than this (× h) is a step (`Topology::straighten_steps`).
+const STEP_MAX: f64 = 0.25;
+/// Largest net turn (degrees) of the two corners of a step.
+const STEP_NET_TURN: f64 = 30.0;
+/// Quad corner angles (degrees) the new counts must keep.
+const STEP_MAX_QUAD_ANGLE: f64 = 150.0;
+const STEP_MIN_QUAD_ANGLE: f64 = 35.0;
 use std::collections::BinaryHeap;
 use std::f64::consts::FRAC_PI_2;
 
@@ -420,6 +428,77 @@ impl Topology {
             to_valence5: to5,
             path,
         })
+    }
+
+    /// Tiny steps: a boundary edge shorter than STEP_MAX·h between a reflex and a convex corner whose turns nearly
+    /// cancel (a notch, as seal_door_bulb's 0.034 mm steps at h = 0.39) gets the counts of a straight boundary: the
+    /// reflex corner one quad fewer, the convex one one more (272° / 92° as 2 + 2 quads, corners of 136° and 46°,
+    /// instead of 3 + 1), by a path edit between them around the step. Then the step lies on the boundary's isoline
+    /// and the quads it needs cross the part locally, instead of a strip one step wide along the whole boundary
+    /// beside it. Returns the number of edits.
+    pub fn straighten_steps(&mut self, tm: &TriMesh) -> usize {
+        use std::f64::consts::PI;
+        let mut edits = 0;
+        // consecutive corners along each loop, less than STEP_MAX·h apart along it (refinement splits the edge)
+        let mut steps: Vec<(u32, u32, f64)> = Vec::new();
+        for l in &tm.loops {
+            let n = l.len();
+            let Some(start) = (0..n).find(|&i| tm.corner[l[i] as usize]) else {
+                continue;
+            };
+            let mut len = 0.0;
+            let mut from = l[start];
+            for k in 1..=n {
+                let (p, q) = (l[(start + k - 1) % n], l[(start + k) % n]);
+                len += geom::dist(tm.verts[p as usize], tm.verts[q as usize]);
+                if tm.corner[q as usize] {
+                    if len <= STEP_MAX * tm.h && from != q {
+                        steps.push((from, q, len));
+                    }
+                    from = q;
+                    len = 0.0;
+                }
+            }
+        }
+        for (a, b, len) in steps {
+            let (sa, sb) = (self.sector_counts(tm, a), self.sector_counts(tm, b));
+            if sa.len() != 1 || sb.len() != 1 {
+                continue;
+            }
+            let angle = |s: &[u32]| -> f64 { s.iter().map(|&x| corner_angle(tm, x)).sum() };
+            let (aa, ab) = (angle(&sa[0].0), angle(&sb[0].0));
+            // lo: the reflex corner (loses a quad), hi: the convex one (gains it)
+            let ((lo, alo, nlo), (hi, ahi, nhi, shi)) = if aa > PI && ab < PI {
+                ((a, aa, sa[0].1), (b, ab, sb[0].1, &sb[0].0))
+            } else if ab > PI && aa < PI {
+                ((b, ab, sb[0].1), (a, aa, sa[0].1, &sa[0].0))
+            } else {
+                continue;
+            };
+            if (alo + ahi - 2.0 * PI).abs() > STEP_NET_TURN.to_radians()
+                || nlo < 2
+                || alo / f64::from(nlo - 1) > STEP_MAX_QUAD_ANGLE.to_radians()
+                || ahi / f64::from(nhi + 1) < STEP_MIN_QUAD_ANGLE.to_radians()
+            {
+                continue;
+            }
+            let first: Vec<u32> = shi[1..].to_vec();
+            if first.is_empty() {
+                continue;
+            }
+            let (dist, par) = self.dijkstra(tm, hi, &first, 4.0 * tm.h + 4.0 * len);
+            if !dist[lo as usize].is_finite() {
+                continue;
+            }
+            let path = Self::path_to(tm, &par, hi, lo);
+            self.edit_path(tm, &path, 1);
+            debug_assert!(
+                self.poincare_hopf(tm),
+                "Poincaré–Hopf broken by a step edit"
+            );
+            edits += 1;
+        }
+        edits
     }
 
     /// Splits interior singularities with |4 − valence| ≥ 2 into unit ones by path edits to a regular vertex about
