@@ -376,13 +376,14 @@ async fn every_shared_shape_meshes_with_tri_split() {
 }
 
 /// Every shared shape with the default algorithm: a valid all-quad mesh, corners kept, the algorithm reported
-/// honestly (a tri-split answer always carries its fallback reason); at least the shapes that mesh with quadcover
-/// today keep doing so.
+/// honestly (a tri-split answer always carries its fallback reason); every shape meshes with quadcover without
+/// fallback, and at least as many as today have their boundary within 0.05 h.
 #[tokio::test]
 async fn every_shared_shape_meshes_with_the_default_algorithm() {
     let app = app();
     let mut quadcover = Vec::new();
     let mut fallback = Vec::new();
+    let mut off = Vec::new();
     for name in shape_names() {
         let a = post(&app, "/quadmesh", shape(&name)).await;
         assert_eq!(
@@ -409,10 +410,11 @@ async fn every_shared_shape_meshes_with_the_default_algorithm() {
             Some("quadcover") => {
                 assert!(d.get("fallback_reason").is_none(), "{name}");
                 assert_eq!(d["field"]["poincare_hopf"], true, "{name}");
-                assert!(
-                    q["boundary_hausdorff_rel"].as_f64().unwrap_or(1.0) <= 0.25,
-                    "{name}"
-                );
+                let hd = q["boundary_hausdorff_rel"].as_f64().unwrap_or(1.0);
+                assert!(hd <= 0.25, "{name}");
+                if hd > 0.05 {
+                    off.push(format!("{name} {hd:.3}"));
+                }
                 quadcover.push(name.clone());
             }
             Some("tri-split") => {
@@ -435,11 +437,9 @@ async fn every_shared_shape_meshes_with_the_default_algorithm() {
         quadcover.len() + fallback.len(),
         fallback.join("\n")
     );
-    assert!(
-        quadcover.len() >= 29,
-        "quadcover on only {} shapes: {quadcover:?}",
-        quadcover.len()
-    );
+    assert!(fallback.is_empty(), "fallbacks: {fallback:?}");
+    // bracket (0.099 h) is the one left, see the README
+    assert!(off.len() <= 1, "boundary more than 0.05 h off: {off:?}");
 }
 
 #[tokio::test]
