@@ -859,6 +859,45 @@ pub(crate) mod tests {
     }
 
     #[test]
+    fn a_tiny_step_gets_the_counts_of_a_straight_boundary() {
+        // a 0.05 step in the top edge at h = 0.5: reflex (270°) and convex (90°) corners 0.1 h apart
+        let outer = [
+            [0., 0.],
+            [4., 0.],
+            [4., 1.],
+            [2., 1.],
+            [2., 1.05],
+            [0., 1.05],
+        ];
+        let tm = mesh(&outer, &[], 0.5);
+        let cf = cross_field(&tm, &Budget::unlimited()).expect("field");
+        let mut topo = Topology::new(&tm, &cf);
+        let d = validate_polygon(&outer, &[], &[], 30.0).expect("valid");
+        let step: Vec<u32> = [[2., 1.], [2., 1.05]]
+            .iter()
+            .map(|&p| nearest_vertex(&tm, d.transform.to_internal(p)))
+            .collect();
+        assert!(step.iter().all(|&v| tm.corner[v as usize]));
+        assert_eq!((topo.count(&tm, step[0]), topo.count(&tm, step[1])), (3, 1));
+        assert_eq!(topo.straighten_steps(&tm), 1);
+        assert_eq!((topo.count(&tm, step[0]), topo.count(&tm, step[1])), (2, 2));
+        assert!(topo.poincare_hopf(&tm));
+        // the other corners keep one quad; a step of h is left alone
+        for &c in &tm.corners {
+            if !step.contains(&c) {
+                assert_eq!(topo.count(&tm, c), 1);
+            }
+        }
+        let wide = mesh(
+            &[[0., 0.], [4., 0.], [4., 1.], [2., 1.], [2., 1.5], [0., 1.5]],
+            &[],
+            0.5,
+        );
+        let cf = cross_field(&wide, &Budget::unlimited()).expect("field");
+        assert_eq!(Topology::new(&wide, &cf).straighten_steps(&wide), 0);
+    }
+
+    #[test]
     fn annulus_circular_field_has_no_singularity_and_winds_four() {
         let n = 48;
         let circle = |r: f64, rev: bool| -> Vec<[f64; 2]> {
