@@ -621,10 +621,31 @@ pub fn smooth_steps(
                 target = geom::add(target, geom::sub(geom::add(a, c), b));
             }
             target = geom::scale(target, 1.0 / incident[v].len() as f64);
-            let mut best: Option<P2> = None;
-            for s in [1.0, 0.5, 0.25] {
-                let d = geom::scale(geom::sub(target, old), s);
-                if above(
+            // the parallelogram average, then shorter steps towards it; for a vertex of a bad quad also steps in
+            // eight directions, a fraction of its shortest edge long (untangles a corner the extraction left
+            // folded, as beside a tiny step)
+            let mut trials: Vec<P2> = [1.0, 0.5, 0.25]
+                .iter()
+                .map(|&s| geom::scale(geom::sub(target, old), s))
+                .collect();
+            if before < BAD_QUAD {
+                let rmin = incident[v]
+                    .iter()
+                    .map(|&(qk, i)| {
+                        let base = qk as usize * ns * 4;
+                        let (i, ip) = (i as usize, (i as usize + 3) % 4);
+                        len[base + i].min(len[base + ip])
+                    })
+                    .fold(f64::INFINITY, f64::min);
+                for r in [0.5, 0.25, 0.1] {
+                    for j in 0..8 {
+                        let a = j as f64 * std::f64::consts::FRAC_PI_4;
+                        trials.push([r * rmin * a.cos(), r * rmin * a.sin()]);
+                    }
+                }
+            }
+            let best = trials.into_iter().find(|&d| {
+                above(
                     &x,
                     &len,
                     f,
@@ -634,43 +655,8 @@ pub fn smooth_steps(
                     &qarg,
                     &mut fresh,
                     &mut fresh_len,
-                ) {
-                    best = Some(d);
-                    break;
-                }
-            }
-            // a vertex of a bad quad the average does not help: trial steps in eight directions, a fraction of
-            // its shortest edge long (untangles a corner the extraction left folded, as beside a tiny step)
-            if best.is_none() && before < BAD_QUAD {
-                let rmin = incident[v]
-                    .iter()
-                    .map(|&(qk, i)| {
-                        let base = qk as usize * ns * 4;
-                        let (i, ip) = (i as usize, (i as usize + 3) % 4);
-                        len[base + i].min(len[base + ip])
-                    })
-                    .fold(f64::INFINITY, f64::min);
-                'trials: for r in [0.5, 0.25, 0.1] {
-                    for j in 0..8 {
-                        let a = j as f64 * std::f64::consts::FRAC_PI_4;
-                        let d = [r * rmin * a.cos(), r * rmin * a.sin()];
-                        if above(
-                            &x,
-                            &len,
-                            f,
-                            v,
-                            d,
-                            before + 1e-9,
-                            &qarg,
-                            &mut fresh,
-                            &mut fresh_len,
-                        ) {
-                            best = Some(d);
-                            break 'trials;
-                        }
-                    }
-                }
-            }
+                )
+            });
             if let Some(d) = best {
                 for k in 0..ns {
                     x[k][v] = geom::add(x[k][v], mat_vec2(&f[k], d));
