@@ -907,16 +907,14 @@ fn boundary_rerun(
 
 /// The input boundary points (segment ends) farther than `limit` from the quad mesh's boundary.
 fn deviating_points(q: &QuadMesh, input_boundary: &[(P2, P2)], limit: f64) -> Vec<P2> {
-    let edges: Vec<(P2, P2)> = q
+    // loops are closed chains, features open ones
+    let chains = q
         .loops
         .iter()
-        .chain(q.features.iter())
-        .flat_map(|l| {
-            let closed = q.loops.iter().any(|x| std::ptr::eq(x, l));
-            let n = l.len();
-            let m = if closed { n } else { n.saturating_sub(1) };
-            (0..m).map(move |i| (l[i], l[(i + 1) % n]))
-        })
+        .map(|l| (l, l.len()))
+        .chain(q.features.iter().map(|f| (f, f.len().saturating_sub(1))));
+    let edges: Vec<(P2, P2)> = chains
+        .flat_map(|(l, m)| (0..m).map(move |i| (l[i], l[(i + 1) % l.len()])))
         .map(|(a, b)| (q.verts[a as usize], q.verts[b as usize]))
         .collect();
     let mut out: Vec<P2> = Vec::new();
