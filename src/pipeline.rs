@@ -551,8 +551,7 @@ pub fn mesh(req: &MeshRequest, limits: &Limits, budget: &Budget) -> Result<Meshe
     let mut extra: Vec<(P2, f64)> = Vec::new();
     let mut retries = 0usize;
     let mut variant = 0usize;
-    // the valid mesh closest to the boundary: deviation, answer, its variant, the input points it is farthest from
-    let mut best: Option<(f64, Meshed, usize, Vec<P2>)> = None;
+    let mut best: Option<Best> = None;
     let mut boundary_runs = 0usize;
     while requested == Algorithm::Quadcover && variant < QUADCOVER_VARIANTS.len() {
         let attempt_start = Instant::now();
@@ -606,7 +605,7 @@ pub fn mesh(req: &MeshRequest, limits: &Limits, budget: &Budget) -> Result<Meshe
             continue;
         }
         // the variants in order, not after a boundary re-run
-        let next =
+        let mut next =
             !stop && time_for_more && variant + 1 < QUADCOVER_VARIANTS.len() && boundary_runs == 0;
         let res = res.map(|mut qc| {
             if let Some(o) = qc.quantization.as_object_mut() {
@@ -670,27 +669,15 @@ pub fn mesh(req: &MeshRequest, limits: &Limits, budget: &Budget) -> Result<Meshe
                             budget,
                         )?;
                         m.overlays = overlays.take();
-                        if best.as_ref().is_none_or(|b| hd < b.0) {
-                            best = Some((hd, m, variant, off));
+                        if best.as_ref().is_none_or(|b| hd < b.hd) {
+                            best = Some(Best {
+                                hd,
+                                answer: m,
+                                variant,
+                                off,
+                            });
                         }
-                        if hd > QUADCOVER_BOUNDARY_TARGET && next {
-                            variant += 1;
-                            continue;
-                        }
-                        if let Some(b) = best {
-                            if let Some(v) = boundary_rerun(&b, &mut boundary_runs, time_for_more) {
-                                extra.extend(
-                                    b.3.iter().map(|&x| {
-                                        (x, QUADCOVER_BOUNDARY_SIZE * local_size(&p.tm, x))
-                                    }),
-                                );
-                                variant = v;
-                                best = Some(b);
-                                continue;
-                            }
-                            return Ok(b.1);
-                        }
-                        break;
+                        next &= hd > QUADCOVER_BOUNDARY_TARGET;
                     }
                     Err(e) => {
                         tracing::debug!(variant, error = %e, "quadcover mesh failed its check");
@@ -707,7 +694,7 @@ pub fn mesh(req: &MeshRequest, limits: &Limits, budget: &Budget) -> Result<Meshe
                 ) =>
             {
                 return match best {
-                    Some(b) if e.kind == ProblemKind::DeadlineExceeded => Ok(b.1),
+                    Some(b) if e.kind == ProblemKind::DeadlineExceeded => Ok(b.answer),
                     _ => Err(e),
                 };
             }
@@ -723,22 +710,23 @@ pub fn mesh(req: &MeshRequest, limits: &Limits, budget: &Budget) -> Result<Meshe
                 ));
             }
         }
-        // a failed variant: the next one
+        // a failed variant or a mesh off the boundary: the next variant
         if next {
             variant += 1;
             continue;
         }
-        if let Some(b) = best {
+        if let Some(b) = best.take() {
             if let Some(v) = boundary_rerun(&b, &mut boundary_runs, time_for_more && !stop) {
                 extra.extend(
-                    b.3.iter()
+                    b.off
+                        .iter()
                         .map(|&x| (x, QUADCOVER_BOUNDARY_SIZE * local_size(&p.tm, x))),
                 );
                 variant = v;
                 best = Some(b);
                 continue;
             }
-            return Ok(b.1);
+            return Ok(b.answer);
         }
         break;
     }
@@ -888,21 +876,28 @@ const QUADCOVER_VARIANTS: [Tuning; 4] = [
 const QUADCOVER_BOUNDARY_RUNS: usize = 3;
 const QUADCOVER_BOUNDARY_SIZE: f64 = 0.6;
 
+/// The valid quadcover mesh closest to the input boundary so far.
+struct Best {
+    /// Its boundary deviation / h.
+    hd: f64,
+    answer: Meshed,
+    /// The index in QUADCOVER_VARIANTS that produced it.
+    variant: usize,
+    /// The input points its boundary is more than QUADCOVER_BOUNDARY_TARGET·h from.
+    off: Vec<P2>,
+}
+
 /// The variant to run once more for the boundary, if the best mesh is off and runs and time are left.
-fn boundary_rerun(
-    best: &(f64, Meshed, usize, Vec<P2>),
-    runs: &mut usize,
-    time_for_more: bool,
-) -> Option<usize> {
-    if best.0 <= QUADCOVER_BOUNDARY_TARGET
-        || best.3.is_empty()
+fn boundary_rerun(best: &Best, runs: &mut usize, time_for_more: bool) -> Option<usize> {
+    if best.hd <= QUADCOVER_BOUNDARY_TARGET
+        || best.off.is_empty()
         || !time_for_more
         || *runs >= QUADCOVER_BOUNDARY_RUNS
     {
         return None;
     }
     *runs += 1;
-    Some(best.2)
+    Some(best.variant)
 }
 
 /// The input boundary points (segment ends) farther than `limit` from the quad mesh's boundary.
