@@ -21,7 +21,7 @@ pub const TOLERANCE: f64 = 0.04;
 const MIN_SJ: f64 = 0.4;
 const PASSES: usize = 3;
 
-fn seg_dist(p: P2, a: P2, b: P2) -> f64 {
+pub(crate) fn seg_dist(p: P2, a: P2, b: P2) -> f64 {
     let d = geom::sub(b, a);
     let l2 = geom::dot(d, d);
     let t = if l2 > 0.0 {
@@ -30,6 +30,62 @@ fn seg_dist(p: P2, a: P2, b: P2) -> f64 {
         0.0
     };
     geom::dist(p, geom::add(a, geom::scale(d, t)))
+}
+
+/// Positions along one triangulation boundary loop: a quad vertex's parameter (loop index + fraction along the edge
+/// to the next loop vertex) from its (triangle, barycentric) origin, and the loop vertices between two parameters.
+pub(crate) struct LoopParam<'a> {
+    pub tloop: &'a [u32],
+    pub index: HashMap<u32, usize>,
+}
+
+impl<'a> LoopParam<'a> {
+    pub fn new(tm: &'a TriMesh, li: usize) -> Self {
+        let tloop = tm.loops.get(li).map(|l| l.as_slice()).unwrap_or(&[]);
+        let index = tloop.iter().enumerate().map(|(i, &v)| (v, i)).collect();
+        LoopParam { tloop, index }
+    }
+    /// The parameter of a point given by its origin, None when it is not on this loop.
+    pub fn param(&self, tm: &TriMesh, origin: (u32, [f64; 3])) -> Option<f64> {
+        let n = self.tloop.len();
+        let tri = tm.tris[origin.0 as usize];
+        let on: Vec<(usize, f64)> = (0..3)
+            .filter(|&i| origin.1[i] > 1e-12)
+            .filter_map(|i| self.index.get(&tri[i]).map(|&j| (j, origin.1[i])))
+            .collect();
+        match on.as_slice() {
+            [(j, _)] => Some(*j as f64),
+            [(i, bi), (j, bj)] => {
+                if (i + 1) % n == *j {
+                    Some(*i as f64 + bj / (bi + bj))
+                } else if (j + 1) % n == *i {
+                    Some(*j as f64 + bi / (bi + bj))
+                } else {
+                    None
+                }
+            }
+            _ => None,
+        }
+    }
+    /// The loop vertices strictly between parameters s0 and s1 (in loop order, wrapping around).
+    pub fn between(&self, s0: f64, s1: f64) -> Vec<u32> {
+        let n = self.tloop.len();
+        let mut out = Vec::new();
+        if n == 0 {
+            return out;
+        }
+        let span = (s1 - s0).rem_euclid(n as f64);
+        let mut j = (s0.floor() as usize + 1) % n;
+        for _ in 0..n {
+            let dj = (j as f64 - s0).rem_euclid(n as f64);
+            if dj <= 0.0 || dj >= span {
+                break;
+            }
+            out.push(self.tloop[j]);
+            j = (j + 1) % n;
+        }
+        out
+    }
 }
 
 /// Slides boundary quad vertices onto polyline vertices (see the module doc). `steps`: per step, per vertex of `tm`.
@@ -98,30 +154,9 @@ pub fn fit_boundary(q: &mut QuadMesh, tm: &TriMesh, steps: &[Vec<P2>]) -> usize 
         if n < 3 || m < 3 {
             continue;
         }
-        let index: HashMap<u32, usize> = tloop.iter().enumerate().map(|(i, &v)| (v, i)).collect();
-        // parameter of a quad vertex along the triangulation loop (index + fraction), from its origin
-        let param = |origin: (u32, [f64; 3])| -> Option<f64> {
-            let tri = tm.tris[origin.0 as usize];
-            let on: Vec<(usize, f64)> = (0..3)
-                .filter(|&i| origin.1[i] > 1e-12)
-                .filter_map(|i| index.get(&tri[i]).map(|&j| (j, origin.1[i])))
-                .collect();
-            match on.as_slice() {
-                [(j, _)] => Some(*j as f64),
-                [(i, bi), (j, bj)] => {
-                    let (i, j, bj) = if (i + 1) % n == *j {
-                        (*i, *j, *bj)
-                    } else if (j + 1) % n == *i {
-                        (*j, *i, *bi)
-                    } else {
-                        return None;
-                    };
-                    let _ = j;
-                    Some(i as f64 + bj / (bi + bj))
-                }
-                _ => None,
-            }
-        };
+        let lp = LoopParam::new(tm, li);
+        let param = |origin: (u32, [f64; 3])| lp.param(tm, origin);
+        let index = &lp.index;
         for _ in 0..PASSES {
             let mut moved = false;
             for e in 0..m {
@@ -129,18 +164,7 @@ pub fn fit_boundary(q: &mut QuadMesh, tm: &TriMesh, steps: &[Vec<P2>]) -> usize 
                 let (Some(sa), Some(sb)) = (param(q.origin[a]), param(q.origin[b])) else {
                     continue;
                 };
-                // the triangulation vertices strictly between a and b along the loop
-                let mut between = Vec::new();
-                let mut j = (sa.floor() as usize + 1) % n;
-                let span = (sb - sa).rem_euclid(n as f64);
-                for _ in 0..n {
-                    let dj = (j as f64 - sa).rem_euclid(n as f64);
-                    if dj <= 0.0 || dj >= span {
-                        break;
-                    }
-                    between.push(tloop[j]);
-                    j = (j + 1) % n;
-                }
+                let between = lp.between(sa, sb);
                 let (pa, pb) = (q.verts[a], q.verts[b]);
                 let Some((dev, p)) = between
                     .iter()
@@ -183,15 +207,8 @@ pub fn fit_boundary(q: &mut QuadMesh, tm: &TriMesh, steps: &[Vec<P2>]) -> usize 
                             };
                             let s0 = if x == v { v_param } else { s0 };
                             let s1 = if y == v { v_param } else { s1 };
-                            let span = (s1 - s0).rem_euclid(n as f64);
-                            let mut j = (s0.floor() as usize + 1) % n;
-                            for _ in 0..n {
-                                let dj = (j as f64 - s0).rem_euclid(n as f64);
-                                if dj <= 0.0 || dj >= span {
-                                    break;
-                                }
-                                d = d.max(seg_dist(tm.verts[tloop[j] as usize], px, py));
-                                j = (j + 1) % n;
+                            for j in lp.between(s0, s1) {
+                                d = d.max(seg_dist(tm.verts[j as usize], px, py));
                             }
                         }
                         d

@@ -19,6 +19,7 @@ pub mod quadcover;
 pub mod quadmesh;
 pub mod quality;
 pub mod quantize;
+pub mod refine;
 pub mod request;
 pub mod sizing;
 pub mod smooth;

@@ -1085,22 +1085,30 @@ fn quadcover_mesh(
     let mut quads = ex.quads;
     // boundary quad vertices onto the polyline vertices their edges cut across, then interior smoothing; both judged
     // over every step in multi-geometry (src/boundary_fit.rs, src/multi.rs)
-    let (slides, moves) = if optimize {
+    let (slides, chords, moves) = if optimize {
         let steps = crate::multi::extend_steps(&p.tm, &p.steps, &so.mesh);
         let slides = crate::boundary_fit::fit_boundary(&mut quads, &so.mesh, &steps);
+        let chords = crate::refine::refine_chords(&mut quads, &so.mesh, &steps);
         (
             slides,
+            chords,
             crate::multi::smooth_steps(&mut quads, &so.mesh, &steps, 20),
         )
     } else {
         let slides = crate::boundary_fit::fit_boundary(&mut quads, &so.mesh, &[]);
-        (slides, crate::smooth::smooth(&mut quads, &so.mesh, 20))
+        let chords = crate::refine::refine_chords(&mut quads, &so.mesh, &[]);
+        (
+            slides,
+            chords,
+            crate::smooth::smooth(&mut quads, &so.mesh, 20),
+        )
     };
     timer.lap("smoothing");
     let mut quantization = quantization;
     if let Some(o) = quantization.as_object_mut() {
         o.insert("smoothing_moves".into(), serde_json::json!(moves));
         o.insert("boundary_slides".into(), serde_json::json!(slides));
+        o.insert("chord_splits".into(), serde_json::json!(chords));
         o.insert(
             "grid_points".into(),
             serde_json::json!(ex.stats.grid_points),

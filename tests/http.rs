@@ -377,7 +377,8 @@ async fn every_shared_shape_meshes_with_tri_split() {
 
 /// Every shared shape with the default algorithm: a valid all-quad mesh, corners kept, the algorithm reported
 /// honestly (a tri-split answer always carries its fallback reason); every shape meshes with quadcover without
-/// fallback, and at least as many as today have their boundary within 0.05 h.
+/// fallback, with its boundary within 0.05 h and (but for slit_plate and seal_door_bulb, whose thin parts need
+/// smaller quads) a quad count within ±25 % of area / h².
 #[tokio::test]
 async fn every_shared_shape_meshes_with_the_default_algorithm() {
     let app = app();
@@ -415,6 +416,14 @@ async fn every_shared_shape_meshes_with_the_default_algorithm() {
                 if hd > 0.05 {
                     off.push(format!("{name} {hd:.3}"));
                 }
+                let req: serde_json::Value = serde_json::from_str(&shape(&name)).expect("json");
+                let ratio = quads_per_area(&j, &req);
+                if name != "slit_plate" && name != "seal_door_bulb" {
+                    assert!(
+                        (0.75..=1.25).contains(&ratio),
+                        "{name}: {ratio:.2} quads per area / h²"
+                    );
+                }
                 quadcover.push(name.clone());
             }
             Some("tri-split") => {
@@ -438,8 +447,39 @@ async fn every_shared_shape_meshes_with_the_default_algorithm() {
         fallback.join("\n")
     );
     assert!(fallback.is_empty(), "fallbacks: {fallback:?}");
-    // bracket (0.099 h) is the one left, see the README
-    assert!(off.len() <= 1, "boundary more than 0.05 h off: {off:?}");
+    assert!(off.is_empty(), "boundary more than 0.05 h off: {off:?}");
+}
+
+/// Quad count over area / h² of an answer (area: the quads' own, h: the request's target edge length).
+fn quads_per_area(answer: &serde_json::Value, request: &serde_json::Value) -> f64 {
+    let h = request["options"]["target_edge_length"]
+        .as_f64()
+        .unwrap_or(f64::NAN);
+    let v: Vec<[f64; 2]> = answer["vertices"]
+        .as_array()
+        .map(|a| {
+            a.iter()
+                .map(|p| [p[0].as_f64().unwrap_or(0.0), p[1].as_f64().unwrap_or(0.0)])
+                .collect()
+        })
+        .unwrap_or_default();
+    let quads = answer["quads"].as_array().cloned().unwrap_or_default();
+    let area: f64 = quads
+        .iter()
+        .map(|q| {
+            let i: Vec<usize> = (0..4)
+                .map(|k| q[k].as_u64().unwrap_or(0) as usize)
+                .collect();
+            (0..4)
+                .map(|k| {
+                    let (a, b) = (v[i[k]], v[i[(k + 1) % 4]]);
+                    a[0] * b[1] - a[1] * b[0]
+                })
+                .sum::<f64>()
+                / 2.0
+        })
+        .sum();
+    quads.len() as f64 / (area / (h * h))
 }
 
 #[tokio::test]
