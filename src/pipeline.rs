@@ -547,12 +547,15 @@ pub fn mesh(req: &MeshRequest, limits: &Limits, budget: &Budget) -> Result<Meshe
     // quadcover; where the integer grid map keeps flipped triangles, the size is halved around them and quadcover
     // runs again (at most QUADCOVER_REFINE_RETRIES times); a valid mesh whose boundary is more than
     // QUADCOVER_BOUNDARY_TARGET·h off the input, or a failed run, moves on to the next of QUADCOVER_VARIANTS while
-    // time is left; the valid mesh closest to the boundary is answered
+    // time is left (the second variant also for a first mesh on the boundary but below QUADCOVER_QUALITY_RERUN_SJ);
+    // the best valid mesh (Best::better_than) is answered
     let mut extra: Vec<(P2, f64)> = Vec::new();
     let mut retries = 0usize;
     let mut variant = 0usize;
     let mut best: Option<Best> = None;
     let mut boundary_runs = 0usize;
+    // the current run is the second variant's, only for quality (no local refinement, nothing after it)
+    let mut quality_run = false;
     while requested == Algorithm::Quadcover && variant < QUADCOVER_VARIANTS.len() {
         let attempt_start = Instant::now();
         let tuning = QUADCOVER_VARIANTS[variant];
@@ -564,6 +567,13 @@ pub fn mesh(req: &MeshRequest, limits: &Limits, budget: &Budget) -> Result<Meshe
         let optimize = !p.steps.is_empty()
             && req.options.as_ref().and_then(|o| o.steps_mode)
                 != Some(crate::request::StepsMode::Evaluate);
+        // the best min scaled Jacobian the sharpest corner allows: no second variant for quality beyond it
+        let cap = crate::quality::corner_sj_cap(
+            &p.tm.verts,
+            &p.tm.loops,
+            &p.tm.loop_reversed,
+            &p.tm.corner,
+        );
         let mut trouble = Vec::new();
         let res = quadcover_mesh(
             &p,
@@ -597,6 +607,7 @@ pub fn mesh(req: &MeshRequest, limits: &Limits, budget: &Budget) -> Result<Meshe
             && trouble.len() <= QUADCOVER_REFINE_MAX_SPOTS
             && time_for_more
             && retries < QUADCOVER_REFINE_RETRIES
+            && !quality_run
         {
             for &x in &trouble {
                 extra.push((x, 0.5 * local_size(&p.tm, x)));
@@ -669,15 +680,24 @@ pub fn mesh(req: &MeshRequest, limits: &Limits, budget: &Budget) -> Result<Meshe
                             budget,
                         )?;
                         m.overlays = overlays.take();
-                        if best.as_ref().is_none_or(|b| hd < b.hd) {
-                            best = Some(Best {
-                                hd,
-                                answer: m,
-                                variant,
-                                off,
-                            });
+                        let run = Best {
+                            hd,
+                            sj: m.answer.quality.figures.min_scaled_jacobian,
+                            answer: m,
+                            variant,
+                            off,
+                        };
+                        if best.as_ref().is_none_or(|b| run.better_than(b)) {
+                            best = Some(run);
                         }
-                        next &= hd > QUADCOVER_BOUNDARY_TARGET;
+                        // on while the boundary is off; the second variant also for the quality of a mesh on the
+                        // boundary (single geometry: a multi-geometry mesh is judged over its steps)
+                        next &= best.as_ref().is_some_and(|b| {
+                            b.hd > QUADCOVER_BOUNDARY_TARGET
+                                || (variant == 0
+                                    && !optimize
+                                    && b.sj < QUADCOVER_QUALITY_RERUN_SJ.min(cap - 0.02))
+                        });
                     }
                     Err(e) => {
                         tracing::debug!(variant, error = %e, "quadcover mesh failed its check");
@@ -710,8 +730,11 @@ pub fn mesh(req: &MeshRequest, limits: &Limits, budget: &Budget) -> Result<Meshe
                 ));
             }
         }
-        // a failed variant or a mesh off the boundary: the next variant
-        if next {
+        // a failed variant or a mesh off the boundary: the next variant; a run only for quality is the last
+        if next && !quality_run {
+            quality_run = best
+                .as_ref()
+                .is_some_and(|b| b.hd <= QUADCOVER_BOUNDARY_TARGET);
             variant += 1;
             continue;
         }
@@ -851,8 +874,16 @@ struct Tuning {
     soft_vertices: bool,
 }
 
-/// Tried in this order while the boundary is more than QUADCOVER_BOUNDARY_TARGET·h off or a run fails.
+/// Tried in this order while the boundary is more than QUADCOVER_BOUNDARY_TARGET·h off or a run fails; the second
+/// also when the first is on the boundary but its min scaled Jacobian is below QUADCOVER_QUALITY_RERUN_SJ. Measured
+/// alone on the 30 shapes (with the chord refinement, src/refine.rs): {1, soft} 30 / 30 within 0.05 h, median min SJ
+/// 0.700, median 45 ms; {50, soft} 30 / 30, 0.715, 58 ms; {50, none} 29 / 30; {1, none} 28 / 30. The two soft ones
+/// differ per shape (bracket 0.67 / 0.47, flange 0.69 / 0.52, seal_door_bulb 0.23 / 0.42).
 const QUADCOVER_VARIANTS: [Tuning; 4] = [
+    Tuning {
+        boundary_weight: 1.0,
+        soft_vertices: true,
+    },
     Tuning {
         boundary_weight: 50.0,
         soft_vertices: true,
@@ -860,10 +891,6 @@ const QUADCOVER_VARIANTS: [Tuning; 4] = [
     Tuning {
         boundary_weight: 50.0,
         soft_vertices: false,
-    },
-    Tuning {
-        boundary_weight: 1.0,
-        soft_vertices: true,
     },
     Tuning {
         boundary_weight: 1.0,
@@ -871,20 +898,42 @@ const QUADCOVER_VARIANTS: [Tuning; 4] = [
     },
 ];
 
+/// Min scaled Jacobian below which a mesh on the boundary from the first variant is compared with the second's
+/// (unless the sharpest corner caps it lower: quality::corner_sj_cap).
+const QUADCOVER_QUALITY_RERUN_SJ: f64 = 0.7;
+
 /// After the variants, quadcover runs at most this many times more with the best mesh's variant and the size
 /// reduced (×QUADCOVER_BOUNDARY_SIZE) at the input points the best mesh's boundary is farthest from.
 const QUADCOVER_BOUNDARY_RUNS: usize = 3;
 const QUADCOVER_BOUNDARY_SIZE: f64 = 0.6;
 
-/// The valid quadcover mesh closest to the input boundary so far.
+/// The best valid quadcover mesh so far (`better_than`).
 struct Best {
     /// Its boundary deviation / h.
     hd: f64,
+    /// Its min scaled Jacobian (initial geometry).
+    sj: f64,
     answer: Meshed,
     /// The index in QUADCOVER_VARIANTS that produced it.
     variant: usize,
     /// The input points its boundary is more than QUADCOVER_BOUNDARY_TARGET·h from.
     off: Vec<P2>,
+}
+
+impl Best {
+    /// On the boundary (within QUADCOVER_BOUNDARY_TARGET·h) beats off it; of two on it, the higher min scaled
+    /// Jacobian; of two off it, the closer.
+    fn better_than(&self, other: &Best) -> bool {
+        let (on, other_on) = (
+            self.hd <= QUADCOVER_BOUNDARY_TARGET,
+            other.hd <= QUADCOVER_BOUNDARY_TARGET,
+        );
+        match (on, other_on) {
+            (true, true) => self.sj > other.sj,
+            (false, false) => self.hd < other.hd,
+            (on, _) => on,
+        }
+    }
 }
 
 /// The variant to run once more for the boundary, if the best mesh is off and runs and time are left.

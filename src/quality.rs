@@ -389,6 +389,40 @@ pub fn per_step(steps: &[Vec<P2>], quads: &[[u32; 4]]) -> (Vec<StepQuality>, Opt
     (list, worst)
 }
 
+/// The highest min scaled Jacobian a quad mesh of the domain can have at its loop corners: a corner of interior
+/// angle θ split into n = max(1, round(θ / 90°)) quads has quad corners of θ / n at best, scaled Jacobian sin(θ / n)
+/// (a 10° tip caps any mesher at 0.17). `loops`: closed vertex chains, `reversed`: whether a chain runs against the
+/// domain-on-the-left orientation, `corner`: per vertex.
+pub fn corner_sj_cap(verts: &[P2], loops: &[Vec<u32>], reversed: &[bool], corner: &[bool]) -> f64 {
+    let mut cap = 1.0f64;
+    for (li, l) in loops.iter().enumerate() {
+        let n = l.len();
+        if n < 3 {
+            continue;
+        }
+        let rev = reversed.get(li).copied().unwrap_or(false);
+        for i in 0..n {
+            if !corner.get(l[i] as usize).copied().unwrap_or(false) {
+                continue;
+            }
+            let (mut a, b, mut c) = (
+                verts[l[(i + n - 1) % n] as usize],
+                verts[l[i] as usize],
+                verts[l[(i + 1) % n] as usize],
+            );
+            if rev {
+                std::mem::swap(&mut a, &mut c);
+            }
+            let (u, w) = (geom::sub(b, a), geom::sub(c, b));
+            let turn = geom::cross(u, w).atan2(geom::dot(u, w));
+            let interior = std::f64::consts::PI - turn;
+            let k = (interior / std::f64::consts::FRAC_PI_2).round().max(1.0);
+            cap = cap.min((interior / k).sin());
+        }
+    }
+    cap
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -471,5 +505,22 @@ mod tests {
             "{}",
             qq.boundary_hausdorff_rel
         );
+    }
+
+    #[test]
+    fn the_corner_cap_is_the_sine_of_the_best_split_of_the_sharpest_corner() {
+        let corner = vec![true; 4];
+        // a square: every corner one quad of 90°
+        let sq = [[0.0, 0.0], [1.0, 0.0], [1.0, 1.0], [0.0, 1.0]];
+        let cap = corner_sj_cap(&sq, &[vec![0, 1, 2, 3]], &[false], &corner);
+        assert!((cap - 1.0).abs() < 1e-12, "{cap}");
+        // the same square as a hole (clockwise around the domain): 270° corners, three quads of 90° each
+        let cap = corner_sj_cap(&sq, &[vec![0, 1, 2, 3]], &[true], &corner);
+        assert!((cap - 1.0).abs() < 1e-12, "{cap}");
+        // a 20° tip
+        let t = 20f64.to_radians();
+        let tri = [[0.0, 0.0], [1.0, 0.0], [t.cos(), t.sin()]];
+        let cap = corner_sj_cap(&tri, &[vec![0, 1, 2]], &[false], &corner);
+        assert!((cap - t.sin()).abs() < 1e-12, "{cap}");
     }
 }
