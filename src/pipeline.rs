@@ -615,9 +615,8 @@ pub fn mesh(req: &MeshRequest, limits: &Limits, budget: &Budget) -> Result<Meshe
             retries += 1;
             continue;
         }
-        // the variants in order, not after a boundary re-run
-        let mut next =
-            !stop && time_for_more && variant + 1 < QUADCOVER_VARIANTS.len() && boundary_runs == 0;
+        // the variants in order (after the boundary re-runs of the best mesh, below)
+        let mut next = !stop && time_for_more && variant + 1 < QUADCOVER_VARIANTS.len();
         let res = res.map(|mut qc| {
             if let Some(o) = qc.quantization.as_object_mut() {
                 o.insert("refinement_retries".into(), serde_json::json!(retries));
@@ -730,7 +729,19 @@ pub fn mesh(req: &MeshRequest, limits: &Limits, budget: &Budget) -> Result<Meshe
                 ));
             }
         }
-        // a failed variant or a mesh off the boundary: the next variant; a run only for quality is the last
+        // the best mesh off the boundary: first its variant again with the size reduced where it is off
+        if let Some(b) = best.as_ref().filter(|_| !quality_run) {
+            if let Some(v) = boundary_rerun(b, &mut boundary_runs, time_for_more && !stop) {
+                extra.extend(
+                    b.off
+                        .iter()
+                        .map(|&x| (x, QUADCOVER_BOUNDARY_SIZE * local_size(&p.tm, x))),
+                );
+                variant = v;
+                continue;
+            }
+        }
+        // a failed variant or a mesh still off the boundary: the next variant; a run only for quality is the last
         if next && !quality_run {
             quality_run = best
                 .as_ref()
@@ -739,16 +750,6 @@ pub fn mesh(req: &MeshRequest, limits: &Limits, budget: &Budget) -> Result<Meshe
             continue;
         }
         if let Some(b) = best.take() {
-            if let Some(v) = boundary_rerun(&b, &mut boundary_runs, time_for_more && !stop) {
-                extra.extend(
-                    b.off
-                        .iter()
-                        .map(|&x| (x, QUADCOVER_BOUNDARY_SIZE * local_size(&p.tm, x))),
-                );
-                variant = v;
-                best = Some(b);
-                continue;
-            }
             return Ok(b.answer);
         }
         break;
@@ -1137,7 +1138,7 @@ fn quadcover_mesh(
     let (slides, chords, moves) = if optimize {
         let steps = crate::multi::extend_steps(&p.tm, &p.steps, &so.mesh);
         let slides = crate::boundary_fit::fit_boundary(&mut quads, &so.mesh, &steps);
-        let chords = crate::refine::refine_chords(&mut quads, &so.mesh, &steps);
+        let chords = crate::refine::refine_chords(&mut quads, &so.mesh, &steps, budget)?;
         (
             slides,
             chords,
@@ -1145,7 +1146,7 @@ fn quadcover_mesh(
         )
     } else {
         let slides = crate::boundary_fit::fit_boundary(&mut quads, &so.mesh, &[]);
-        let chords = crate::refine::refine_chords(&mut quads, &so.mesh, &[]);
+        let chords = crate::refine::refine_chords(&mut quads, &so.mesh, &[], budget)?;
         (
             slides,
             chords,

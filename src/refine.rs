@@ -14,7 +14,9 @@
 //! the interior smoothing follows.
 
 use crate::boundary_fit::{seg_dist, LoopParam, TOLERANCE};
+use crate::budget::Budget;
 use crate::geom::{self, P2};
+use crate::problem::Problem;
 use crate::quadmesh::QuadMesh;
 use crate::quality::quad_min_sj;
 use crate::trimesh::TriMesh;
@@ -52,14 +54,23 @@ fn ekey(a: u32, b: u32) -> (u32, u32) {
 }
 
 /// Splits the chords through boundary edges more than TOLERANCE·h off the polyline. `steps`: per step, per vertex
-/// of `tm` (empty for a single geometry). Returns the number of chords split.
-pub fn refine_chords(q: &mut QuadMesh, tm: &TriMesh, steps: &[Vec<P2>]) -> usize {
+/// of `tm` (empty for a single geometry). Returns the number of chords split; the budget is checked before each.
+pub fn refine_chords(
+    q: &mut QuadMesh,
+    tm: &TriMesh,
+    steps: &[Vec<P2>],
+    budget: &Budget,
+) -> Result<usize, Problem> {
     let mut split = 0;
     let limit = quad_limit(q, tm.h);
-    while split < MAX_CHORDS && refine_round(q, tm, steps, limit.saturating_sub(q.quads.len())) {
+    while split < MAX_CHORDS {
+        budget.check("chord refinement")?;
+        if !refine_round(q, tm, steps, limit.saturating_sub(q.quads.len())) {
+            break;
+        }
         split += 1;
     }
-    split
+    Ok(split)
 }
 
 /// Per boundary quad edge (a, b): its loop and the largest distance of the polyline vertices between a and b from it.
@@ -471,7 +482,6 @@ fn at(tm: &TriMesh, o: Origin) -> P2 {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::budget::Budget;
     use crate::quadmesh::MIN_CORNER_SJ;
 
     /// Largest distance (in h) of a triangulation boundary vertex from the quad boundary.
@@ -535,7 +545,7 @@ mod tests {
         crate::boundary_fit::fit_boundary(&mut q, &so.mesh, &[]);
         let (before, irr, nq) = (deviation(&q, &so.mesh), irregular(&q), q.quads.len());
         assert!(before > 0.05, "nothing to refine: {before:.3} h");
-        let chords = refine_chords(&mut q, &so.mesh, &[]);
+        let chords = refine_chords(&mut q, &so.mesh, &[], &b).expect("in time");
         let after = deviation(&q, &so.mesh);
         assert!(chords > 0);
         assert!(
@@ -607,7 +617,10 @@ mod tests {
             deviation(&q, &tm) > TOLERANCE,
             "the dip is off the quad edge"
         );
-        assert_eq!(refine_chords(&mut q, &tm, &[]), 1);
+        assert_eq!(
+            refine_chords(&mut q, &tm, &[], &Budget::unlimited()).expect("in time"),
+            1
+        );
         assert_eq!(q.quads.len(), 2);
         assert_eq!(q.loops[0].len(), 6);
         let user = |v: u32| d.transform.to_user(q.verts[v as usize]);
