@@ -271,13 +271,15 @@ pub fn fit_boundary(q: &mut QuadMesh, tm: &TriMesh, steps: &[Vec<P2>]) -> usize 
     slides
 }
 
+/// Test support shared with src/refine.rs: the quads of a shared shape straight from extraction, and their
+/// deviation from the polyline.
 #[cfg(test)]
-mod tests {
+pub(crate) mod test_support {
     use super::*;
     use crate::budget::Budget;
 
     /// Largest distance of the triangulation's boundary vertices from the quad boundary chains, in h.
-    fn deviation(q: &QuadMesh, tm: &TriMesh) -> f64 {
+    pub fn deviation(q: &QuadMesh, tm: &TriMesh) -> f64 {
         let mut segs = Vec::new();
         for l in &q.loops {
             for i in 0..l.len() {
@@ -299,25 +301,38 @@ mod tests {
             / tm.h
     }
 
-    /// seal_ucup's chamfered corners (30° polyline vertices, not corners) are cut by the extracted quad edges; the
-    /// fit slides quad vertices onto them, lowers the deviation, and keeps every quad counter-clockwise and convex.
-    #[test]
-    fn slides_lower_the_deviation_and_keep_the_quads_valid() {
-        let path = crate::field::topology::tests::shapes_dir().join("seal_ucup.json");
-        let (_, tm) = crate::quadcover::load_shape(&path).expect("shape");
+    /// The extracted quads of shared shape `name` (uniform triangulation, the given boundary weight and soft
+    /// integers), with the triangulation they lie on.
+    pub fn extracted(name: &str, boundary_weight: f64, soft: bool) -> (TriMesh, QuadMesh) {
+        let path = crate::field::topology::tests::shapes_dir().join(format!("{name}.json"));
+        let (_, mut tm) = crate::quadcover::load_shape(&path).expect("shape");
+        tm.boundary_weight = boundary_weight;
         let b = Budget::unlimited();
         let so = crate::quadcover::seamless_stage(&tm, 0, &b).expect("seamless");
-        let qz = crate::quantize::quantize(&so, &b, false).expect("quantize");
+        let qz = crate::quantize::quantize(&so, &b, soft).expect("quantize");
         assert_eq!(qz.flipped, 0);
         let ex = crate::extract::extract(&crate::extract::IntegerGridMap {
             tm: &so.mesh,
             uv: qz.uv,
         })
         .expect("extract");
-        let mut q = ex.quads;
-        let before = deviation(&q, &so.mesh);
-        let slides = fit_boundary(&mut q, &so.mesh, &[]);
-        let after = deviation(&q, &so.mesh);
+        (so.mesh, ex.quads)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::test_support::{deviation, extracted};
+    use super::*;
+
+    /// seal_ucup's chamfered corners (30° polyline vertices, not corners) are cut by the extracted quad edges; the
+    /// fit slides quad vertices onto them, lowers the deviation, and keeps every quad counter-clockwise and convex.
+    #[test]
+    fn slides_lower_the_deviation_and_keep_the_quads_valid() {
+        let (mesh, mut q) = extracted("seal_ucup", 1.0, false);
+        let before = deviation(&q, &mesh);
+        let slides = fit_boundary(&mut q, &mesh, &[]);
+        let after = deviation(&q, &mesh);
         assert!(slides > 0, "nothing slid (deviation {before:.3} h)");
         assert!(after < before, "deviation {before:.3} -> {after:.3} h");
         for (k, quad) in q.quads.iter().enumerate() {
@@ -326,11 +341,11 @@ mod tests {
         }
         // the moved vertices sit exactly on their origins
         for (v, &(t, bary)) in q.origin.iter().enumerate() {
-            let tri = so.mesh.tris[t as usize];
+            let tri = mesh.tris[t as usize];
             let p = (0..3).fold([0.0, 0.0], |acc, i| {
-                geom::add(acc, geom::scale(so.mesh.verts[tri[i] as usize], bary[i]))
+                geom::add(acc, geom::scale(mesh.verts[tri[i] as usize], bary[i]))
             });
-            assert!(geom::dist(p, q.verts[v]) < 1e-9 * so.mesh.h);
+            assert!(geom::dist(p, q.verts[v]) < 1e-9 * mesh.h);
         }
     }
 }

@@ -482,30 +482,8 @@ fn at(tm: &TriMesh, o: Origin) -> P2 {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::boundary_fit::test_support::{deviation, extracted};
     use crate::quadmesh::MIN_CORNER_SJ;
-
-    /// Largest distance (in h) of a triangulation boundary vertex from the quad boundary.
-    fn deviation(q: &QuadMesh, tm: &TriMesh) -> f64 {
-        let mut segs = Vec::new();
-        for l in &q.loops {
-            for i in 0..l.len() {
-                segs.push((
-                    q.verts[l[i] as usize],
-                    q.verts[l[(i + 1) % l.len()] as usize],
-                ));
-            }
-        }
-        tm.loops
-            .iter()
-            .flatten()
-            .map(|&v| {
-                segs.iter()
-                    .map(|&(a, b)| seg_dist(tm.verts[v as usize], a, b))
-                    .fold(f64::INFINITY, f64::min)
-            })
-            .fold(0.0, f64::max)
-            / tm.h
-    }
 
     /// Interior vertices with other than four quads, boundary ones with other than two (corners excluded).
     fn irregular(q: &QuadMesh) -> usize {
@@ -529,24 +507,13 @@ mod tests {
     /// are quad edges, and every vertex on its origin.
     #[test]
     fn chord_splits_bring_bracket_closer_to_its_boundary() {
-        let path = crate::field::topology::tests::shapes_dir().join("bracket.json");
-        let (_, mut tm) = crate::quadcover::load_shape(&path).expect("shape");
-        tm.boundary_weight = 50.0;
+        let (mesh, mut q) = extracted("bracket", 50.0, true);
         let b = Budget::unlimited();
-        let so = crate::quadcover::seamless_stage(&tm, 0, &b).expect("seamless");
-        let qz = crate::quantize::quantize(&so, &b, true).expect("quantize");
-        assert_eq!(qz.flipped, 0);
-        let ex = crate::extract::extract(&crate::extract::IntegerGridMap {
-            tm: &so.mesh,
-            uv: qz.uv,
-        })
-        .expect("extract");
-        let mut q = ex.quads;
-        crate::boundary_fit::fit_boundary(&mut q, &so.mesh, &[]);
-        let (before, irr, nq) = (deviation(&q, &so.mesh), irregular(&q), q.quads.len());
+        crate::boundary_fit::fit_boundary(&mut q, &mesh, &[]);
+        let (before, irr, nq) = (deviation(&q, &mesh), irregular(&q), q.quads.len());
         assert!(before > 0.05, "nothing to refine: {before:.3} h");
-        let chords = refine_chords(&mut q, &so.mesh, &[], &b).expect("in time");
-        let after = deviation(&q, &so.mesh);
+        let chords = refine_chords(&mut q, &mesh, &[], &b).expect("in time");
+        let after = deviation(&q, &mesh);
         assert!(chords > 0);
         assert!(
             after <= before - 0.05,
@@ -555,7 +522,7 @@ mod tests {
         );
         assert_eq!(irregular(&q), irr, "irregular vertices");
         let area: f64 = (0..q.quads.len()).map(|k| q.quad_area(k)).sum();
-        let per_area = q.quads.len() as f64 / (area / (so.mesh.h * so.mesh.h));
+        let per_area = q.quads.len() as f64 / (area / (mesh.h * mesh.h));
         assert!(
             q.quads.len() > nq && per_area <= MAX_PER_AREA,
             "{nq} -> {} quads, {per_area:.2} area / h²",
@@ -579,7 +546,7 @@ mod tests {
         }
         for (v, &o) in q.origin.iter().enumerate() {
             assert!(
-                geom::dist(at(&so.mesh, o), q.verts[v]) < 1e-9 * so.mesh.h,
+                geom::dist(at(&mesh, o), q.verts[v]) < 1e-9 * mesh.h,
                 "vertex {v}"
             );
         }
