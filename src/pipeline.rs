@@ -1175,50 +1175,81 @@ fn quadcover_mesh(
 
 /// (triangle, barycentric) of each point in the mesh (the nearest triangle for points on no triangle).
 pub fn locate(tm: &TriMesh, pts: &[P2]) -> Vec<(u32, [f64; 3])> {
-    let (lo, hi) = crate::geom::bbox(tm.verts.iter().copied());
-    let n = (tm.n_tris() as f64).sqrt().ceil().max(1.0) as usize;
-    let cw = ((hi[0] - lo[0]) / n as f64).max(1e-300);
-    let ch = ((hi[1] - lo[1]) / n as f64).max(1e-300);
-    let cell = |p: P2| -> (usize, usize) {
-        (
-            (((p[0] - lo[0]) / cw) as usize).min(n - 1),
-            (((p[1] - lo[1]) / ch) as usize).min(n - 1),
-        )
-    };
-    let mut grid: std::collections::HashMap<(usize, usize), Vec<u32>> =
-        std::collections::HashMap::new();
-    for t in 0..tm.n_tris() {
-        let (a, b) = crate::geom::bbox(tm.tris[t].iter().map(|&v| tm.verts[v as usize]));
-        let (x0, y0) = cell(a);
-        let (x1, y1) = cell(b);
-        for x in x0..=x1 {
-            for y in y0..=y1 {
-                grid.entry((x, y)).or_default().push(t as u32);
-            }
-        }
-    }
-    let bary = |t: usize, p: P2| -> [f64; 3] {
-        let [a, b, c] = tm.tris[t].map(|v| tm.verts[v as usize]);
-        let d = crate::geom::orient(a, b, c);
-        [
-            crate::geom::orient(b, c, p) / d,
-            crate::geom::orient(c, a, p) / d,
-            crate::geom::orient(a, b, p) / d,
-        ]
-    };
-    pts.iter()
-        .map(|&p| {
-            let mut best = (f64::NEG_INFINITY, 0u32, [1.0, 0.0, 0.0]);
-            for t in grid.get(&cell(p)).into_iter().flatten() {
-                let b = bary(*t as usize, p);
-                let m = b[0].min(b[1]).min(b[2]);
-                if m > best.0 {
-                    best = (m, *t, b);
+    Locator::new(tm).locate(pts)
+}
+
+/// Point location in a triangulation: a uniform grid of about √T × √T cells, each listing the triangles whose
+/// bounding box meets it; built once, asked many times.
+pub struct Locator {
+    tris: Vec<[P2; 3]>,
+    lo: P2,
+    cell: (f64, f64),
+    n: usize,
+    grid: std::collections::HashMap<(usize, usize), Vec<u32>>,
+}
+
+impl Locator {
+    pub fn new(tm: &TriMesh) -> Self {
+        let (lo, hi) = crate::geom::bbox(tm.verts.iter().copied());
+        let n = (tm.n_tris() as f64).sqrt().ceil().max(1.0) as usize;
+        let cw = ((hi[0] - lo[0]) / n as f64).max(1e-300);
+        let ch = ((hi[1] - lo[1]) / n as f64).max(1e-300);
+        let tris: Vec<[P2; 3]> = tm
+            .tris
+            .iter()
+            .map(|t| t.map(|v| tm.verts[v as usize]))
+            .collect();
+        let mut l = Locator {
+            tris,
+            lo,
+            cell: (cw, ch),
+            n,
+            grid: std::collections::HashMap::new(),
+        };
+        for t in 0..l.tris.len() {
+            let (a, b) = crate::geom::bbox(l.tris[t].iter().copied());
+            let (x0, y0) = l.cell_of(a);
+            let (x1, y1) = l.cell_of(b);
+            for x in x0..=x1 {
+                for y in y0..=y1 {
+                    l.grid.entry((x, y)).or_default().push(t as u32);
                 }
             }
-            (best.1, best.2)
-        })
-        .collect()
+        }
+        l
+    }
+    fn cell_of(&self, p: P2) -> (usize, usize) {
+        (
+            (((p[0] - self.lo[0]) / self.cell.0) as usize).min(self.n - 1),
+            (((p[1] - self.lo[1]) / self.cell.1) as usize).min(self.n - 1),
+        )
+    }
+    /// (triangle, barycentric) of each point: the triangle of its cell with the largest smallest barycentric
+    /// coordinate (the triangle containing it, or the nearest of its cell's).
+    pub fn locate(&self, pts: &[P2]) -> Vec<(u32, [f64; 3])> {
+        let bary = |t: usize, p: P2| -> [f64; 3] {
+            let [a, b, c] = self.tris[t];
+            let d = crate::geom::orient(a, b, c);
+            [
+                crate::geom::orient(b, c, p) / d,
+                crate::geom::orient(c, a, p) / d,
+                crate::geom::orient(a, b, p) / d,
+            ]
+        };
+        pts.iter()
+            .map(|&p| {
+                let mut best = (f64::NEG_INFINITY, 0u32, [1.0, 0.0, 0.0]);
+                for t in self.grid.get(&self.cell_of(p)).into_iter().flatten() {
+                    let b = bary(*t as usize, p);
+                    let m = b[0].min(b[1]).min(b[2]);
+                    if m > best.0 {
+                        best = (m, *t, b);
+                    }
+                }
+                (best.1, best.2)
+            })
+            .collect()
+    }
 }
 
 #[allow(clippy::too_many_arguments)]

@@ -8,7 +8,7 @@
 //! midpoint.
 //!
 //! The split adds no irregular vertex (new interior vertices have four quads, new boundary vertices two), keeps every
-//! input corner, and adds as many quads as the chord has. A chord is split only when the quads stay within
+//! input corner, and adds as many quads as the chord has (three more where it crosses itself). A chord is split only when the quads stay within
 //! `MAX_PER_AREA` · area / h² (or `MIN_ADDED` more than before), when it crosses no feature, and when its new quads have a scaled Jacobian of at
 //! least `MIN_SJ` (or the worst of the quads they replace, if lower) at the initial geometry and at every step;
 //! the interior smoothing follows.
@@ -63,14 +63,73 @@ pub fn refine_chords(
 ) -> Result<usize, Problem> {
     let mut split = 0;
     let limit = quad_limit(q, tm.h);
+    let mut ctx: Option<Context> = None;
+    // seeds (boundary edges) whose chord was refused: not tried again
+    let mut refused: HashSet<(u32, u32)> = HashSet::new();
     while split < MAX_CHORDS {
         budget.check("chord refinement")?;
-        if !refine_round(q, tm, steps, limit.saturating_sub(q.quads.len())) {
+        let room = limit.saturating_sub(q.quads.len());
+        if !refine_round(q, tm, steps, room, &mut ctx, &mut refused, budget)? {
             break;
         }
         split += 1;
     }
     Ok(split)
+}
+
+/// What the splits look up in the triangulation, built on the first split tried.
+struct Context {
+    locator: crate::pipeline::Locator,
+    /// A triangle at each triangulation vertex (triangle, corner index), u32::MAX where none.
+    tri_at: Vec<(u32, usize)>,
+    /// A triangle on each triangulation edge (by sorted vertex pair): (triangle, corner of the first, of the second).
+    tri_on: HashMap<(u32, u32), (u32, usize, usize)>,
+}
+
+impl Context {
+    fn new(tm: &TriMesh) -> Self {
+        let mut tri_at = vec![(u32::MAX, 0); tm.n_verts()];
+        let mut tri_on = HashMap::new();
+        for (t, tri) in tm.tris.iter().enumerate() {
+            for i in 0..3 {
+                let v = tri[i] as usize;
+                if tri_at[v].0 == u32::MAX {
+                    tri_at[v] = (t as u32, i);
+                }
+                let (a, b) = (tri[i], tri[(i + 1) % 3]);
+                let (k, ia, ib) = if a < b {
+                    ((a, b), i, (i + 1) % 3)
+                } else {
+                    ((b, a), (i + 1) % 3, i)
+                };
+                tri_on.entry(k).or_insert((t as u32, ia, ib));
+            }
+        }
+        Context {
+            locator: crate::pipeline::Locator::new(tm),
+            tri_at,
+            tri_on,
+        }
+    }
+    /// An origin at triangulation vertex t.
+    fn vertex_origin(&self, t: u32) -> Option<Origin> {
+        let &(k, i) = self.tri_at.get(t as usize)?;
+        if k == u32::MAX {
+            return None;
+        }
+        let mut b = [0.0; 3];
+        b[i] = 1.0;
+        Some((k, b))
+    }
+    /// An origin at fraction f from x to y on the triangulation edge (x, y).
+    fn edge_origin(&self, x: u32, y: u32, f: f64) -> Option<Origin> {
+        let (k, ia, ib) = *self.tri_on.get(&ekey(x, y))?;
+        let (ix, iy) = if x < y { (ia, ib) } else { (ib, ia) };
+        let mut b = [0.0; 3];
+        b[ix] = 1.0 - f;
+        b[iy] = f;
+        Some((k, b))
+    }
 }
 
 /// Per boundary quad edge (a, b): its loop and the largest distance of the polyline vertices between a and b from it.
@@ -104,17 +163,25 @@ fn loop_edges(q: &QuadMesh, tm: &TriMesh) -> HashMap<(u32, u32), LoopEdge> {
     out
 }
 
-/// Splits the chord of the most deviating boundary edge that can be split with at most `room` quads added; whether
-/// one was.
-fn refine_round(q: &mut QuadMesh, tm: &TriMesh, steps: &[Vec<P2>], room: usize) -> bool {
+/// Splits the chord of the most deviating boundary edge (not in `refused`) that can be split with at most `room`
+/// quads added; whether one was. A seed whose chord is refused joins `refused`.
+fn refine_round(
+    q: &mut QuadMesh,
+    tm: &TriMesh,
+    steps: &[Vec<P2>],
+    room: usize,
+    ctx: &mut Option<Context>,
+    refused: &mut HashSet<(u32, u32)>,
+    budget: &Budget,
+) -> Result<bool, Problem> {
     let h = tm.h;
     let ledges = loop_edges(q, tm);
     let mut seeds: Vec<(&(u32, u32), &LoopEdge)> = ledges
         .iter()
-        .filter(|(_, e)| e.dev > TOLERANCE * h)
+        .filter(|(k, e)| e.dev > TOLERANCE * h && !refused.contains(*k))
         .collect();
     if seeds.is_empty() {
-        return false;
+        return Ok(false);
     }
     seeds.sort_by(|x, y| y.1.dev.total_cmp(&x.1.dev).then(x.0.cmp(y.0)));
     // undirected edge -> (quad, local index of the edge's first vertex)
@@ -141,6 +208,7 @@ fn refine_round(q: &mut QuadMesh, tm: &TriMesh, steps: &[Vec<P2>], room: usize) 
         .flat_map(|l| (0..l.len()).map(|i| ekey(l[i], l[(i + 1) % l.len()])))
         .collect();
     for (&(a, b), _) in seeds {
+        budget.check("chord refinement")?;
         // the chord's edge class
         let mut class: Vec<(u32, u32)> = vec![ekey(a, b)];
         let mut in_class: HashSet<(u32, u32)> = class.iter().copied().collect();
@@ -150,9 +218,13 @@ fn refine_round(q: &mut QuadMesh, tm: &TriMesh, steps: &[Vec<P2>], room: usize) 
         while i < class.len() {
             let e = class[i];
             i += 1;
-            // a feature edge, or a boundary edge whose place on the polyline is unknown
+            // a feature edge, a boundary edge whose place on the polyline is unknown, or an edge that is neither
+            // interior (two quads) nor on a loop (one quad)
+            let around = edge_quads.get(&e).map_or(0, |v| v.len());
+            let on_loop = loop_dir.contains_key(&e);
             if feature_edges.contains(&e)
-                || (loop_edge_keys.contains(&e) && !loop_dir.contains_key(&e))
+                || (loop_edge_keys.contains(&e) && !on_loop)
+                || !((around == 2 && !on_loop) || (around == 1 && on_loop))
             {
                 ok = false;
                 break;
@@ -170,37 +242,54 @@ fn refine_round(q: &mut QuadMesh, tm: &TriMesh, steps: &[Vec<P2>], room: usize) 
                 break;
             }
         }
-        if !ok {
+        if !ok || quads.is_empty() {
             tracing::debug!(
                 dev = ledges[&(a, b)].dev / h,
                 quads = quads.len(),
-                "chord not split: longer than the room left, or on a feature"
+                "chord not split: longer than the room left, on a feature, or not a strip of quads"
             );
+            refused.insert((a, b));
             continue;
         }
-        if split_chord(q, tm, steps, &class, &quads, &ledges, &loop_dir) {
+        let ctx = ctx.get_or_insert_with(|| Context::new(tm));
+        let chord = Chord {
+            class: &class,
+            quads: &quads,
+            room,
+        };
+        if split_chord(q, tm, steps, ctx, &chord, &ledges, &loop_dir) {
             tracing::debug!(
                 dev = ledges[&(a, b)].dev / h,
                 quads = quads.len(),
                 "chord split"
             );
-            return true;
+            return Ok(true);
         }
+        refused.insert((a, b));
     }
-    false
+    Ok(false)
 }
 
-/// Splits every edge of `class` and every quad in `quads`; keeps the split when the new quads pass the quality
-/// bound, otherwise leaves `q` as it was. Returns whether it split.
+/// A chord to split: its edge class, its quads, and the most quads its split may add.
+struct Chord<'a> {
+    class: &'a [(u32, u32)],
+    quads: &'a HashSet<usize>,
+    room: usize,
+}
+
+/// Splits every edge of the chord's class and every quad of it; keeps the split when it adds at most `room` quads
+/// (a quad where the chord crosses itself becomes four) and the new quads pass the quality bound, otherwise leaves
+/// `q` as it was. Returns whether it split.
 fn split_chord(
     q: &mut QuadMesh,
     tm: &TriMesh,
     steps: &[Vec<P2>],
-    class: &[(u32, u32)],
-    quads: &HashSet<usize>,
+    ctx: &Context,
+    chord: &Chord,
     ledges: &HashMap<(u32, u32), LoopEdge>,
     loop_dir: &HashMap<(u32, u32), (u32, u32)>,
 ) -> bool {
+    let (class, quads) = (chord.class, chord.quads);
     let in_class: HashSet<(u32, u32)> = class.iter().copied().collect();
     // where each new vertex goes
     let mut places: Vec<Place> = Vec::with_capacity(class.len());
@@ -264,6 +353,9 @@ fn split_chord(
             (false, false) => return false,
         }
     }
+    if new_quads.len() - sorted.len() > chord.room {
+        return false;
+    }
     // positions and origins of the new vertices
     let mut interior_pts: Vec<P2> = Vec::new();
     for p in &places {
@@ -272,16 +364,24 @@ fn split_chord(
         }
     }
     interior_pts.extend_from_slice(&centres);
-    let located = crate::pipeline::locate(tm, &interior_pts);
+    let located = ctx.locator.locate(&interior_pts);
+    // a located point must be where it was asked for (inside the triangulation)
+    if located
+        .iter()
+        .zip(&interior_pts)
+        .any(|(&o, &p)| geom::dist(at(tm, o), p) > 1e-9 * tm.h)
+    {
+        return false;
+    }
     let mut located = located.into_iter();
     let mut new_verts: Vec<(P2, Origin, bool)> = Vec::new();
     for p in &places {
         let v = match *p {
-            Place::LoopVertex(t) => match vertex_origin(tm, t) {
+            Place::LoopVertex(t) => match ctx.vertex_origin(t) {
                 Some(o) => (tm.verts[t as usize], o, true),
                 None => return false,
             },
-            Place::LoopEdge(x, y, s) => match edge_origin(tm, x, y, s) {
+            Place::LoopEdge(x, y, s) => match ctx.edge_origin(x, y, s) {
                 Some(o) => (at(tm, o), o, true),
                 None => return false,
             },
@@ -311,19 +411,28 @@ fn split_chord(
             Some(k) => interp(tm, &steps[k], o),
         }
     };
+    // a NaN scaled Jacobian (a degenerate quad) counts as the worst
+    let sj = |p: [P2; 4]| -> f64 {
+        let s = quad_min_sj(p);
+        if s.is_nan() {
+            f64::NEG_INFINITY
+        } else {
+            s
+        }
+    };
     let worst = |qs: &mut dyn Iterator<Item = [u32; 4]>| -> f64 {
         let mut w = f64::INFINITY;
         for quad in qs {
-            w = w.min(quad_min_sj(quad.map(|i| pos(i, None))));
+            w = w.min(sj(quad.map(|i| pos(i, None))));
             for k in 0..steps.len() {
-                w = w.min(quad_min_sj(quad.map(|i| pos(i, Some(k)))));
+                w = w.min(sj(quad.map(|i| pos(i, Some(k)))));
             }
         }
         w
     };
     let before = worst(&mut sorted.iter().map(|&k| q.quads[k]));
     let after = worst(&mut new_quads.iter().copied());
-    if after.is_nan() || after < MIN_SJ.min(before) - 1e-9 {
+    if after < MIN_SJ.min(before) - 1e-9 {
         tracing::debug!(
             before,
             after,
@@ -372,7 +481,8 @@ fn boundary_place(q: &QuadMesh, tm: &TriMesh, a: u32, b: u32, li: usize) -> Opti
     let sa = lp.param(tm, q.origin[a as usize])?;
     let sb = lp.param(tm, q.origin[b as usize])?;
     let span = (sb - sa).rem_euclid(n as f64);
-    if span <= 0.0 {
+    // a quad edge along more than half its loop is not one this split understands
+    if span <= 0.0 || span > n as f64 / 2.0 {
         return None;
     }
     // the polyline from a to b: (unwrapped parameter, point)
@@ -437,35 +547,6 @@ fn boundary_place(q: &QuadMesh, tm: &TriMesh, a: u32, b: u32, li: usize) -> Opti
         }
     }
     Some(best.2)
-}
-
-/// An origin at triangulation vertex t.
-fn vertex_origin(tm: &TriMesh, t: u32) -> Option<Origin> {
-    for (k, tri) in tm.tris.iter().enumerate() {
-        if let Some(i) = tri.iter().position(|&v| v == t) {
-            let mut b = [0.0; 3];
-            b[i] = 1.0;
-            return Some((k as u32, b));
-        }
-    }
-    None
-}
-
-/// An origin at fraction f from x to y on the triangulation edge (x, y).
-fn edge_origin(tm: &TriMesh, x: u32, y: u32, f: f64) -> Option<Origin> {
-    for (k, tri) in tm.tris.iter().enumerate() {
-        let (Some(i), Some(j)) = (
-            tri.iter().position(|&v| v == x),
-            tri.iter().position(|&v| v == y),
-        ) else {
-            continue;
-        };
-        let mut b = [0.0; 3];
-        b[i] = 1.0 - f;
-        b[j] = f;
-        return Some((k as u32, b));
-    }
-    None
 }
 
 fn interp(tm: &TriMesh, pos: &[P2], o: Origin) -> P2 {
@@ -567,13 +648,14 @@ mod tests {
         let (d, tm) = crate::quadcover::load_shape(&path).expect("shape");
         let _ = std::fs::remove_file(&path);
         let pv = |i: usize| tm.point_vertex[i];
+        let test_ctx = Context::new(&tm);
         let ids = [pv(0), pv(2), pv(3), pv(4)];
         let mut q = QuadMesh {
             verts: ids.iter().map(|&v| tm.verts[v as usize]).collect(),
             quads: vec![[0, 1, 2, 3]],
             origin: ids
                 .iter()
-                .map(|&v| vertex_origin(&tm, v).expect("origin"))
+                .map(|&v| test_ctx.vertex_origin(v).expect("origin"))
                 .collect(),
             loops: vec![vec![0, 1, 2, 3]],
             features: Vec::new(),

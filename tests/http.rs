@@ -295,6 +295,36 @@ async fn bad_input_table() {
     );
 }
 
+/// Reproducibility: the same request with the same seed gives the same mesh, vertex for vertex (shapes that go
+/// through the variants, boundary re-runs, chord splits and a seeded dipole search).
+#[tokio::test]
+async fn the_same_request_and_seed_give_the_same_mesh() {
+    let app = app();
+    for name in ["bracket", "seal_glazing", "plate_holes", "star5_tip20"] {
+        let mut req: Value = serde_json::from_str(&shape(name)).expect("json");
+        req["options"]["seed"] = json!(7);
+        let mesh = |a: &common::Answer| {
+            let j = a.json();
+            (
+                j["vertices"].clone(),
+                j["quads"].clone(),
+                j["diagnostics"]["algorithm"].clone(),
+            )
+        };
+        let first = post(&app, "/quadmesh", req.to_string()).await;
+        let second = post(&app, "/quadmesh", req.to_string()).await;
+        assert_eq!(first.status, StatusCode::OK, "{name}");
+        assert_eq!(second.status, StatusCode::OK, "{name}");
+        let (a, b) = (mesh(&first), mesh(&second));
+        assert!(
+            a.1.as_array().is_some_and(|q| !q.is_empty()),
+            "{name}: no quads"
+        );
+        assert_eq!(a.2, "quadcover", "{name}");
+        assert!(a == b, "{name}: two answers to the same request differ");
+    }
+}
+
 #[tokio::test]
 async fn every_shared_shape_meshes_with_tri_split() {
     let app = app();
