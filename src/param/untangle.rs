@@ -14,6 +14,10 @@ use crate::trimesh::TriMesh;
 const LAMBDA: f64 = 1.0 / 128.0;
 /// Floor of the ε reduction rate σ (the paper uses 0.1).
 const SIGMA_MIN: f64 = 0.5;
+/// Smallest regularisation ε.
+const EPS_FLOOR: f64 = 1e-9;
+/// Outer iterations at the ε floor without a better worst triangle after which the optimiser stops.
+const STALL_ITERATIONS: usize = 3;
 
 fn chi(d: f64, eps: f64) -> f64 {
     let s = (eps * eps + d * d).sqrt();
@@ -496,6 +500,7 @@ pub fn untangle(
     let (_, dmin0) = pb.eval(&z, 1.0, None);
     let mut eps = (1e-10 + 0.04 * dmin0.min(0.0).powi(2)).sqrt();
     let mut iterations = 0;
+    let (mut best_dmin, mut stalled) = (f64::NEG_INFINITY, 0);
     for _outer in 0..60 {
         let e_prev = pb.eval(&z, eps, None).0;
         iterations += newton(&mut pb, &mut z, eps, &mut solver, npat, 12, budget)?;
@@ -503,11 +508,22 @@ pub fn untangle(
         let sigma = (1.0 - e / e_prev).max(SIGMA_MIN);
         let mu = (1.0 - sigma) * chi(dmin, eps);
         eps = if dmin < mu {
-            (2.0 * (mu * (mu - dmin)).sqrt()).max(1e-9)
+            (2.0 * (mu * (mu - dmin)).sqrt()).max(EPS_FLOOR)
         } else {
-            1e-9
+            EPS_FLOOR
         };
         let done = dmin > 0.0 && ((e_prev - e) / e).abs() < 1e-5;
+        // stalled: eps at its floor and the worst triangle no longer improving (a triangle the held integers
+        // leave degenerate); the remaining outer iterations would not change the answer
+        if eps <= EPS_FLOOR && dmin <= 0.0 && dmin <= best_dmin + 1e-3 * best_dmin.abs() {
+            stalled += 1;
+        } else {
+            stalled = 0;
+        }
+        best_dmin = best_dmin.max(dmin);
+        if stalled >= STALL_ITERATIONS {
+            break;
+        }
 
         if done {
             break;
