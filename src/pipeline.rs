@@ -546,7 +546,8 @@ pub fn mesh(req: &MeshRequest, limits: &Limits, budget: &Budget) -> Result<Meshe
     let mut overlays = None;
     // quadcover; where the integer grid map keeps flipped triangles, the size is halved around them and quadcover
     // runs again (at most QUADCOVER_REFINE_RETRIES times); a valid mesh whose boundary is more than
-    // QUADCOVER_BOUNDARY_TARGET·h off the input, or a failed run, moves on to the next of QUADCOVER_VARIANTS while
+    // QUADCOVER_BOUNDARY_TARGET·h off the input runs again with the size reduced where it is off (at most
+    // QUADCOVER_BOUNDARY_RUNS times), then it or a failed run moves on to the next of QUADCOVER_VARIANTS while
     // time is left (the second variant also for a first mesh on the boundary but below QUADCOVER_QUALITY_RERUN_SJ);
     // the best valid mesh (Best::better_than) is answered
     let mut extra: Vec<(P2, f64)> = Vec::new();
@@ -903,8 +904,9 @@ const QUADCOVER_VARIANTS: [Tuning; 4] = [
 /// (unless the sharpest corner caps it lower: quality::corner_sj_cap).
 const QUADCOVER_QUALITY_RERUN_SJ: f64 = 0.7;
 
-/// After the variants, quadcover runs at most this many times more with the best mesh's variant and the size
-/// reduced (×QUADCOVER_BOUNDARY_SIZE) at the input points the best mesh's boundary is farthest from.
+/// While the best mesh is off the boundary, quadcover runs at most this many times more with its variant and the
+/// size reduced (×QUADCOVER_BOUNDARY_SIZE) at the input points its boundary is farthest from, before the next
+/// variant is tried.
 const QUADCOVER_BOUNDARY_RUNS: usize = 3;
 const QUADCOVER_BOUNDARY_SIZE: f64 = 0.6;
 
