@@ -135,15 +135,8 @@ pub fn fit_boundary(q: &mut QuadMesh, tm: &TriMesh, steps: &[Vec<P2>]) -> usize 
         }
         w
     };
-    // a triangle at each triangulation vertex, for the origin of a vertex moved onto it
-    let mut tri_at: Vec<(u32, usize)> = vec![(u32::MAX, 0); tm.n_verts()];
-    for (t, tri) in tm.tris.iter().enumerate() {
-        for (i, &v) in tri.iter().enumerate() {
-            if tri_at[v as usize].0 == u32::MAX {
-                tri_at[v as usize] = (t as u32, i);
-            }
-        }
-    }
+    // the origin of a vertex moved onto a triangulation vertex
+    let vertex_origin = tm.vertex_origins();
     let mut slides = 0;
     for (li, qloop) in q.loops.clone().iter().enumerate() {
         let Some(tloop) = tm.loops.get(li) else {
@@ -182,13 +175,9 @@ pub fn fit_boundary(q: &mut QuadMesh, tm: &TriMesh, steps: &[Vec<P2>]) -> usize 
                     if is_corner[v] || !q.on_boundary[v] {
                         continue;
                     }
-                    let (t, i) = tri_at[p as usize];
-                    if t == u32::MAX {
+                    let Some(origin) = vertex_origin[p as usize] else {
                         continue;
-                    }
-                    let mut bary = [0.0; 3];
-                    bary[i] = 1.0;
-                    let origin = (t, bary);
+                    };
                     // the deviation of the two boundary edges at v, before and after
                     let k = qloop.iter().position(|&x| x as usize == v).unwrap_or(0);
                     let (u, w) = (qloop[(k + m - 1) % m] as usize, qloop[(k + 1) % m] as usize);

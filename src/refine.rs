@@ -80,22 +80,17 @@ pub fn refine_chords(
 /// What the splits look up in the triangulation, built on the first split tried.
 struct Context {
     locator: crate::pipeline::Locator,
-    /// A triangle at each triangulation vertex (triangle, corner index), u32::MAX where none.
-    tri_at: Vec<(u32, usize)>,
+    /// The origin of each triangulation vertex itself (TriMesh::vertex_origins).
+    vertex_origin: Vec<Option<Origin>>,
     /// A triangle on each triangulation edge (by sorted vertex pair): (triangle, corner of the first, of the second).
     tri_on: HashMap<(u32, u32), (u32, usize, usize)>,
 }
 
 impl Context {
     fn new(tm: &TriMesh) -> Self {
-        let mut tri_at = vec![(u32::MAX, 0); tm.n_verts()];
         let mut tri_on = HashMap::new();
         for (t, tri) in tm.tris.iter().enumerate() {
             for i in 0..3 {
-                let v = tri[i] as usize;
-                if tri_at[v].0 == u32::MAX {
-                    tri_at[v] = (t as u32, i);
-                }
                 let (a, b) = (tri[i], tri[(i + 1) % 3]);
                 let (k, ia, ib) = if a < b {
                     ((a, b), i, (i + 1) % 3)
@@ -107,19 +102,13 @@ impl Context {
         }
         Context {
             locator: crate::pipeline::Locator::new(tm),
-            tri_at,
+            vertex_origin: tm.vertex_origins(),
             tri_on,
         }
     }
     /// An origin at triangulation vertex t.
     fn vertex_origin(&self, t: u32) -> Option<Origin> {
-        let &(k, i) = self.tri_at.get(t as usize)?;
-        if k == u32::MAX {
-            return None;
-        }
-        let mut b = [0.0; 3];
-        b[i] = 1.0;
-        Some((k, b))
+        self.vertex_origin.get(t as usize).copied().flatten()
     }
     /// An origin at fraction f from x to y on the triangulation edge (x, y).
     fn edge_origin(&self, x: u32, y: u32, f: f64) -> Option<Origin> {

@@ -39,6 +39,21 @@ pub struct TriMesh {
 }
 
 impl TriMesh {
+    /// Per vertex: the (triangle, barycentric) origin of the vertex itself, in the first triangle that has it (None
+    /// for a vertex in no triangle). Quad vertices moved onto a triangulation vertex take it as their origin.
+    pub fn vertex_origins(&self) -> Vec<Option<(u32, [f64; 3])>> {
+        let mut out = vec![None; self.n_verts()];
+        for (t, tri) in self.tris.iter().enumerate() {
+            for (i, &v) in tri.iter().enumerate() {
+                if out[v as usize].is_none() {
+                    let mut b = [0.0; 3];
+                    b[i] = 1.0;
+                    out[v as usize] = Some((t as u32, b));
+                }
+            }
+        }
+        out
+    }
     /// The local quad size of triangle t (the mean over its corners), h without a size field.
     pub fn tri_size(&self, t: usize) -> f64 {
         if self.size.len() != self.verts.len() {
