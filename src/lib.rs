@@ -1,28 +1,20 @@
 //! quadmesh: all-quad meshes of 2D CAD sections.
+//!
+//! Read bottom-up: `problem` and `budget` (errors, deadline), `request` (the API's data), `mesh` (geometry and the
+//! two mesh types), `input` (validation, triangulation), `quadcover` (the stages of the method), `multi`
+//! (multi-geometry data the stages take), `baseline` (tri-split), `quality`, `pipeline` (the one call the CLI and
+//! the service share), `io` (writers), `service` (HTTP), `bench`.
 #![allow(clippy::needless_range_loop)]
-pub mod api;
+pub mod baseline;
 pub mod bench;
-pub mod boundary_fit;
 pub mod budget;
-pub mod domain;
-pub mod extract;
-pub mod field;
-pub mod geom;
+pub mod input;
 pub mod io;
-pub mod linalg;
-pub mod meshinput;
+pub mod mesh;
 pub mod multi;
-pub mod param;
 pub mod pipeline;
 pub mod problem;
 pub mod quadcover;
-pub mod quadmesh;
 pub mod quality;
-pub mod quantize;
-pub mod refine;
 pub mod request;
-pub mod sizing;
-pub mod smooth;
-pub mod tri_split;
-pub mod triangulate;
-pub mod trimesh;
+pub mod service;

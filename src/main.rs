@@ -1,10 +1,10 @@
 //! quadmesh CLI: serve | mesh | openapi | health | bench.
 
 use clap::{Parser, Subcommand};
-use quadmesh::api::{self, AppState, Config};
 use quadmesh::budget::Budget;
 use quadmesh::pipeline::{self, Limits};
 use quadmesh::request::Format;
+use quadmesh::service::{self, AppState, Config};
 use std::path::PathBuf;
 use std::process::ExitCode;
 use std::time::Duration;
@@ -153,7 +153,7 @@ fn main() -> ExitCode {
             layers,
         } => mesh_file(&input, output.as_deref(), &layers),
         Cmd::Openapi { out } => {
-            let s = api::openapi_json();
+            let s = service::openapi_json();
             match out {
                 Some(p) => match std::fs::write(&p, s) {
                     Ok(()) => ExitCode::SUCCESS,
@@ -175,7 +175,7 @@ fn main() -> ExitCode {
             seamless,
             deform,
         } => match if seamless {
-            Ok(quadmesh::quadcover::bench_seamless(&dir))
+            Ok(quadmesh::bench::seamless::bench_seamless(&dir))
         } else if deform {
             quadmesh::bench::run_deform(&dir, repeat.max(1))
         } else {
@@ -194,13 +194,13 @@ fn main() -> ExitCode {
 }
 
 fn serve(listen: &str, cfg: Config) -> anyhow::Result<()> {
-    api::pool::tune_allocator();
+    service::pool::tune_allocator();
     let rt = tokio::runtime::Builder::new_multi_thread()
         .enable_all()
         .build()?;
     rt.block_on(async move {
         let st = AppState::new(cfg);
-        let app = api::router(st.clone());
+        let app = service::router(st.clone());
         let listener = tokio::net::TcpListener::bind(listen).await?;
         tracing::info!(listen = %listener.local_addr()?, workers = st.pool.workers(), "quadmesh serving");
         let pool = st.pool.clone();
@@ -235,7 +235,7 @@ async fn shutdown_signal() {
 }
 
 fn mesh_file(input: &std::path::Path, output: Option<&std::path::Path>, layers: &str) -> ExitCode {
-    let layers = match api::parse_layers(layers) {
+    let layers = match service::parse_layers(layers) {
         Ok(l) => l,
         Err(e) => {
             eprintln!("quadmesh mesh: --layers: {e}");
@@ -275,7 +275,7 @@ fn mesh_file(input: &std::path::Path, output: Option<&std::path::Path>, layers: 
     });
     match res {
         Ok(m) => {
-            let (_, bytes) = api::render(&m, fmt, &layers);
+            let (_, bytes) = service::render(&m, fmt, &layers);
             let written = match output {
                 Some(p) => std::fs::write(p, &bytes).map_err(|e| format!("{}: {e}", p.display())),
                 None => {

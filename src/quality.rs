@@ -1,7 +1,7 @@
 //! Quad quality (design.md §9): scaled Jacobian, shape, angles, edge ratio, irregular vertices, boundary
 //! fidelity, per step.
 
-use crate::geom::{self, P2};
+use crate::mesh::geom::{self, P2};
 use crate::request::{Quality, ShapeFigures, StepQuality};
 use std::collections::HashMap;
 
@@ -106,9 +106,9 @@ pub fn shape_figures(verts: &[P2], quads: &[[u32; 4]]) -> ShapeFigures {
         f.min_angle_deg = f.min_angle_deg.min(amin);
         f.max_angle_deg = f.max_angle_deg.max(amax);
         f.max_edge_ratio = f.max_edge_ratio.max(ratio);
-        if sj < -crate::quadmesh::MIN_CORNER_SJ {
+        if sj < -crate::mesh::quadmesh::MIN_CORNER_SJ {
             f.inverted += 1;
-        } else if sj.abs() <= crate::quadmesh::MIN_CORNER_SJ {
+        } else if sj.abs() <= crate::mesh::quadmesh::MIN_CORNER_SJ {
             f.flat += 1;
         }
     }

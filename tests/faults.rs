@@ -4,7 +4,9 @@
 //! The slow job is the largest the default limits accept: a 100 x 100 square at h = 0.2 (≈ 250,000 quads), tri-split.
 //! The tests run one at a time (they measure times on a 2-core machine).
 
-use quadmesh::api::{self, AppState, Config};
+mod common;
+use common::client;
+use quadmesh::service::{self, AppState, Config};
 use serde_json::{json, Value};
 use std::net::SocketAddr;
 use std::sync::atomic::AtomicBool;
@@ -29,7 +31,7 @@ fn small_req() -> Value {
 
 async fn start(cfg: Config) -> (SocketAddr, AppState, tokio::task::JoinHandle<()>) {
     let st = AppState::new(cfg);
-    let app = api::router(st.clone());
+    let app = service::router(st.clone());
     let listener = tokio::net::TcpListener::bind("127.0.0.1:0")
         .await
         .expect("bind");
@@ -60,18 +62,15 @@ async fn wait_for(limit: Duration, mut cond: impl FnMut() -> bool) -> Option<Dur
     None
 }
 
-async fn post(addr: SocketAddr, body: &Value) -> (u16, reqwest::header::HeaderMap, Value) {
-    let r = reqwest::Client::new()
-        .post(format!("http://{addr}/quadmesh"))
-        .header("content-type", "application/json")
-        .body(body.to_string())
-        .send()
+async fn post(
+    addr: SocketAddr,
+    body: &Value,
+) -> (u16, std::collections::BTreeMap<String, String>, Value) {
+    let r = client::post_json(addr, "/quadmesh", &body.to_string())
         .await
         .expect("send");
-    let status = r.status().as_u16();
-    let headers = r.headers().clone();
-    let j = r.json().await.unwrap_or(Value::Null);
-    (status, headers, j)
+    let j = r.json().unwrap_or(Value::Null);
+    (r.status, r.headers, j)
 }
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
@@ -182,7 +181,7 @@ async fn a_panic_in_a_stage_is_a_500_and_the_service_keeps_serving() {
             let (status, headers, j) = post(addr, &small_req()).await;
             assert_eq!(status, 500, "{stage}: {j}");
             assert_eq!(
-                headers.get("content-type").and_then(|v| v.to_str().ok()),
+                headers.get("content-type").map(String::as_str),
                 Some("application/problem+json")
             );
             assert_eq!(j["type"], "/problems/internal", "{j}");
@@ -213,10 +212,8 @@ async fn a_panic_in_a_stage_is_a_500_and_the_service_keeps_serving() {
             .await
             .expect("the worker answers");
         assert_eq!(got.ok().and_then(|r| r.ok()), Some(7));
-        let h = reqwest::get(format!("http://{addr}/healthz"))
-            .await
-            .expect("healthz");
-        assert_eq!(h.status(), 200);
+        let h = client::get(addr, "/healthz").await.expect("healthz");
+        assert_eq!(h.status, 200);
         // a request that stops at validation does not reach the hook
         let (status, _, _) = post(
             addr,
@@ -235,15 +232,8 @@ fn free_port() -> u16 {
         .expect("port")
 }
 
-async fn gauge(client: &reqwest::Client, addr: SocketAddr, name: &str) -> Option<f64> {
-    let text = client
-        .get(format!("http://{addr}/metrics"))
-        .send()
-        .await
-        .ok()?
-        .text()
-        .await
-        .ok()?;
+async fn gauge(addr: SocketAddr, name: &str) -> Option<f64> {
+    let text = client::get(addr, "/metrics").await.ok()?.text();
     text.lines()
         .find(|l| l.starts_with(name) && l[name.len()..].starts_with(' '))
         .and_then(|l| l[name.len()..].trim().parse().ok())
@@ -269,11 +259,10 @@ async fn sigterm_under_load_finishes_running_jobs_refuses_new_ones_and_exits_0()
         .stderr(std::process::Stdio::null())
         .spawn()
         .expect("spawn quadmesh serve");
-    let client = reqwest::Client::new();
     let up = async {
         for _ in 0..500 {
-            if let Ok(r) = client.get(format!("http://{addr}/healthz")).send().await {
-                if r.status() == 200 {
+            if let Ok(r) = client::get(addr, "/healthz").await {
+                if r.status == 200 {
                     return true;
                 }
             }
@@ -287,17 +276,12 @@ async fn sigterm_under_load_finishes_running_jobs_refuses_new_ones_and_exits_0()
     for _ in 0..6 {
         let req = big_req(None);
         jobs.push(tokio::spawn(async move {
-            let r = reqwest::Client::new()
-                .post(format!("http://{addr}/quadmesh"))
-                .header("content-type", "application/json")
-                .body(req.to_string())
-                .send()
-                .await;
+            let r = client::post_json(addr, "/quadmesh", &req.to_string()).await;
             match r {
                 Ok(r) => {
-                    let s = r.status().as_u16();
-                    let ra = r.headers().get("retry-after").is_some();
-                    let j: Value = r.json().await.unwrap_or(Value::Null);
+                    let s = r.status;
+                    let ra = r.header("retry-after").is_some();
+                    let j: Value = r.json().unwrap_or(Value::Null);
                     Ok((s, ra, j["type"].as_str().unwrap_or("").to_string()))
                 }
                 Err(e) => Err(e.to_string()),
@@ -306,8 +290,8 @@ async fn sigterm_under_load_finishes_running_jobs_refuses_new_ones_and_exits_0()
     }
     let mut loaded = false;
     for _ in 0..500 {
-        let run = gauge(&client, addr, "quadmesh_jobs_in_flight").await;
-        let q = gauge(&client, addr, "quadmesh_queue_depth").await;
+        let run = gauge(addr, "quadmesh_jobs_in_flight").await;
+        let q = gauge(addr, "quadmesh_queue_depth").await;
         if run == Some(2.0) && q == Some(4.0) {
             loaded = true;
             break;
@@ -315,7 +299,6 @@ async fn sigterm_under_load_finishes_running_jobs_refuses_new_ones_and_exits_0()
         tokio::time::sleep(Duration::from_millis(10)).await;
     }
     assert!(loaded, "the service never had 2 running and 4 queued jobs");
-    drop(client); // no idle keep-alive connection of ours holds the shutdown
     let t_sig = Instant::now();
     let rc = unsafe { libc::kill(child.id() as libc::pid_t, libc::SIGTERM) };
     assert_eq!(rc, 0);

@@ -203,7 +203,7 @@ async fn service_endpoints() {
 
 #[test]
 fn openapi_spec_is_current() {
-    let spec = quadmesh::api::openapi_json();
+    let spec = quadmesh::service::openapi_json();
     let path = format!("{}/openapi/openapi.json", env!("CARGO_MANIFEST_DIR"));
     if std::env::var("UPDATE_OPENAPI").is_ok() {
         std::fs::write(&path, &spec).expect("write spec");
@@ -250,7 +250,7 @@ async fn bad_input_table() {
         ("polygon steps wrong point count", "application/json", json!({"geometry": {"type":"polygon","outer": sq}, "steps": [[[0,0],[10,0],[10,10]]]}).to_string(), 422, "/steps/0"),
         ("corner angle out of range", "application/json", json!({"geometry": {"type":"polygon","outer": sq}, "options": {"corner_angle_deg": 200}}).to_string(), 422, "/options/corner_angle_deg"),
     ];
-    let small = app_with(quadmesh::api::Config {
+    let small = app_with(quadmesh::service::Config {
         max_body_bytes: 4096,
         ..Default::default()
     });

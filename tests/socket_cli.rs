@@ -1,12 +1,13 @@
 //! The service on a bound socket (real TCP, real client) and the CLI on a case file.
 
 mod common;
+use common::client;
 use std::process::Command;
 
 #[tokio::test]
 async fn bound_socket_round_trip() {
-    let st = quadmesh::api::AppState::new(quadmesh::api::Config::default());
-    let app = quadmesh::api::router(st);
+    let st = quadmesh::service::AppState::new(quadmesh::service::Config::default());
+    let app = quadmesh::service::router(st);
     let listener = tokio::net::TcpListener::bind("127.0.0.1:0")
         .await
         .expect("bind");
@@ -14,24 +15,15 @@ async fn bound_socket_round_trip() {
     let server = tokio::spawn(async move {
         let _ = axum::serve(listener, app).await;
     });
-    let client = reqwest::Client::new();
-    let r = client
-        .post(format!("http://{addr}/quadmesh"))
-        .header("content-type", "application/json")
-        .body(common::shape("l_shape"))
-        .send()
+    let r = client::post_json(addr, "/quadmesh", &common::shape("l_shape"))
         .await
         .expect("send");
-    assert_eq!(r.status(), 200);
-    assert!(r.headers().get("x-request-id").is_some());
-    let j: serde_json::Value = r.json().await.expect("json");
+    assert_eq!(r.status, 200);
+    assert!(r.header("x-request-id").is_some());
+    let j: serde_json::Value = r.json().expect("json");
     assert!(j["quads"].as_array().map_or(0, |q| q.len()) > 100);
-    let h = client
-        .get(format!("http://{addr}/healthz"))
-        .send()
-        .await
-        .expect("healthz");
-    assert_eq!(h.status(), 200);
+    let h = client::get(addr, "/healthz").await.expect("healthz");
+    assert_eq!(h.status, 200);
     // the health subcommand answers 0 against the running server, 1 against nothing
     let bin = env!("CARGO_BIN_EXE_quadmesh");
     let addr_s = addr.to_string();

@@ -1,17 +1,18 @@
 #![allow(dead_code)]
+pub mod client;
 use axum::body::Body;
 use axum::http::{Request, StatusCode};
 use axum::Router;
 use http_body_util::BodyExt;
-use quadmesh::api::{self, AppState, Config};
+use quadmesh::service::{self, AppState, Config};
 use tower::ServiceExt;
 
 pub fn app() -> Router {
-    api::router(AppState::new(Config::default()))
+    service::router(AppState::new(Config::default()))
 }
 
 pub fn app_with(cfg: Config) -> Router {
-    api::router(AppState::new(cfg))
+    service::router(AppState::new(cfg))
 }
 
 pub struct Answer {

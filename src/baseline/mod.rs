@@ -1,0 +1,3 @@
+//! The baseline mesher and last resort: every triangle split into three quads.
+
+pub mod tri_split;

@@ -1,0 +1,293 @@
+//! `quadmesh bench DIR`: every case file in DIR through the library call, with quadcover (the default, falling
+//! back to tri-split when it must) and with the tri-split baseline; per-case figures and stage times (median of
+//! the repetitions), then the summary table of issue 4 (valid meshes without fallback, median min scaled
+//! Jacobian, median irregular vertices, median time).
+
+pub mod seamless;
+
+use crate::budget::Budget;
+use crate::pipeline::{self, Limits};
+use crate::request::{Algorithm, MeshRequest};
+use std::fmt::Write;
+use std::path::Path;
+use std::time::{Duration, Instant};
+
+fn median(v: &mut [f64]) -> f64 {
+    if v.is_empty() {
+        return f64::NAN;
+    }
+    v.sort_by(f64::total_cmp);
+    let n = v.len();
+    if n % 2 == 1 {
+        v[n / 2]
+    } else {
+        0.5 * (v[n / 2 - 1] + v[n / 2])
+    }
+}
+
+/// Meshes `r` `repeat` times: the last answer and the median time in ms, or the first error's detail.
+fn mesh_repeated(r: &MeshRequest, repeat: usize) -> Result<(pipeline::Meshed, f64), String> {
+    let mut times = Vec::new();
+    let mut last = None;
+    for _ in 0..repeat.max(1) {
+        let t0 = Instant::now();
+        let m = pipeline::mesh(
+            r,
+            &Limits::default(),
+            &Budget::new(Duration::from_secs(300)),
+        )
+        .map_err(|p| p.detail)?;
+        times.push(t0.elapsed().as_secs_f64() * 1e3);
+        last = Some(m);
+    }
+    let m = last.ok_or_else(|| "no run".to_string())?;
+    Ok((m, median(&mut times)))
+}
+
+#[derive(Default)]
+struct Column {
+    ok: usize,
+    sj: Vec<f64>,
+    irr: Vec<f64>,
+    ms: Vec<f64>,
+}
+
+pub fn case_files(dir: &Path) -> Result<Vec<std::path::PathBuf>, String> {
+    let mut files: Vec<_> = std::fs::read_dir(dir)
+        .map_err(|e| format!("{}: {e}", dir.display()))?
+        .filter_map(|e| e.ok().map(|e| e.path()))
+        .filter(|p| {
+            p.extension().is_some_and(|x| x == "json")
+                && !p.to_string_lossy().ends_with(".meta.json")
+        })
+        .collect();
+    files.sort();
+    Ok(files)
+}
+
+pub fn run(dir: &Path, repeat: usize) -> Result<String, String> {
+    let files = case_files(dir)?;
+    let mut out = String::new();
+    let cores = std::thread::available_parallelism()
+        .map(|n| n.get())
+        .unwrap_or(1);
+    let _ = writeln!(
+        out,
+        "# quadmesh bench: {} cases in {}, median of {repeat} runs, {cores} cores",
+        files.len(),
+        dir.display()
+    );
+    let _ = writeln!(
+        out,
+        "{:<20} {:<10} {:>6} {:>7} {:>6} {:>6} {:>5} {:>6} {:>8} | {:<9} {:>6} {:>6} {:>5} {:>8} | stage ms (quadcover run) | fallback",
+        "case", "algorithm", "quads", "q/A/h2", "minSJ", "meanSJ", "irreg", "hd/h", "ms", "baseline", "quads", "minSJ", "irreg", "ms"
+    );
+    let mut qc = Column::default();
+    let mut ts = Column::default();
+    for f in &files {
+        let body = std::fs::read(f).map_err(|e| format!("{}: {e}", f.display()))?;
+        let req: MeshRequest = match pipeline::parse_request(&body) {
+            Ok(r) => r,
+            Err(p) => {
+                let _ = writeln!(out, "{:<20} parse error: {}", f.display(), p.detail);
+                continue;
+            }
+        };
+        let name = req.name.clone().unwrap_or_else(|| {
+            f.file_stem()
+                .map(|s| s.to_string_lossy().into_owned())
+                .unwrap_or_default()
+        });
+        let mut parts = [String::new(), String::new()];
+        let mut fallback = String::new();
+        for (k, algo) in [Algorithm::Quadcover, Algorithm::TriSplit]
+            .into_iter()
+            .enumerate()
+        {
+            let mut r = req.clone();
+            let mut o = r.options.clone().unwrap_or_default();
+            o.algorithm = Some(algo);
+            r.options = Some(o);
+            let (last, ms) = match mesh_repeated(&r, repeat) {
+                Ok(x) => x,
+                Err(detail) => {
+                    parts[k] = format!("error: {detail} ");
+                    continue;
+                }
+            };
+            let m = last;
+            let a = &m.answer;
+            let q = &a.quality;
+            let irr = (q.irregular_interior + q.irregular_boundary) as f64;
+            let col = if k == 0 { &mut qc } else { &mut ts };
+            let valid = q.figures.inverted == 0
+                && q.figures.flat == 0
+                && a.diagnostics.fallback_reason.is_none();
+            if valid {
+                col.ok += 1;
+            }
+            col.sj.push(q.figures.min_scaled_jacobian);
+            col.irr.push(irr);
+            col.ms.push(ms);
+            if k == 0 {
+                let h = a.diagnostics.target_edge_length;
+                let area: f64 = a
+                    .quads
+                    .iter()
+                    .map(|qq| crate::mesh::geom::loop_area(&qq.map(|i| a.vertices[i as usize])))
+                    .sum();
+                parts[0] = format!(
+                    "{:<10} {:>6} {:>7.2} {:>6.3} {:>6.3} {:>5} {:>6.3} {:>8.1}",
+                    a.diagnostics.algorithm,
+                    a.quads.len(),
+                    a.quads.len() as f64 / (area / (h * h)),
+                    q.figures.min_scaled_jacobian,
+                    q.figures.mean_scaled_jacobian,
+                    irr,
+                    q.boundary_hausdorff_rel,
+                    ms
+                );
+                // stage times of the last run, then the fallback reason if any
+                let stages: Vec<String> = a
+                    .timings_ms
+                    .iter()
+                    .filter(|(_, &v)| v >= 0.05)
+                    .map(|(k, v)| format!("{k}={v:.1}"))
+                    .collect();
+                fallback = format!(
+                    "{}{}",
+                    stages.join(" "),
+                    a.diagnostics
+                        .fallback_reason
+                        .as_ref()
+                        .map(|r| format!(" | fallback: {r}"))
+                        .unwrap_or_default()
+                );
+            } else {
+                parts[1] = format!(
+                    "{:<9} {:>6} {:>6.3} {:>5} {:>8.1}",
+                    "tri-split",
+                    a.quads.len(),
+                    q.figures.min_scaled_jacobian,
+                    irr,
+                    ms
+                );
+            }
+        }
+        let _ = writeln!(out, "{name:<20} {} | {} | {fallback}", parts[0], parts[1]);
+    }
+    let n = files.len();
+    let _ = writeln!(out);
+    let _ = writeln!(
+        out,
+        "| | quadcover (default, with fallback) | tri-split baseline |"
+    );
+    let _ = writeln!(out, "|---|---|---|");
+    let _ = writeln!(
+        out,
+        "| all-quad valid meshes without fallback | {} / {n} | {} / {n} |",
+        qc.ok, ts.ok
+    );
+    let _ = writeln!(
+        out,
+        "| median of per-shape min scaled Jacobian | {:.3} | {:.3} |",
+        median(&mut qc.sj),
+        median(&mut ts.sj)
+    );
+    let _ = writeln!(
+        out,
+        "| median irregular vertices per shape | {:.0} | {:.0} |",
+        median(&mut qc.irr),
+        median(&mut ts.irr)
+    );
+    let _ = writeln!(
+        out,
+        "| median meshing time (library call) | {:.1} ms | {:.1} ms |",
+        median(&mut qc.ms),
+        median(&mut ts.ms)
+    );
+    Ok(out)
+}
+
+/// `quadmesh bench --deform DIR`: every case with steps, single-geometry (`steps_mode` evaluate) beside
+/// multi-geometry (optimize): quads, worst min scaled Jacobian over the steps and its step, first flat or inverted
+/// step, time (median of `repeat` runs).
+pub fn run_deform(dir: &Path, repeat: usize) -> Result<String, String> {
+    use crate::request::StepsMode;
+    let files = case_files(dir)?;
+    let mut out = String::new();
+    let _ = writeln!(
+        out,
+        "# quadmesh bench --deform: {} cases in {}, median of {repeat} runs",
+        files.len(),
+        dir.display()
+    );
+    let _ = writeln!(
+        out,
+        "{:<16} {:<9} {:<10} {:>6} {:>8} {:>5} {:>6} {:>8}",
+        "case", "mode", "algorithm", "quads", "worstSJ", "step", "flat@", "ms"
+    );
+    for f in &files {
+        let body = std::fs::read(f).map_err(|e| format!("{}: {e}", f.display()))?;
+        let req: MeshRequest = match pipeline::parse_request(&body) {
+            Ok(r) => r,
+            Err(p) => {
+                let _ = writeln!(out, "{:<16} parse error: {}", f.display(), p.detail);
+                continue;
+            }
+        };
+        let name = req.name.clone().unwrap_or_else(|| {
+            f.file_stem()
+                .map(|s| s.to_string_lossy().into_owned())
+                .unwrap_or_default()
+        });
+        for mode in [StepsMode::Evaluate, StepsMode::Optimize] {
+            let mut r = req.clone();
+            let mut o = r.options.clone().unwrap_or_default();
+            o.steps_mode = Some(mode);
+            r.options = Some(o);
+            let label = if mode == StepsMode::Evaluate {
+                "evaluate"
+            } else {
+                "optimize"
+            };
+            let (m, ms) = match mesh_repeated(&r, repeat) {
+                Ok(x) => x,
+                Err(detail) => {
+                    let _ = writeln!(out, "{name:<16} {label:<9} error: {detail}");
+                    continue;
+                }
+            };
+            let a = &m.answer;
+            let per = a.quality.per_step.clone().unwrap_or_default();
+            let worst = per
+                .iter()
+                .min_by(|x, y| {
+                    x.figures
+                        .min_scaled_jacobian
+                        .total_cmp(&y.figures.min_scaled_jacobian)
+                })
+                .map(|s| (s.figures.min_scaled_jacobian, s.step));
+            let flat = per
+                .iter()
+                .find(|s| s.figures.flat > 0 || s.figures.inverted > 0)
+                .map_or("-".to_string(), |s| s.step.to_string());
+            let (w, ws) = worst.unwrap_or((f64::NAN, 0));
+            let _ = writeln!(
+                out,
+                "{name:<16} {label:<9} {:<10} {:>6} {:>8.4} {:>5} {:>6} {:>8.0}{}",
+                a.diagnostics.algorithm,
+                a.quads.len(),
+                w,
+                ws,
+                flat,
+                ms,
+                a.diagnostics
+                    .fallback_reason
+                    .as_ref()
+                    .map_or(String::new(), |r| format!("  fallback: {r}"))
+            );
+        }
+    }
+    Ok(out)
+}

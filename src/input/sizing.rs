@@ -1,0 +1,408 @@
+//! Local quad size (design.md §6, thin parts): a size field L(x) ≤ h from the boundary, so that quadcover refines
+//! where one size h cannot fit the input:
+//! - small holes: a loop shorter than SMALL_LOOP·h gets L ≤ perimeter/SMALL_LOOP at its vertices;
+//! - short chains: two corners less than h apart along the boundary get L ≤ that length;
+//! - thickness: a boundary point whose inward normal meets the boundary again at distance t < THIN·h gets
+//!   L ≤ t/THIN, so that the part has at least THIN quads across before rounding (and one after).
+//!
+//! The field is graded, L(x) = min_s (L_s + GRADE·|x − x_s|) ≤ h, and bounded below by MIN_FRACTION·h. It is
+//! evaluated through a grid of cells of size h, each listing the sources whose influence reaches it.
+
+use crate::budget::Budget;
+use crate::mesh::geom::{self, P2};
+use crate::problem::Result;
+use std::collections::HashMap;
+
+/// Quads across a thin part before rounding.
+const THIN: f64 = 1.6;
+/// Growth of the size per unit distance.
+const GRADE: f64 = 0.3;
+/// Smallest size, in h.
+pub const MIN_FRACTION: f64 = 0.05;
+/// Quads around a small hole.
+const SMALL_LOOP: f64 = 6.0;
+/// Boundary samples per h for the thickness rays.
+const SAMPLES_PER_H: f64 = 3.0;
+
+#[derive(Debug, Clone)]
+pub struct SizeField {
+    h: f64,
+    sources: Vec<(P2, f64)>,
+    cells: HashMap<(i64, i64), Vec<u32>>,
+}
+
+/// One closed boundary loop: its points in order and which of them are corners.
+pub struct Ring<'a> {
+    pub points: &'a [P2],
+    pub corner: &'a [bool],
+}
+
+impl SizeField {
+    /// The uniform field L = h.
+    pub fn uniform(h: f64) -> SizeField {
+        SizeField {
+            h,
+            sources: Vec::new(),
+            cells: HashMap::new(),
+        }
+    }
+
+    /// The field of closed boundary rings (domain on the left of each), with `extra` sources (point, size).
+    pub fn from_rings(
+        rings: &[Ring<'_>],
+        h: f64,
+        extra: &[(P2, f64)],
+        budget: &Budget,
+    ) -> Result<SizeField> {
+        let mut sources: Vec<(P2, f64)> = extra.iter().map(|&(p, l)| (p, clamp(l, h))).collect();
+        small_loop_sources(rings, h, &mut sources);
+        short_chain_sources(rings, h, &mut sources);
+        thickness_sources(rings, h, budget, &mut sources)?;
+        let mut f = SizeField {
+            h,
+            sources,
+            cells: HashMap::new(),
+        };
+        for (i, &(p, l)) in f.sources.iter().enumerate() {
+            let reach = (h - l) / GRADE;
+            let (lo, hi) = (
+                f.cell([p[0] - reach, p[1] - reach]),
+                f.cell([p[0] + reach, p[1] + reach]),
+            );
+            for cx in lo.0..=hi.0 {
+                for cy in lo.1..=hi.1 {
+                    f.cells.entry((cx, cy)).or_default().push(i as u32);
+                }
+            }
+        }
+        Ok(f)
+    }
+
+    fn cell(&self, p: P2) -> (i64, i64) {
+        (
+            (p[0] / self.h).floor() as i64,
+            (p[1] / self.h).floor() as i64,
+        )
+    }
+
+    /// L(x), in (MIN_FRACTION·h, h].
+    pub fn at(&self, p: P2) -> f64 {
+        let mut l = self.h;
+        if let Some(list) = self.cells.get(&self.cell(p)) {
+            for &i in list {
+                let (q, ls) = self.sources[i as usize];
+                l = l.min(ls + GRADE * geom::dist(p, q));
+            }
+        }
+        l
+    }
+
+    /// Whether the field is smaller than h anywhere.
+    pub fn is_uniform(&self) -> bool {
+        self.sources.is_empty()
+    }
+
+    pub fn n_sources(&self) -> usize {
+        self.sources.len()
+    }
+
+    /// `from_rings` of (points, corner flags) pairs.
+    fn from_owned_rings(
+        rings: &[(Vec<P2>, Vec<bool>)],
+        h: f64,
+        extra: &[(P2, f64)],
+        budget: &Budget,
+    ) -> Result<SizeField> {
+        let rs: Vec<Ring<'_>> = rings
+            .iter()
+            .map(|(p, c)| Ring {
+                points: p,
+                corner: c,
+            })
+            .collect();
+        SizeField::from_rings(&rs, h, extra, budget)
+    }
+
+    /// The field of a polygon domain's rings (corners as the domain defines them).
+    pub fn for_domain(
+        d: &crate::input::domain::PolygonDomain,
+        h: f64,
+        extra: &[(P2, f64)],
+        budget: &Budget,
+    ) -> Result<SizeField> {
+        let rings: Vec<(Vec<P2>, Vec<bool>)> = d
+            .rings
+            .iter()
+            .map(|r| {
+                (
+                    r.iter().map(|&i| d.points[i]).collect(),
+                    r.iter()
+                        .map(|&i| d.corner[d.rep(i)] || d.corner[i])
+                        .collect(),
+                )
+            })
+            .collect();
+        SizeField::from_owned_rings(&rings, h, extra, budget)
+    }
+
+    /// The field of a mesh's boundary loops, as per-vertex sizes (empty when uniform).
+    pub fn for_mesh(
+        tm: &crate::mesh::trimesh::TriMesh,
+        extra: &[(P2, f64)],
+        budget: &Budget,
+    ) -> Result<Vec<f64>> {
+        let rings: Vec<(Vec<P2>, Vec<bool>)> = tm
+            .loops
+            .iter()
+            .enumerate()
+            .map(|(li, l)| {
+                let mut l = l.clone();
+                if tm.loop_reversed.get(li).copied().unwrap_or(false) {
+                    l.reverse();
+                }
+                (
+                    l.iter().map(|&v| tm.verts[v as usize]).collect(),
+                    l.iter().map(|&v| tm.corner[v as usize]).collect(),
+                )
+            })
+            .collect();
+        let f = SizeField::from_owned_rings(&rings, tm.h, extra, budget)?;
+        Ok(if f.is_uniform() {
+            Vec::new()
+        } else {
+            tm.verts.iter().map(|&p| f.at(p)).collect()
+        })
+    }
+}
+
+fn clamp(l: f64, h: f64) -> f64 {
+    l.clamp(MIN_FRACTION * h, h)
+}
+
+/// A loop shorter than SMALL_LOOP·h (a small hole) needs at least SMALL_LOOP quads around it: L ≤ perimeter/SMALL_LOOP
+/// at its vertices.
+fn small_loop_sources(rings: &[Ring<'_>], h: f64, out: &mut Vec<(P2, f64)>) {
+    for r in rings {
+        let n = r.points.len();
+        let per: f64 = (0..n)
+            .map(|i| geom::dist(r.points[i], r.points[(i + 1) % n]))
+            .sum();
+        if n >= 3 && per < SMALL_LOOP * h {
+            for &p in r.points {
+                out.push((p, clamp(per / SMALL_LOOP, h)));
+            }
+        }
+    }
+}
+
+/// Two corners closer than h along a ring (a step, a notch, a short chamfer) are both quad vertices: L ≤ the chain
+/// length between them, at both.
+fn short_chain_sources(rings: &[Ring<'_>], h: f64, out: &mut Vec<(P2, f64)>) {
+    for r in rings {
+        let n = r.points.len();
+        let corners: Vec<usize> = (0..n).filter(|&i| r.corner[i]).collect();
+        if n < 3 || corners.len() < 2 {
+            continue;
+        }
+        for (k, &i) in corners.iter().enumerate() {
+            let j = corners[(k + 1) % corners.len()];
+            let mut len = 0.0;
+            let mut x = i;
+            while x != j && len < h {
+                let y = (x + 1) % n;
+                len += geom::dist(r.points[x], r.points[y]);
+                x = y;
+            }
+            if len < h {
+                out.push((r.points[i], clamp(len, h)));
+                out.push((r.points[j], clamp(len, h)));
+            }
+        }
+    }
+}
+
+/// Sources where the inward normal of a boundary point meets the boundary again within THIN·h.
+fn thickness_sources(
+    rings: &[Ring<'_>],
+    h: f64,
+    budget: &Budget,
+    out: &mut Vec<(P2, f64)>,
+) -> Result<()> {
+    // segments in a grid of cells of size h
+    let mut segs: Vec<(P2, P2)> = Vec::new();
+    // per segment: (ring, index in the ring)
+    let mut seg_at: Vec<(usize, usize)> = Vec::new();
+    for (ri, r) in rings.iter().enumerate() {
+        let n = r.points.len();
+        for i in 0..n {
+            segs.push((r.points[i], r.points[(i + 1) % n]));
+            seg_at.push((ri, i));
+        }
+    }
+    let key = |p: P2| ((p[0] / h).floor() as i64, (p[1] / h).floor() as i64);
+    let mut grid: HashMap<(i64, i64), Vec<u32>> = HashMap::new();
+    for (k, &(a, b)) in segs.iter().enumerate() {
+        let (lo, hi) = (
+            key([a[0].min(b[0]), a[1].min(b[1])]),
+            key([a[0].max(b[0]), a[1].max(b[1])]),
+        );
+        if (hi.0 - lo.0 + 1) * (hi.1 - lo.1 + 1) > 1_000_000 {
+            continue; // a segment far longer than h: its own samples still find the others
+        }
+        for cx in lo.0..=hi.0 {
+            for cy in lo.1..=hi.1 {
+                grid.entry((cx, cy)).or_default().push(k as u32);
+            }
+        }
+    }
+    // acute corners (domain angle β < 90°): the sides of a wedge are not a thin part (the corner takes one quad)
+    let mut wedges: Vec<(usize, usize, P2, f64)> = Vec::new();
+    for (ri, r) in rings.iter().enumerate() {
+        let n = r.points.len();
+        for i in 0..n {
+            if !r.corner[i] || n < 3 {
+                continue;
+            }
+            let (a, b, c) = (
+                r.points[(i + n - 1) % n],
+                r.points[i],
+                r.points[(i + 1) % n],
+            );
+            let (u, v) = (geom::sub(b, a), geom::sub(c, b));
+            let beta = std::f64::consts::PI - geom::cross(u, v).atan2(geom::dot(u, v));
+            if beta < std::f64::consts::FRAC_PI_2 {
+                wedges.push((ri, i, b, (0.5 * beta).sin()));
+            }
+        }
+    }
+    // a ray from one side of a wedge to the other: both segments within WEDGE_SIDE segments of its corner, along
+    // its ring, and the width consistent with the opening
+    const WEDGE_SIDE: usize = 4;
+    let in_wedge = |k: usize, s: usize, p: P2, t: f64| {
+        let near = |seg: usize, ri: usize, ci: usize| {
+            let (r, i) = seg_at[seg];
+            let n = rings[ri].points.len();
+            // segment i joins points i and i + 1: its distance from corner ci in segments
+            r == ri && {
+                let fwd = (ci + n - i) % n; // corner after the segment
+                let back = (i + n - ci) % n; // corner before the segment
+                fwd <= WEDGE_SIDE || back <= WEDGE_SIDE
+            }
+        };
+        wedges.iter().any(|&(ri, ci, c, sn)| {
+            near(k, ri, ci) && near(s, ri, ci) && geom::dist(p, c) * 2.0 * sn <= 1.5 * t
+        })
+    };
+    let reach = THIN * h;
+    let cells = (reach / h).ceil() as i64;
+    let mut count = 0usize;
+    for (k, &(a, b)) in segs.iter().enumerate() {
+        let len = geom::dist(a, b);
+        if len <= 0.0 {
+            continue;
+        }
+        let d = [(b[0] - a[0]) / len, (b[1] - a[1]) / len];
+        let normal = [-d[1], d[0]]; // domain on the left
+        let m = ((len * SAMPLES_PER_H / h).ceil() as usize).max(1);
+        for j in 0..m {
+            count += 1;
+            if count % 4096 == 0 {
+                budget.check("sizing")?;
+            }
+            let p = geom::lerp(a, b, (j as f64 + 0.5) / m as f64);
+            let c = key(p);
+            let mut best = f64::INFINITY;
+            let mut best_seg = usize::MAX;
+            for cx in c.0 - cells..=c.0 + cells {
+                for cy in c.1 - cells..=c.1 + cells {
+                    let Some(list) = grid.get(&(cx, cy)) else {
+                        continue;
+                    };
+                    for &s in list {
+                        if s as usize == k {
+                            continue;
+                        }
+                        let (q0, q1) = segs[s as usize];
+                        if let Some(t) = ray_hit(p, normal, q0, q1) {
+                            // the far side of a thin part faces back: its direction runs against this one
+                            let e = geom::sub(q1, q0);
+                            if geom::dot(e, d) < 0.0 && t < best {
+                                best = t;
+                                best_seg = s as usize;
+                            }
+                        }
+                    }
+                }
+            }
+            if best < reach && !in_wedge(k, best_seg, p, best) {
+                // at the wall and across the part (its middle)
+                let l = clamp(best / THIN, h);
+                out.push((p, l));
+                out.push((geom::add(p, geom::scale(normal, 0.5 * best)), l));
+            }
+        }
+    }
+    Ok(())
+}
+
+/// Distance t > 0 along the ray p + t·dir to the segment [a, b], if it meets it.
+fn ray_hit(p: P2, dir: P2, a: P2, b: P2) -> Option<f64> {
+    let e = geom::sub(b, a);
+    let den = geom::cross(dir, e);
+    if den.abs() < 1e-300 {
+        return None;
+    }
+    let ap = geom::sub(a, p);
+    let t = geom::cross(ap, e) / den;
+    let s = geom::cross(ap, dir) / den;
+    (t > 1e-12 && (0.0..=1.0).contains(&s)).then_some(t)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn ring(points: &[P2]) -> (Vec<P2>, Vec<bool>) {
+        (points.to_vec(), vec![true; points.len()])
+    }
+
+    /// The field of rings (points, corner flags) at h = 1.
+    fn field(rings: &[(&[P2], &[bool])]) -> SizeField {
+        let rs: Vec<Ring<'_>> = rings
+            .iter()
+            .map(|&(points, corner)| Ring { points, corner })
+            .collect();
+        SizeField::from_rings(&rs, 1.0, &[], &Budget::unlimited()).expect("field")
+    }
+
+    #[test]
+    fn a_wide_square_is_uniform_and_a_thin_strip_is_refined() {
+        let (p, c) = ring(&[[0.0, 0.0], [10.0, 0.0], [10.0, 10.0], [0.0, 10.0]]);
+        let f = field(&[(&p, &c)]);
+        assert!(f.is_uniform());
+        assert_eq!(f.at([5.0, 5.0]), 1.0);
+        // a 10 x 0.5 strip at h = 1: 0.5 / THIN across
+        let (p, c) = ring(&[[0.0, 0.0], [10.0, 0.0], [10.0, 0.5], [0.0, 0.5]]);
+        let f = field(&[(&p, &c)]);
+        // sources every h/SAMPLES_PER_H along the walls and the middle
+        let l = f.at([5.0, 0.25]);
+        let want = 0.5 / THIN;
+        assert!(
+            l >= want - 1e-9 && l <= want + GRADE * 0.5 / SAMPLES_PER_H + 1e-9,
+            "size in the strip {l}"
+        );
+    }
+
+    #[test]
+    fn a_small_hole_is_refined_and_the_field_grades() {
+        let (o, oc) = ring(&[[0.0, 0.0], [10.0, 0.0], [10.0, 10.0], [0.0, 10.0]]);
+        // a hole of perimeter 1.2 at h = 1 (clockwise: domain on the left)
+        let (p, c) = ring(&[[5.0, 5.0], [5.0, 5.3], [5.3, 5.3], [5.3, 5.0]]);
+        let f = field(&[(&o, &oc), (&p, &c)]);
+        let l = f.at([5.0, 5.0]);
+        assert!((l - 1.2 / SMALL_LOOP).abs() < 1e-12, "size at the hole {l}");
+        // graded: at distance d the size is at most L + GRADE d, and h far away
+        assert!(f.at([5.0, 4.0]) <= l + GRADE + 1e-12);
+        assert_eq!(f.at([0.5, 9.5]), 1.0);
+    }
+}

@@ -1,0 +1,324 @@
+//! PolygonDomain -> TriMesh: constrained Delaunay triangulation (spade) with boundary and feature segments split to
+//! at most the triangle size first (spade adds no points on kept constraint edges), refinement to an area bound
+//! and a 25° angle limit, triangles classified by their centroid against the rings.
+
+use crate::budget::Budget;
+use crate::input::domain::PolygonDomain;
+use crate::input::sizing::SizeField;
+use crate::mesh::geom::{self, P2};
+use crate::mesh::trimesh::{TriMesh, NONE};
+use crate::problem::{Problem, ProblemKind, Result};
+use spade::{
+    AngleLimit, ConstrainedDelaunayTriangulation, Point2, RefinementParameters, Triangulation,
+};
+use std::collections::HashSet;
+
+/// `triangulate` with the size h everywhere.
+pub fn triangulate_uniform(
+    d: &PolygonDomain,
+    h_tri: f64,
+    h: f64,
+    budget: &Budget,
+) -> Result<TriMesh> {
+    triangulate(d, h_tri, h, &SizeField::uniform(h), budget)
+}
+
+/// Triangulates the domain with triangles of edge length about `h_tri` (internal units); `h` is recorded as the
+/// quad size of the result.
+///
+/// `size` (src/sizing.rs) refines the boundary split where the local quad size is below h (triangles of about
+/// h_tri·L/h there; the angle limit grades the interior), and becomes the mesh's per-vertex `size`.
+pub fn triangulate(
+    d: &PolygonDomain,
+    h_tri: f64,
+    h: f64,
+    size: &SizeField,
+    budget: &Budget,
+) -> Result<TriMesh> {
+    budget.check("triangulate")?;
+    let n_pts = d.points.len();
+    // unified vertices: one per representative point
+    let mut verts: Vec<P2> = Vec::new();
+    let mut vert_of_point = vec![u32::MAX; n_pts];
+    for i in 0..n_pts {
+        if d.same_as[i].is_none() {
+            vert_of_point[i] = verts.len() as u32;
+            verts.push(d.points[i]);
+        }
+    }
+    for i in 0..n_pts {
+        if let Some(r) = d.same_as[i] {
+            vert_of_point[i] = vert_of_point[r];
+        }
+    }
+    // split a segment into pieces of length <= h_tri; returns the vertex chain a..b
+    let mut constraints: Vec<[usize; 2]> = Vec::new();
+    let mut split = |verts: &mut Vec<P2>, a: u32, b: u32| -> Vec<u32> {
+        let (pa, pb) = (verts[a as usize], verts[b as usize]);
+        let local = if size.is_uniform() {
+            h_tri
+        } else {
+            let l = size
+                .at(pa)
+                .min(size.at(pb))
+                .min(size.at(geom::lerp(pa, pb, 0.5)));
+            h_tri * l / h
+        };
+        let k = ((geom::dist(pa, pb) / local).ceil() as usize).max(1);
+        let mut chain = vec![a];
+        for j in 1..k {
+            chain.push(verts.len() as u32);
+            verts.push(geom::lerp(pa, pb, j as f64 / k as f64));
+        }
+        chain.push(b);
+        for w in chain.windows(2) {
+            constraints.push([w[0] as usize, w[1] as usize]);
+        }
+        chain
+    };
+    // rings (domain on the left) as vertex chains
+    let mut ring_chains: Vec<Vec<u32>> = Vec::new();
+    for ring in &d.rings {
+        let mut chain = Vec::new();
+        for s in 0..ring.len() {
+            let (a, b) = (
+                vert_of_point[ring[s]],
+                vert_of_point[ring[(s + 1) % ring.len()]],
+            );
+            let c = split(&mut verts, a, b);
+            chain.extend_from_slice(&c[..c.len() - 1]);
+        }
+        ring_chains.push(chain);
+    }
+    let mut feature_chains: Vec<Vec<u32>> = Vec::new();
+    for f in &d.features {
+        let mut chain = vec![vert_of_point[f.points[0]]];
+        for w in f.points.windows(2) {
+            let c = split(&mut verts, vert_of_point[w[0]], vert_of_point[w[1]]);
+            chain.extend_from_slice(&c[1..]);
+        }
+        feature_chains.push(chain);
+    }
+    let n_fixed = verts.len();
+    budget.check("triangulate")?;
+
+    let pts: Vec<Point2<f64>> = verts.iter().map(|p| Point2::new(p[0], p[1])).collect();
+    let mut conflict = false;
+    let mut cdt = ConstrainedDelaunayTriangulation::<Point2<f64>>::try_bulk_load_cdt(
+        pts,
+        constraints.clone(),
+        |_| conflict = true,
+    )
+    .map_err(|e| {
+        Problem::new(
+            ProblemKind::InvalidGeometry,
+            format!("the triangulator refused the input: {e:?}"),
+        )
+    })?;
+    if conflict || cdt.num_vertices() != n_fixed {
+        return Err(Problem::at(
+            ProblemKind::InvalidGeometry,
+            "/geometry",
+            "boundary or feature segments are too close to each other to be triangulated at this size",
+        ));
+    }
+    let has_features = !d.features.is_empty();
+    let max_area = 0.5 * h_tri * h_tri;
+    let expect = (d.area / (0.4 * h_tri * h_tri)) as usize;
+    let params = RefinementParameters::<f64>::new()
+        .with_max_allowed_area(max_area)
+        .with_min_required_area(max_area * 1e-4)
+        .with_angle_limit(AngleLimit::from_deg(25.0))
+        .with_max_additional_vertices(expect * 3 + 10 * n_fixed + 1000)
+        .keep_constraint_edges()
+        .exclude_outer_faces(!has_features);
+    let result = cdt.refine(params);
+    budget.check("triangulate")?;
+    let excluded: HashSet<usize> = result.excluded_faces.iter().map(|f| f.index()).collect();
+
+    let ring_pts: Vec<Vec<P2>> = ring_chains
+        .iter()
+        .map(|c| c.iter().map(|&v| verts[v as usize]).collect())
+        .collect();
+    let all_verts: Vec<P2> = cdt
+        .vertices()
+        .map(|v| [v.position().x, v.position().y])
+        .collect();
+    let mut tris: Vec<[u32; 3]> = Vec::new();
+    for f in cdt.inner_faces() {
+        if excluded.contains(&f.fix().index()) {
+            continue;
+        }
+        let vs = f.vertices().map(|v| v.fix().index() as u32);
+        let c = f.center();
+        let c = [c.x, c.y];
+        if has_features {
+            let inside = ring_pts
+                .iter()
+                .filter(|r| geom::point_in_loop(c, r))
+                .count()
+                % 2
+                == 1;
+            if !inside {
+                continue;
+            }
+        }
+        let [a, b, cc] = vs.map(|i| all_verts[i as usize]);
+        let o = geom::orient(a, b, cc);
+        if o > 0.0 {
+            tris.push(vs);
+        } else if o < 0.0 {
+            tris.push([vs[0], vs[2], vs[1]]);
+        }
+    }
+    if tris.is_empty() {
+        return Err(Problem::at(
+            ProblemKind::InvalidGeometry,
+            "/geometry",
+            "the triangulation of the domain is empty",
+        ));
+    }
+    // compact: drop vertices used by no kept triangle (Steiner points in holes or the hull), keep input order
+    let mut used = vec![false; all_verts.len()];
+    for t in &tris {
+        for &v in t {
+            used[v as usize] = true;
+        }
+    }
+    for (v, u) in used.iter_mut().enumerate().take(n_fixed) {
+        if !*u {
+            // a boundary or feature vertex must be in the mesh
+            return Err(Problem::at(
+                ProblemKind::InvalidGeometry,
+                "/geometry",
+                format!(
+                    "boundary vertex at {:?} lost in triangulation (segments too close)",
+                    d.transform.to_user(all_verts[v])
+                ),
+            ));
+        }
+        *u = true;
+    }
+    let mut remap = vec![u32::MAX; all_verts.len()];
+    let mut new_verts = Vec::new();
+    for (v, &u) in used.iter().enumerate() {
+        if u {
+            remap[v] = new_verts.len() as u32;
+            new_verts.push(all_verts[v]);
+        }
+    }
+    let tris: Vec<[u32; 3]> = tris.iter().map(|t| t.map(|v| remap[v as usize])).collect();
+    let constraint_set: HashSet<(u32, u32)> = constraints
+        .iter()
+        .map(|c| (remap[c[0]].min(remap[c[1]]), remap[c[0]].max(remap[c[1]])))
+        .collect();
+    let opp = TriMesh::build_opp(&tris).map_err(|(t, _, why)| {
+        Problem::new(
+            ProblemKind::Internal,
+            format!("triangulation triangle {t}: {why}"),
+        )
+    })?;
+    let mut constrained = vec![false; opp.len()];
+    for (h, c) in constrained.iter_mut().enumerate() {
+        let t = tris[h / 3];
+        let (a, b) = (t[h % 3], t[(h % 3 + 1) % 3]);
+        *c = opp[h] == NONE || constraint_set.contains(&(a.min(b), a.max(b)));
+    }
+    // loops in the user's order: start at the user's first point, run in the user's direction
+    let mut loops = Vec::new();
+    let mut loop_reversed = Vec::new();
+    for (k, l) in d.loops.iter().enumerate() {
+        let mut chain: Vec<u32> = ring_chains[k].iter().map(|&v| remap[v as usize]).collect();
+        if l.reversed {
+            chain.reverse();
+        }
+        let first = remap[vert_of_point[l.user_order[0]] as usize];
+        if let Some(pos) = chain.iter().position(|&v| v == first) {
+            chain.rotate_left(pos);
+        }
+        loops.push(chain);
+        loop_reversed.push(l.reversed);
+    }
+    let features: Vec<Vec<u32>> = feature_chains
+        .iter()
+        .map(|c| c.iter().map(|&v| remap[v as usize]).collect())
+        .collect();
+    let point_vertex: Vec<u32> = vert_of_point.iter().map(|&v| remap[v as usize]).collect();
+    let new_verts_size: Vec<f64> = if size.is_uniform() {
+        Vec::new()
+    } else {
+        new_verts.iter().map(|&p| size.at(p)).collect()
+    };
+    let mut corner = vec![false; new_verts.len()];
+    let mut corners = Vec::new();
+    for p in d.corner_points() {
+        let v = point_vertex[p];
+        if !corner[v as usize] {
+            corner[v as usize] = true;
+            corners.push(v);
+        }
+    }
+    let m = TriMesh {
+        verts: new_verts,
+        tris,
+        opp,
+        constrained,
+        point_vertex,
+        loops,
+        loop_reversed,
+        features,
+        corner,
+        corners,
+        h,
+        size: if size.is_uniform() {
+            Vec::new()
+        } else {
+            new_verts_size
+        },
+        boundary_weight: 1.0,
+    };
+    m.check().map_err(|e| {
+        Problem::new(
+            ProblemKind::Internal,
+            format!("triangulation invariant: {e}"),
+        )
+    })?;
+    Ok(m)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::input::domain::validate_polygon;
+    #[test]
+    fn square_with_hole_and_feature() {
+        let outer = vec![[0., 0.], [10., 0.], [10., 10.], [0., 10.]];
+        let holes = vec![vec![[4., 4.], [4., 6.], [6., 6.], [6., 4.]]];
+        let feats = vec![vec![[1., 2.], [2.5, 5.], [1., 8.]]];
+        let d = validate_polygon(&outer, &holes, &feats, 30.0).expect("valid");
+        let h = 0.5 / d.transform.scale;
+        let m = crate::input::triangulate::triangulate_uniform(&d, h, h, &Budget::unlimited())
+            .expect("triangulates");
+        let area = m.area() * d.transform.scale.powi(2);
+        assert!((area - 96.0).abs() < 1e-9, "area {area}");
+        assert_eq!(m.loops.len(), 2);
+        assert_eq!(m.features.len(), 1);
+        // every loop and feature edge is a constrained mesh edge
+        let mut edges = HashSet::new();
+        for h in 0..m.opp.len() as u32 {
+            if m.constrained[h as usize] {
+                edges.insert((m.from(h).min(m.to(h)), m.from(h).max(m.to(h))));
+            }
+        }
+        for c in m.loops.iter() {
+            for i in 0..c.len() {
+                let (a, b) = (c[i], c[(i + 1) % c.len()]);
+                assert!(edges.contains(&(a.min(b), a.max(b))));
+            }
+        }
+        for w in m.features[0].windows(2) {
+            assert!(edges.contains(&(w[0].min(w[1]), w[0].max(w[1]))));
+        }
+        assert_eq!(m.corners.len(), 4 + 4 + 3);
+    }
+}

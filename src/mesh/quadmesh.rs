@@ -1,0 +1,103 @@
+//! `QuadMesh`: the output of every mesher, with each vertex's origin in the triangulation so that positions at
+//! every simulation step are exact barycentric interpolations.
+
+use crate::mesh::geom::{self, P2};
+
+/// Scaled Jacobian at or below which the quality report counts a quad as flat; quadcover meshes must be above it
+/// (a degenerate input meshed by tri-split may not be, and says so).
+pub const MIN_CORNER_SJ: f64 = 1e-6;
+
+#[derive(Debug, Clone)]
+pub struct QuadMesh {
+    /// Vertex positions (internal coordinates).
+    pub verts: Vec<P2>,
+    /// Counter-clockwise quads.
+    pub quads: Vec<[u32; 4]>,
+    /// Per vertex: (triangle, barycentric coordinates) in the triangulation it was built on.
+    pub origin: Vec<(u32, [f64; 3])>,
+    /// For each input loop the closed chain of quad vertices on it (user order, first not repeated).
+    pub loops: Vec<Vec<u32>>,
+    /// For each feature the open chain of quad vertices.
+    pub features: Vec<Vec<u32>>,
+    /// Quad vertex of each input corner (input order).
+    pub corners: Vec<u32>,
+    /// Per quad vertex, whether it lies on the boundary of the domain.
+    pub on_boundary: Vec<bool>,
+}
+
+impl QuadMesh {
+    /// Signed area of quad q (shoelace).
+    pub fn quad_area(&self, q: usize) -> f64 {
+        let p: Vec<P2> = self.quads[q]
+            .iter()
+            .map(|&i| self.verts[i as usize])
+            .collect();
+        geom::loop_area(&p)
+    }
+    /// `check_with(0.0)`.
+    pub fn check(&self) -> Result<(), String> {
+        self.check_with(0.0)
+    }
+    /// Checks that the mesh is an all-quad, manifold mesh with every quad strictly convex-cornered and CCW (every
+    /// corner's scaled Jacobian above `min_sj`; MIN_CORNER_SJ refuses every quad the quality report calls flat), and
+    /// that every quad edge is used at most twice with opposite orientation.
+    pub fn check_with(&self, min_sj: f64) -> Result<(), String> {
+        let mut seen = std::collections::HashSet::with_capacity(self.quads.len() * 4);
+        for (q, quad) in self.quads.iter().enumerate() {
+            for i in 0..4 {
+                if quad[i] as usize >= self.verts.len() {
+                    return Err(format!("quad {q} has a vertex out of range"));
+                }
+                let (a, b, c) = (quad[(i + 3) % 4], quad[i], quad[(i + 1) % 4]);
+                let (pa, pb, pc) = (
+                    self.verts[a as usize],
+                    self.verts[b as usize],
+                    self.verts[c as usize],
+                );
+                // the corner's scaled Jacobian: above the flat threshold of the quality report (src/quality.rs)
+                let cr = geom::orient(pa, pb, pc) / (geom::dist(pa, pb) * geom::dist(pb, pc));
+                if cr.is_nan() || cr <= min_sj {
+                    let p = self.verts[b as usize];
+                    return Err(format!(
+                        "quad {q} has a corner at internal ({:.4}, {:.4}) that is not strictly convex (scaled Jacobian {cr:.2e})",
+                        p[0], p[1]
+                    ));
+                }
+                if !seen.insert((quad[i], quad[(i + 1) % 4])) {
+                    return Err(format!(
+                        "directed edge of quad {q} appears twice (non-manifold)"
+                    ));
+                }
+            }
+        }
+        Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn one_quad(top: f64) -> QuadMesh {
+        QuadMesh {
+            verts: vec![[0.0, 0.0], [1.0, 0.0], [2.0, top], [1.0, 1.0]],
+            quads: vec![[0, 1, 2, 3]],
+            origin: vec![(0, [1.0, 0.0, 0.0]); 4],
+            loops: Vec::new(),
+            features: Vec::new(),
+            corners: Vec::new(),
+            on_boundary: vec![true; 4],
+        }
+    }
+
+    #[test]
+    fn a_corner_at_the_flat_threshold_is_refused_only_by_the_strict_check() {
+        // the corner at (1, 0) turns by 1e-9: convex, but a quad the quality report calls flat
+        let q = one_quad(1e-9);
+        assert!(q.check().is_ok());
+        let e = q.check_with(MIN_CORNER_SJ).expect_err("flat corner");
+        assert!(e.contains("(1.0000, 0.0000)"), "{e}");
+        assert!(one_quad(0.2).check_with(MIN_CORNER_SJ).is_ok());
+        assert!(one_quad(-1e-9).check().is_err());
+    }
+}

@@ -1,0 +1,166 @@
+//! `TriMesh`: the triangulation every mesher starts from. Counter-clockwise triangles, halfedges
+//! h = 3t + i from t[i] to t[(i+1)%3], opposites, constrained (boundary and feature) halfedges, input loops and
+//! feature chains as mesh-vertex chains, corners.
+
+use crate::mesh::geom::{self, P2};
+
+pub const NONE: u32 = u32::MAX;
+
+#[derive(Debug, Clone)]
+pub struct TriMesh {
+    /// Vertex positions (internal coordinates).
+    pub verts: Vec<P2>,
+    /// Counter-clockwise triangles.
+    pub tris: Vec<[u32; 3]>,
+    /// Opposite of each halfedge (3t + i), NONE on the boundary.
+    pub opp: Vec<u32>,
+    /// Halfedges on a boundary or feature edge.
+    pub constrained: Vec<bool>,
+    /// For each input point (request order), its mesh vertex.
+    pub point_vertex: Vec<u32>,
+    /// For each input loop (outer, then holes; for mesh input, the boundary loops), the closed chain of mesh
+    /// vertices in the user's order, first not repeated.
+    pub loops: Vec<Vec<u32>>,
+    /// Whether each loop's user order runs against the domain-on-the-left orientation.
+    pub loop_reversed: Vec<bool>,
+    /// For each feature, the open chain of mesh vertices.
+    pub features: Vec<Vec<u32>>,
+    /// Per vertex: is it a corner (kept exactly by every mesher)?
+    pub corner: Vec<bool>,
+    /// Corner vertices in input order.
+    pub corners: Vec<u32>,
+    /// Target quad edge length, internal units.
+    pub h: f64,
+    /// Per vertex: the local quad size L ≤ h (src/sizing.rs); empty where the size is h everywhere.
+    pub size: Vec<f64>,
+    /// Initial weight of the triangles on a boundary or feature edge in the quadcover integration (1: uniform; more
+    /// keeps the map's spacing along the boundary close to the size, where a turning frame field compresses it).
+    pub boundary_weight: f64,
+}
+
+impl TriMesh {
+    /// Per vertex: the (triangle, barycentric) origin of the vertex itself, in the first triangle that has it (None
+    /// for a vertex in no triangle). Quad vertices moved onto a triangulation vertex take it as their origin.
+    pub fn vertex_origins(&self) -> Vec<Option<(u32, [f64; 3])>> {
+        let mut out = vec![None; self.n_verts()];
+        for (t, tri) in self.tris.iter().enumerate() {
+            for (i, &v) in tri.iter().enumerate() {
+                if out[v as usize].is_none() {
+                    let mut b = [0.0; 3];
+                    b[i] = 1.0;
+                    out[v as usize] = Some((t as u32, b));
+                }
+            }
+        }
+        out
+    }
+    /// The local quad size of triangle t (the mean over its corners), h without a size field.
+    pub fn tri_size(&self, t: usize) -> f64 {
+        if self.size.len() != self.verts.len() {
+            return self.h;
+        }
+        self.tris[t]
+            .iter()
+            .map(|&v| self.size[v as usize])
+            .sum::<f64>()
+            / 3.0
+    }
+    pub fn n_verts(&self) -> usize {
+        self.verts.len()
+    }
+    pub fn n_tris(&self) -> usize {
+        self.tris.len()
+    }
+    #[inline]
+    pub fn he_tri(h: u32) -> u32 {
+        h / 3
+    }
+    #[inline]
+    pub fn next(h: u32) -> u32 {
+        if h % 3 == 2 {
+            h - 2
+        } else {
+            h + 1
+        }
+    }
+    #[inline]
+    pub fn prev(h: u32) -> u32 {
+        if h % 3 == 0 {
+            h + 2
+        } else {
+            h - 1
+        }
+    }
+    #[inline]
+    pub fn from(&self, h: u32) -> u32 {
+        self.tris[(h / 3) as usize][(h % 3) as usize]
+    }
+    #[inline]
+    pub fn to(&self, h: u32) -> u32 {
+        self.tris[(h / 3) as usize][((h % 3 + 1) % 3) as usize]
+    }
+    pub fn tri_area(&self, t: usize) -> f64 {
+        let [a, b, c] = self.tris[t];
+        0.5 * geom::orient(
+            self.verts[a as usize],
+            self.verts[b as usize],
+            self.verts[c as usize],
+        )
+    }
+    pub fn centroid(&self, t: usize) -> P2 {
+        let [a, b, c] = self.tris[t].map(|i| self.verts[i as usize]);
+        [(a[0] + b[0] + c[0]) / 3.0, (a[1] + b[1] + c[1]) / 3.0]
+    }
+    /// Builds `opp` from `tris`; Err names a non-manifold or inconsistently oriented edge as (triangle, local edge).
+    pub fn build_opp(tris: &[[u32; 3]]) -> Result<Vec<u32>, (usize, usize, &'static str)> {
+        let mut map: std::collections::HashMap<(u32, u32), u32> =
+            std::collections::HashMap::with_capacity(tris.len() * 3);
+        for (t, tri) in tris.iter().enumerate() {
+            for i in 0..3 {
+                let (a, b) = (tri[i], tri[(i + 1) % 3]);
+                if map.insert((a, b), (3 * t + i) as u32).is_some() {
+                    return Err((t, i, "the directed edge appears twice: non-manifold edge or inconsistent orientation"));
+                }
+            }
+        }
+        let mut opp = vec![NONE; tris.len() * 3];
+        for (t, tri) in tris.iter().enumerate() {
+            for i in 0..3 {
+                let (a, b) = (tri[i], tri[(i + 1) % 3]);
+                if let Some(&o) = map.get(&(b, a)) {
+                    opp[3 * t + i] = o;
+                }
+            }
+        }
+        Ok(opp)
+    }
+    /// Checks the invariants every stage relies on; Err says which one failed.
+    pub fn check(&self) -> Result<(), String> {
+        for (t, tri) in self.tris.iter().enumerate() {
+            if tri.iter().any(|&v| v as usize >= self.verts.len()) {
+                return Err(format!("triangle {t} has a vertex out of range"));
+            }
+            if self.tri_area(t) <= 0.0 {
+                return Err(format!("triangle {t} is not counter-clockwise"));
+            }
+        }
+        for h in 0..self.opp.len() as u32 {
+            let o = self.opp[h as usize];
+            if o != NONE {
+                if self.opp[o as usize] != h
+                    || self.from(o) != self.to(h)
+                    || self.to(o) != self.from(h)
+                {
+                    return Err(format!("halfedge {h} and its opposite disagree"));
+                }
+            } else if !self.constrained[h as usize] {
+                return Err(format!("boundary halfedge {h} is not marked constrained"));
+            }
+        }
+        Ok(())
+    }
+    /// Total area (internal units).
+    pub fn area(&self) -> f64 {
+        (0..self.tris.len()).map(|t| self.tri_area(t)).sum()
+    }
+}

@@ -1,0 +1,672 @@
+//! Chord refinement of an extracted quad mesh (issue 4: the quad boundary within 0.05 h of the polyline). Where a
+//! boundary quad edge still cuts across a turning polyline vertex after the boundary fit (src/boundary_fit.rs) — the
+//! integer grid map put too few grid lines along a tight curve, e.g. bracket's round ends around its bolt holes —
+//! the quad strip (dual chord) through that edge is split lengthwise in two: every edge of the chord's class (the
+//! edges it crosses) gets a new vertex, every quad of the chord becomes two (four where the chord crosses itself).
+//! On a boundary edge the new vertex is the polyline vertex (an exact origin) or the polyline's middle that keeps
+//! the two new edges closest to the polyline, in the middle half of the edge (ties: the middle); inside, the edge's
+//! midpoint.
+//!
+//! The split adds no irregular vertex (new interior vertices have four quads, new boundary vertices two), keeps every
+//! input corner, and adds as many quads as the chord has (three more where it crosses itself). A chord is split only when the quads stay within
+//! `MAX_PER_AREA` · area / h² (or `MIN_ADDED` more than before), when it crosses no feature, and when its new quads have a scaled Jacobian of at
+//! least `MIN_SJ` (or the worst of the quads they replace, if lower) at the initial geometry and at every step;
+//! the interior smoothing follows.
+
+use crate::budget::Budget;
+use crate::mesh::geom::{self, P2};
+use crate::mesh::quadmesh::QuadMesh;
+use crate::mesh::trimesh::TriMesh;
+use crate::problem::Problem;
+use crate::quadcover::post::boundary_fit::{seg_dist, LoopParam, TOLERANCE};
+use crate::quality::quad_min_sj;
+use std::collections::{HashMap, HashSet};
+
+/// Smallest scaled Jacobian a split may leave in its new quads (before smoothing), or the worst of the quads it
+/// replaces if that is lower.
+const MIN_SJ: f64 = 0.3;
+/// Most chords split in one mesh (each after a fresh look at the deviating edges).
+const MAX_CHORDS: usize = 32;
+/// Most quads the splits may leave, as a multiple of area / h² (issue 4 asks for ±25 %)...
+const MAX_PER_AREA: f64 = 1.2;
+/// ...but they may always add this fraction of the quads (a mesh refined by the size field has more than area / h²).
+const MIN_ADDED: f64 = 0.05;
+
+/// The most quads the splits may leave in q (`MAX_PER_AREA`, `MIN_ADDED`).
+fn quad_limit(q: &QuadMesh, h: f64) -> usize {
+    let area: f64 = (0..q.quads.len()).map(|k| q.quad_area(k)).sum();
+    let n = q.quads.len();
+    let by_area = (MAX_PER_AREA * area / (h * h)).floor() as usize;
+    by_area.max(n + (MIN_ADDED * n as f64).ceil() as usize)
+}
+
+type Origin = (u32, [f64; 3]);
+
+/// Where a new vertex goes: on the boundary at a loop vertex or on a loop edge, or in the interior at a point.
+enum Place {
+    LoopVertex(u32),
+    LoopEdge(u32, u32, f64),
+    Interior(P2),
+}
+
+fn ekey(a: u32, b: u32) -> (u32, u32) {
+    (a.min(b), a.max(b))
+}
+
+/// Splits the chords through boundary edges more than TOLERANCE·h off the polyline. `steps`: per step, per vertex
+/// of `tm` (empty for a single geometry). Returns the number of chords split; the budget is checked before each.
+pub fn refine_chords(
+    q: &mut QuadMesh,
+    tm: &TriMesh,
+    steps: &[Vec<P2>],
+    budget: &Budget,
+) -> Result<usize, Problem> {
+    let mut split = 0;
+    let limit = quad_limit(q, tm.h);
+    let mut ctx: Option<Context> = None;
+    // seeds (boundary edges) whose chord was refused: not tried again
+    let mut refused: HashSet<(u32, u32)> = HashSet::new();
+    while split < MAX_CHORDS {
+        budget.check("chord refinement")?;
+        let room = limit.saturating_sub(q.quads.len());
+        if !refine_round(q, tm, steps, room, &mut ctx, &mut refused, budget)? {
+            break;
+        }
+        split += 1;
+    }
+    Ok(split)
+}
+
+/// What the splits look up in the triangulation, built on the first split tried.
+struct Context {
+    locator: crate::pipeline::Locator,
+    /// The origin of each triangulation vertex itself (TriMesh::vertex_origins).
+    vertex_origin: Vec<Option<Origin>>,
+    /// A triangle on each triangulation edge (by sorted vertex pair): (triangle, corner of the first, of the second).
+    tri_on: HashMap<(u32, u32), (u32, usize, usize)>,
+}
+
+impl Context {
+    fn new(tm: &TriMesh) -> Self {
+        let mut tri_on = HashMap::new();
+        for (t, tri) in tm.tris.iter().enumerate() {
+            for i in 0..3 {
+                let (a, b) = (tri[i], tri[(i + 1) % 3]);
+                let (k, ia, ib) = if a < b {
+                    ((a, b), i, (i + 1) % 3)
+                } else {
+                    ((b, a), (i + 1) % 3, i)
+                };
+                tri_on.entry(k).or_insert((t as u32, ia, ib));
+            }
+        }
+        Context {
+            locator: crate::pipeline::Locator::new(tm),
+            vertex_origin: tm.vertex_origins(),
+            tri_on,
+        }
+    }
+    /// An origin at triangulation vertex t.
+    fn vertex_origin(&self, t: u32) -> Option<Origin> {
+        self.vertex_origin.get(t as usize).copied().flatten()
+    }
+    /// An origin at fraction f from x to y on the triangulation edge (x, y).
+    fn edge_origin(&self, x: u32, y: u32, f: f64) -> Option<Origin> {
+        let (k, ia, ib) = *self.tri_on.get(&ekey(x, y))?;
+        let (ix, iy) = if x < y { (ia, ib) } else { (ib, ia) };
+        let mut b = [0.0; 3];
+        b[ix] = 1.0 - f;
+        b[iy] = f;
+        Some((k, b))
+    }
+}
+
+/// Per boundary quad edge (a, b): its loop and the largest distance of the polyline vertices between a and b from it.
+struct LoopEdge {
+    li: usize,
+    dev: f64,
+}
+
+fn loop_edges(q: &QuadMesh, tm: &TriMesh) -> HashMap<(u32, u32), LoopEdge> {
+    let mut out = HashMap::new();
+    for (li, qloop) in q.loops.iter().enumerate() {
+        let lp = LoopParam::new(tm, li);
+        let m = qloop.len();
+        for e in 0..m {
+            let (a, b) = (qloop[e], qloop[(e + 1) % m]);
+            let (Some(sa), Some(sb)) = (
+                lp.param(tm, q.origin[a as usize]),
+                lp.param(tm, q.origin[b as usize]),
+            ) else {
+                continue;
+            };
+            let between = lp.between(sa, sb);
+            let (pa, pb) = (q.verts[a as usize], q.verts[b as usize]);
+            let dev = between
+                .iter()
+                .map(|&v| seg_dist(tm.verts[v as usize], pa, pb))
+                .fold(0.0, f64::max);
+            out.insert((a, b), LoopEdge { li, dev });
+        }
+    }
+    out
+}
+
+/// Splits the chord of the most deviating boundary edge (not in `refused`) that can be split with at most `room`
+/// quads added; whether one was. A seed whose chord is refused joins `refused`.
+fn refine_round(
+    q: &mut QuadMesh,
+    tm: &TriMesh,
+    steps: &[Vec<P2>],
+    room: usize,
+    ctx: &mut Option<Context>,
+    refused: &mut HashSet<(u32, u32)>,
+    budget: &Budget,
+) -> Result<bool, Problem> {
+    let h = tm.h;
+    let ledges = loop_edges(q, tm);
+    let mut seeds: Vec<(&(u32, u32), &LoopEdge)> = ledges
+        .iter()
+        .filter(|(k, e)| e.dev > TOLERANCE * h && !refused.contains(*k))
+        .collect();
+    if seeds.is_empty() {
+        return Ok(false);
+    }
+    seeds.sort_by(|x, y| y.1.dev.total_cmp(&x.1.dev).then(x.0.cmp(y.0)));
+    // undirected edge -> (quad, local index of the edge's first vertex)
+    let mut edge_quads: HashMap<(u32, u32), Vec<(usize, usize)>> = HashMap::new();
+    for (k, quad) in q.quads.iter().enumerate() {
+        for i in 0..4 {
+            edge_quads
+                .entry(ekey(quad[i], quad[(i + 1) % 4]))
+                .or_default()
+                .push((k, i));
+        }
+    }
+    let feature_edges: HashSet<(u32, u32)> = q
+        .features
+        .iter()
+        .flat_map(|f| f.windows(2).map(|w| ekey(w[0], w[1])))
+        .collect();
+    // directed loop edge by undirected key
+    let loop_dir: HashMap<(u32, u32), (u32, u32)> =
+        ledges.keys().map(|&(a, b)| (ekey(a, b), (a, b))).collect();
+    let loop_edge_keys: HashSet<(u32, u32)> = q
+        .loops
+        .iter()
+        .flat_map(|l| (0..l.len()).map(|i| ekey(l[i], l[(i + 1) % l.len()])))
+        .collect();
+    for (&(a, b), _) in seeds {
+        budget.check("chord refinement")?;
+        // the chord's edge class
+        let mut class: Vec<(u32, u32)> = vec![ekey(a, b)];
+        let mut in_class: HashSet<(u32, u32)> = class.iter().copied().collect();
+        let mut quads: HashSet<usize> = HashSet::new();
+        let mut i = 0;
+        let mut ok = true;
+        while i < class.len() {
+            let e = class[i];
+            i += 1;
+            // a feature edge, a boundary edge whose place on the polyline is unknown, or an edge that is neither
+            // interior (two quads) nor on a loop (one quad)
+            let around = edge_quads.get(&e).map_or(0, |v| v.len());
+            let on_loop = loop_dir.contains_key(&e);
+            if feature_edges.contains(&e)
+                || (loop_edge_keys.contains(&e) && !on_loop)
+                || !((around == 2 && !on_loop) || (around == 1 && on_loop))
+            {
+                ok = false;
+                break;
+            }
+            for &(k, j) in edge_quads.get(&e).into_iter().flatten() {
+                quads.insert(k);
+                let quad = q.quads[k];
+                let o = ekey(quad[(j + 2) % 4], quad[(j + 3) % 4]);
+                if in_class.insert(o) {
+                    class.push(o);
+                }
+            }
+            if quads.len() > room {
+                ok = false;
+                break;
+            }
+        }
+        if !ok || quads.is_empty() {
+            tracing::debug!(
+                dev = ledges[&(a, b)].dev / h,
+                quads = quads.len(),
+                "chord not split: longer than the room left, on a feature, or not a strip of quads"
+            );
+            refused.insert((a, b));
+            continue;
+        }
+        let ctx = ctx.get_or_insert_with(|| Context::new(tm));
+        let chord = Chord {
+            class: &class,
+            quads: &quads,
+            room,
+        };
+        if split_chord(q, tm, steps, ctx, &chord, &ledges, &loop_dir) {
+            tracing::debug!(
+                dev = ledges[&(a, b)].dev / h,
+                quads = quads.len(),
+                "chord split"
+            );
+            return Ok(true);
+        }
+        refused.insert((a, b));
+    }
+    Ok(false)
+}
+
+/// A chord to split: its edge class, its quads, and the most quads its split may add.
+struct Chord<'a> {
+    class: &'a [(u32, u32)],
+    quads: &'a HashSet<usize>,
+    room: usize,
+}
+
+/// Splits every edge of the chord's class and every quad of it; keeps the split when it adds at most `room` quads
+/// (a quad where the chord crosses itself becomes four) and the new quads pass the quality bound, otherwise leaves
+/// `q` as it was. Returns whether it split.
+fn split_chord(
+    q: &mut QuadMesh,
+    tm: &TriMesh,
+    steps: &[Vec<P2>],
+    ctx: &Context,
+    chord: &Chord,
+    ledges: &HashMap<(u32, u32), LoopEdge>,
+    loop_dir: &HashMap<(u32, u32), (u32, u32)>,
+) -> bool {
+    let (class, quads) = (chord.class, chord.quads);
+    let in_class: HashSet<(u32, u32)> = class.iter().copied().collect();
+    // where each new vertex goes
+    let mut places: Vec<Place> = Vec::with_capacity(class.len());
+    for &e in class {
+        let place = match loop_dir
+            .get(&e)
+            .and_then(|d| ledges.get(d).map(|le| (d, le)))
+        {
+            Some((&(a, b), le)) => match boundary_place(q, tm, a, b, le.li) {
+                Some(p) => p,
+                None => return false,
+            },
+            None => {
+                let (pa, pb) = (q.verts[e.0 as usize], q.verts[e.1 as usize]);
+                Place::Interior(geom::scale(geom::add(pa, pb), 0.5))
+            }
+        };
+        places.push(place);
+    }
+    // the new quads
+    let base = q.verts.len() as u32;
+    let mid: HashMap<(u32, u32), u32> = class
+        .iter()
+        .enumerate()
+        .map(|(i, &e)| (e, base + i as u32))
+        .collect();
+    let mut centres: Vec<P2> = Vec::new();
+    let mut new_quads: Vec<[u32; 4]> = Vec::new();
+    let mut sorted: Vec<usize> = quads.iter().copied().collect();
+    sorted.sort_unstable();
+    for &k in &sorted {
+        let v = q.quads[k];
+        let m = |i: usize| mid.get(&ekey(v[i], v[(i + 1) % 4])).copied();
+        let split = |i: usize| in_class.contains(&ekey(v[i], v[(i + 1) % 4]));
+        match (split(0) && split(2), split(1) && split(3)) {
+            (true, true) => {
+                let c = base + class.len() as u32 + centres.len() as u32;
+                let p = v.map(|i| q.verts[i as usize]);
+                centres.push(geom::scale(
+                    geom::add(geom::add(p[0], p[1]), geom::add(p[2], p[3])),
+                    0.25,
+                ));
+                let (Some(m0), Some(m1), Some(m2), Some(m3)) = (m(0), m(1), m(2), m(3)) else {
+                    return false;
+                };
+                new_quads.push([v[0], m0, c, m3]);
+                new_quads.push([m0, v[1], m1, c]);
+                new_quads.push([c, m1, v[2], m2]);
+                new_quads.push([m3, c, m2, v[3]]);
+            }
+            (true, false) | (false, true) => {
+                let r = if split(0) { 0 } else { 1 };
+                let (Some(ma), Some(mb)) = (m(r), m(r + 2)) else {
+                    return false;
+                };
+                let w = |i: usize| v[(r + i) % 4];
+                new_quads.push([w(0), ma, mb, w(3)]);
+                new_quads.push([ma, w(1), w(2), mb]);
+            }
+            // a quad of the chord has its opposite edges in the class by construction
+            (false, false) => return false,
+        }
+    }
+    if new_quads.len() - sorted.len() > chord.room {
+        return false;
+    }
+    // positions and origins of the new vertices
+    let mut interior_pts: Vec<P2> = Vec::new();
+    for p in &places {
+        if let Place::Interior(x) = p {
+            interior_pts.push(*x);
+        }
+    }
+    interior_pts.extend_from_slice(&centres);
+    let located = ctx.locator.locate(&interior_pts);
+    // a located point must be where it was asked for (inside the triangulation)
+    if located
+        .iter()
+        .zip(&interior_pts)
+        .any(|(&o, &p)| geom::dist(at(tm, o), p) > 1e-9 * tm.h)
+    {
+        return false;
+    }
+    let mut located = located.into_iter();
+    let mut new_verts: Vec<(P2, Origin, bool)> = Vec::new();
+    for p in &places {
+        let v = match *p {
+            Place::LoopVertex(t) => match ctx.vertex_origin(t) {
+                Some(o) => (tm.verts[t as usize], o, true),
+                None => return false,
+            },
+            Place::LoopEdge(x, y, s) => match ctx.edge_origin(x, y, s) {
+                Some(o) => (at(tm, o), o, true),
+                None => return false,
+            },
+            Place::Interior(_) => match located.next() {
+                Some(o) => (at(tm, o), o, false),
+                None => return false,
+            },
+        };
+        new_verts.push(v);
+    }
+    for _ in &centres {
+        match located.next() {
+            Some(o) => new_verts.push((at(tm, o), o, false)),
+            None => return false,
+        }
+    }
+    // quality of the new quads against the ones they replace, at the initial geometry and every step
+    let pos = |i: u32, k: Option<usize>| -> P2 {
+        let (x, o) = if (i as usize) < q.verts.len() {
+            (q.verts[i as usize], q.origin[i as usize])
+        } else {
+            let nv = &new_verts[(i - base) as usize];
+            (nv.0, nv.1)
+        };
+        match k {
+            None => x,
+            Some(k) => interp(tm, &steps[k], o),
+        }
+    };
+    // a NaN scaled Jacobian (a degenerate quad) counts as the worst
+    let sj = |p: [P2; 4]| -> f64 {
+        let s = quad_min_sj(p);
+        if s.is_nan() {
+            f64::NEG_INFINITY
+        } else {
+            s
+        }
+    };
+    let worst = |qs: &mut dyn Iterator<Item = [u32; 4]>| -> f64 {
+        let mut w = f64::INFINITY;
+        for quad in qs {
+            w = w.min(sj(quad.map(|i| pos(i, None))));
+            for k in 0..steps.len() {
+                w = w.min(sj(quad.map(|i| pos(i, Some(k)))));
+            }
+        }
+        w
+    };
+    let before = worst(&mut sorted.iter().map(|&k| q.quads[k]));
+    let after = worst(&mut new_quads.iter().copied());
+    if after < MIN_SJ.min(before) - 1e-9 {
+        tracing::debug!(
+            before,
+            after,
+            quads = quads.len(),
+            "chord not split: quality"
+        );
+        return false;
+    }
+    // commit: vertices, quads, boundary chains
+    for (x, o, b) in new_verts {
+        q.verts.push(x);
+        q.origin.push(o);
+        q.on_boundary.push(b);
+    }
+    let mut out: Vec<[u32; 4]> = Vec::with_capacity(q.quads.len() + new_quads.len());
+    for (k, quad) in q.quads.iter().enumerate() {
+        if !quads.contains(&k) {
+            out.push(*quad);
+        }
+    }
+    out.extend(new_quads);
+    q.quads = out;
+    for l in q.loops.iter_mut() {
+        let m = l.len();
+        let mut nl = Vec::with_capacity(m + 2);
+        for i in 0..m {
+            nl.push(l[i]);
+            if let Some(&x) = mid.get(&ekey(l[i], l[(i + 1) % m])) {
+                nl.push(x);
+            }
+        }
+        *l = nl;
+    }
+    true
+}
+
+/// Where the split of boundary quad edge (a, b) on loop `li` goes: of the polyline vertices between a and b that cut
+/// the polyline from a to b into parts of 25–75 % of its length, and the polyline's middle, the one whose two new
+/// edges stay closest to the polyline (ties: the middle, then the vertex nearest it).
+fn boundary_place(q: &QuadMesh, tm: &TriMesh, a: u32, b: u32, li: usize) -> Option<Place> {
+    let lp = LoopParam::new(tm, li);
+    let n = lp.tloop.len();
+    if n < 3 {
+        return None;
+    }
+    let sa = lp.param(tm, q.origin[a as usize])?;
+    let sb = lp.param(tm, q.origin[b as usize])?;
+    let span = (sb - sa).rem_euclid(n as f64);
+    // a quad edge along more than half its loop is not one this split understands
+    if span <= 0.0 || span > n as f64 / 2.0 {
+        return None;
+    }
+    // the polyline from a to b: (unwrapped parameter, point)
+    let (pa, pb) = (q.verts[a as usize], q.verts[b as usize]);
+    let mut path: Vec<(f64, P2)> = vec![(sa, pa)];
+    for v in lp.between(sa, sb) {
+        let j = lp.index[&v] as f64;
+        path.push((sa + (j - sa).rem_euclid(n as f64), tm.verts[v as usize]));
+    }
+    path.push((sa + span, pb));
+    let mut cum = vec![0.0];
+    for w in path.windows(2) {
+        cum.push(cum[cum.len() - 1] + geom::dist(w[0].1, w[1].1));
+    }
+    let total = cum[cum.len() - 1];
+    if total <= 0.0 {
+        return None;
+    }
+    // the point at half the length (a parameter on one loop edge)
+    let half = total / 2.0;
+    let i = (1..path.len())
+        .find(|&i| cum[i] >= half)
+        .unwrap_or(path.len() - 1);
+    let g = if cum[i] > cum[i - 1] {
+        (half - cum[i - 1]) / (cum[i] - cum[i - 1])
+    } else {
+        0.5
+    };
+    let s_mid = path[i - 1].0 + g * (path[i].0 - path[i - 1].0);
+    let p_mid = geom::add(
+        path[i - 1].1,
+        geom::scale(geom::sub(path[i].1, path[i - 1].1), g),
+    );
+    // deviation of the two halves when the split is at path point k (or at the middle for None)
+    let dev = |split: P2, below: &dyn Fn(usize) -> bool| -> f64 {
+        let mut d = 0.0f64;
+        for k in 1..path.len() - 1 {
+            let (x, y) = if below(k) { (pa, split) } else { (split, pb) };
+            d = d.max(seg_dist(path[k].1, x, y));
+        }
+        d
+    };
+    let mut best: (f64, f64, Place) = (
+        dev(p_mid, &|k| path[k].0 < s_mid),
+        0.0, // the middle wins a tie
+        {
+            let s = s_mid.rem_euclid(n as f64);
+            let j = (s.floor() as usize).min(n - 1);
+            Place::LoopEdge(lp.tloop[j], lp.tloop[(j + 1) % n], s - j as f64)
+        },
+    );
+    for k in 1..path.len() - 1 {
+        let t = cum[k] / total;
+        if !(0.25..=0.75).contains(&t) {
+            continue;
+        }
+        let d = dev(path[k].1, &|x| x < k);
+        let off = (t - 0.5).abs();
+        if d < best.0 - 1e-9 * tm.h || (d <= best.0 + 1e-9 * tm.h && off < best.1) {
+            let j = path[k].0.rem_euclid(n as f64).round() as usize % n;
+            best = (d, off, Place::LoopVertex(lp.tloop[j]));
+        }
+    }
+    Some(best.2)
+}
+
+fn interp(tm: &TriMesh, pos: &[P2], o: Origin) -> P2 {
+    let tri = tm.tris[o.0 as usize];
+    (0..3).fold([0.0, 0.0], |acc, i| {
+        geom::add(acc, geom::scale(pos[tri[i] as usize], o.1[i]))
+    })
+}
+
+fn at(tm: &TriMesh, o: Origin) -> P2 {
+    interp(tm, &tm.verts, o)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::mesh::quadmesh::MIN_CORNER_SJ;
+    use crate::quadcover::post::boundary_fit::test_support::{deviation, extracted};
+
+    /// Interior vertices with other than four quads, boundary ones with other than two (corners excluded).
+    fn irregular(q: &QuadMesh) -> usize {
+        let mut n = vec![0usize; q.verts.len()];
+        for quad in &q.quads {
+            for &v in quad {
+                n[v as usize] += 1;
+            }
+        }
+        let corner: HashSet<u32> = q.corners.iter().copied().collect();
+        (0..q.verts.len())
+            .filter(|&v| !corner.contains(&(v as u32)))
+            .filter(|&v| n[v] != if q.on_boundary[v] { 2 } else { 4 })
+            .count()
+    }
+
+    /// bracket with the pipeline's first variant (boundary weight 50, soft integers) on a uniform triangulation
+    /// leaves its round ends 0.157 h off; splitting the chords through the deviating edges brings the boundary to
+    /// 0.087 h (the next chord, 89 quads along an arm, would pass 1.2 area / h²; through the pipeline, with its size
+    /// field, bracket ends within 0.05 h: tests/http.rs) with no new irregular vertex, valid quads, loop chains that
+    /// are quad edges, and every vertex on its origin.
+    #[test]
+    fn chord_splits_bring_bracket_closer_to_its_boundary() {
+        let (mesh, mut q) = extracted("bracket", 50.0, true);
+        let b = Budget::unlimited();
+        crate::quadcover::post::boundary_fit::fit_boundary(&mut q, &mesh, &[]);
+        let (before, irr, nq) = (deviation(&q, &mesh), irregular(&q), q.quads.len());
+        assert!(before > 0.05, "nothing to refine: {before:.3} h");
+        let chords = refine_chords(&mut q, &mesh, &[], &b).expect("in time");
+        let after = deviation(&q, &mesh);
+        assert!(chords > 0);
+        assert!(
+            after <= before - 0.05,
+            "deviation {before:.3} -> {after:.3} h after {chords} chords, {nq} -> {} quads",
+            q.quads.len()
+        );
+        assert_eq!(irregular(&q), irr, "irregular vertices");
+        let area: f64 = (0..q.quads.len()).map(|k| q.quad_area(k)).sum();
+        let per_area = q.quads.len() as f64 / (area / (mesh.h * mesh.h));
+        assert!(
+            q.quads.len() > nq && per_area <= MAX_PER_AREA,
+            "{nq} -> {} quads, {per_area:.2} area / h²",
+            q.quads.len()
+        );
+        q.check_with(MIN_CORNER_SJ).expect("valid quads");
+        let edges: HashSet<(u32, u32)> = q
+            .quads
+            .iter()
+            .flat_map(|quad| (0..4).map(move |i| (quad[i], quad[(i + 1) % 4])))
+            .collect();
+        for l in &q.loops {
+            for i in 0..l.len() {
+                let (a, b) = (l[i], l[(i + 1) % l.len()]);
+                assert!(
+                    edges.contains(&(a, b)) || edges.contains(&(b, a)),
+                    "loop edge {a}-{b}"
+                );
+                assert!(q.on_boundary[a as usize]);
+            }
+        }
+        for (v, &o) in q.origin.iter().enumerate() {
+            assert!(
+                geom::dist(at(&mesh, o), q.verts[v]) < 1e-9 * mesh.h,
+                "vertex {v}"
+            );
+        }
+    }
+
+    /// One quad over a pentagon whose bottom polyline dips to (1, −0.2): the chord through the bottom edge is the
+    /// quad itself; the split lands on the dip vertex and on the middle of the straight top edge.
+    #[test]
+    fn a_split_lands_on_the_polyline_vertex_and_on_the_middle_of_a_straight_edge() {
+        let path =
+            std::env::temp_dir().join(format!("quadmesh_refine_{}.json", std::process::id()));
+        std::fs::write(
+            &path,
+            r#"{"geometry": {"type": "polygon", "outer": [[0, 0], [1, -0.2], [2, 0], [2, 1], [0, 1]]},
+                "options": {"target_edge_length": 2.0}}"#,
+        )
+        .expect("write");
+        let (d, tm) = crate::bench::seamless::load_shape(&path).expect("shape");
+        let _ = std::fs::remove_file(&path);
+        let pv = |i: usize| tm.point_vertex[i];
+        let test_ctx = Context::new(&tm);
+        let ids = [pv(0), pv(2), pv(3), pv(4)];
+        let mut q = QuadMesh {
+            verts: ids.iter().map(|&v| tm.verts[v as usize]).collect(),
+            quads: vec![[0, 1, 2, 3]],
+            origin: ids
+                .iter()
+                .map(|&v| test_ctx.vertex_origin(v).expect("origin"))
+                .collect(),
+            loops: vec![vec![0, 1, 2, 3]],
+            features: Vec::new(),
+            corners: vec![0, 1, 2, 3],
+            on_boundary: vec![true; 4],
+        };
+        assert!(
+            deviation(&q, &tm) > TOLERANCE,
+            "the dip is off the quad edge"
+        );
+        assert_eq!(
+            refine_chords(&mut q, &tm, &[], &Budget::unlimited()).expect("in time"),
+            1
+        );
+        assert_eq!(q.quads.len(), 2);
+        assert_eq!(q.loops[0].len(), 6);
+        let user = |v: u32| d.transform.to_user(q.verts[v as usize]);
+        let (m, n) = (q.loops[0][1], q.loops[0][4]);
+        let (pm, pn) = (user(m), user(n));
+        assert!(geom::dist(pm, [1.0, -0.2]) < 1e-9, "{pm:?}");
+        assert!(geom::dist(pn, [1.0, 1.0]) < 1e-9, "{pn:?}");
+        assert!(deviation(&q, &tm) < 1e-9);
+        q.check_with(MIN_CORNER_SJ).expect("valid quads");
+    }
+}

@@ -1,0 +1,767 @@
+//! SeamlessMap -> IntegerGridMap (design.md §6): integer unknowns (boundary and feature chain constants, both
+//! coordinates of singular vertices and corners, cut translations), an independent subset found by a rank test in
+//! the reduced variables (priority order), greedy rounding in batches with a re-solve after each batch, then the
+//! final solve with every integer held and reweighting against flips.
+
+use crate::budget::Budget;
+use crate::mesh::trimesh::{TriMesh, NONE};
+use crate::problem::{Problem, ProblemKind, Result};
+use crate::quadcover::seamless::constraints::Relation;
+use crate::quadcover::seamless::integrate::{
+    corner_uv, flipped, integrate, rot_matrix, uv_det, Integrator, PenalizedIntegrator,
+};
+use crate::quadcover::seamless::SeamlessOutcome;
+use serde::Serialize;
+use std::collections::{BTreeMap, HashMap, HashSet};
+
+/// A linear form Σ a_j x_j that must be an integer.
+#[derive(Debug, Clone)]
+struct Form {
+    terms: Vec<(u32, f64)>,
+    /// 0 chain constant, 1 singular vertex, 2 corner, 3 cut translation, 4 soft boundary vertex.
+    kind: u8,
+}
+
+impl Form {
+    /// A soft candidate is rounded only where that adds no flip; the others are always held.
+    fn soft(&self) -> bool {
+        self.kind == SOFT
+    }
+}
+
+impl Form {
+    fn eval(&self, x: &[f64]) -> f64 {
+        self.terms.iter().map(|&(j, a)| a * x[j as usize]).sum()
+    }
+}
+
+#[derive(Debug, Clone, Default, Serialize)]
+pub struct QuantDiagnostics {
+    /// Integer candidates (before the rank test).
+    pub candidates: usize,
+    /// Independent integer variables that were rounded.
+    pub integer_variables: usize,
+    pub rounding_batches: usize,
+    pub undone_batches: usize,
+    /// Triangles flipped after rounding, before the final repair.
+    pub flips_after_rounding: usize,
+    /// Flips removed by the final repair (reweighting with every integer held).
+    pub flips_repaired: usize,
+    /// Largest distance of any candidate from an integer at the end (dependent ones included).
+    pub max_integer_error: f64,
+    /// Σ uv area (= the quad count of a valid integer grid map).
+    pub uv_area: f64,
+    /// Newton iterations of the foldover-free backstop.
+    pub untangle_iterations: usize,
+    /// Polyline vertices that turn (not corners) asked to be quad vertices, and those rounded without a flip.
+    pub soft_vertices: usize,
+    pub soft_vertices_held: usize,
+    /// Factor applied to the seamless map so that its uv area is area/h².
+    pub scale: f64,
+}
+
+pub struct Quantized {
+    pub uv: Vec<[f64; 2]>,
+    pub flipped: usize,
+    /// Centroids (internal coordinates) of the triangles still flipped.
+    pub flipped_at: Vec<[f64; 2]>,
+    pub diag: QuantDiagnostics,
+}
+
+/// Kind of a soft candidate: the along-chain coordinate of a polyline vertex that turns (src: `soft_vertices`).
+const SOFT: u8 = 4;
+
+/// A boundary or feature vertex turning by more than this (not a corner) is asked to be a quad vertex: a quad edge
+/// of length h that skips it with its ends h/2 either side passes h/4·sin φ from it, 0.05 h at 11.5°, and boundary
+/// quads are up to 1.3 h long.
+const SOFT_TURN_DEG: f64 = 6.0;
+
+/// Soft candidates and the integers chosen for them, with the integers chosen for corner coordinates.
+struct SoftPlan {
+    softs: Vec<(Form, f64)>,
+    corners: HashMap<u32, f64>,
+}
+
+/// The along-chain coordinates of the polyline vertices that turn by more than SOFT_TURN_DEG, each a soft integer
+/// candidate so that a quad vertex lands on it and the quad boundary follows the polyline (issue: boundary within
+/// 0.05 h). Per chain, the soft vertices and the corners get distinct increasing integers (`assign_chain`); a corner
+/// may round away from its nearest integer when that gives a turning vertex between two corners its own grid line.
+/// With `soft` false the plan is empty. (Giving the corners of corner-only chains distinct integers the same way
+/// was measured: it moved slotted_plate from 0.035 to 0.156 h off the boundary, and did not mend seal_door_bulb.)
+fn soft_vertices(tm: &TriMesh, so: &SeamlessOutcome, x: &[f64], soft: bool) -> SoftPlan {
+    let lay = &so.layout;
+    let nv = tm.n_verts();
+    let mut nb: Vec<Vec<u32>> = vec![Vec::new(); nv];
+    for h in 0..tm.opp.len() as u32 {
+        if !tm.constrained[h as usize] {
+            continue;
+        }
+        let (a, b) = (tm.from(h), tm.to(h));
+        if !nb[a as usize].contains(&b) {
+            nb[a as usize].push(b);
+        }
+        if !nb[b as usize].contains(&a) {
+            nb[b as usize].push(a);
+        }
+    }
+    let turn = |v: usize| -> f64 {
+        if nb[v].len() != 2 {
+            return 0.0;
+        }
+        let p = tm.verts[v];
+        let d0 = crate::mesh::geom::sub(p, tm.verts[nb[v][0] as usize]);
+        let d1 = crate::mesh::geom::sub(tm.verts[nb[v][1] as usize], p);
+        crate::mesh::geom::cross(d0, d1)
+            .atan2(crate::mesh::geom::dot(d0, d1))
+            .abs()
+    };
+    // per chain (its constant's variable): its corners and turning vertices, each variable once per chain
+    let mut chains: BTreeMap<u32, Vec<ChainItem>> = BTreeMap::new();
+    let mut seen: HashSet<(u32, u32)> = HashSet::new();
+    let min_turn = SOFT_TURN_DEG.to_radians();
+    for h in 0..tm.opp.len() as u32 {
+        let k = lay.along[h as usize];
+        if k < 0 {
+            continue;
+        }
+        let chain = lay.corner_var[h as usize][k as usize];
+        for (v, c) in [(tm.from(h), h), (tm.to(h), TriMesh::next(h))] {
+            let var = lay.corner_var[c as usize][1 - k as usize];
+            let corner = tm.corner[v as usize];
+            let weight = if corner { 0.0 } else { turn(v as usize).sin() };
+            if (corner || (soft && weight > min_turn.sin())) && seen.insert((chain, var)) {
+                chains.entry(chain).or_default().push(ChainItem {
+                    x: x[var as usize],
+                    weight,
+                    var,
+                    corner,
+                });
+            }
+        }
+    }
+    let mut plan = SoftPlan {
+        softs: Vec::new(),
+        corners: HashMap::new(),
+    };
+    for mut items in chains.into_values() {
+        if items.iter().all(|it| it.corner) {
+            continue;
+        }
+        items.sort_by(|a, b| a.x.total_cmp(&b.x));
+        let got = assign_chain(&items, &plan.corners);
+        for (k, i) in got {
+            let it = &items[k];
+            if it.corner {
+                plan.corners.insert(it.var, i);
+            } else {
+                plan.softs.push((
+                    Form {
+                        terms: vec![(it.var, 1.0)],
+                        kind: SOFT,
+                    },
+                    i,
+                ));
+            }
+        }
+    }
+    plan
+}
+
+/// A vertex on a chain: its along-chain coordinate, how much it turns (sin φ) and its variable.
+struct ChainItem {
+    x: f64,
+    weight: f64,
+    var: u32,
+    corner: bool,
+}
+
+/// Reach of a soft vertex's integer from its coordinate, and of a corner's.
+const SOFT_REACH: f64 = 0.75;
+const CORNER_REACH: f64 = 0.6;
+/// Cost per unit of rounding distance, against a gain of sin φ per soft vertex kept.
+const SOFT_COST: f64 = 0.5;
+const CORNER_COST: f64 = 0.5;
+/// Most soft vertices left out between two kept ones.
+const SOFT_SKIP: usize = 6;
+
+/// Distinct increasing integers for the vertices of one chain (sorted by x): every corner keeps one (its nearest,
+/// or a neighbour within CORNER_REACH; the one already chosen on another chain if any), each soft vertex its
+/// nearest or a neighbour within SOFT_REACH, or none. Maximises Σ sin φ − cost·Σ |x − i| by dynamic programming
+/// (at most SOFT_SKIP soft vertices left out between two kept ones). Returns (item, integer) for the kept ones.
+fn assign_chain(items: &[ChainItem], fixed: &HashMap<u32, f64>) -> Vec<(usize, f64)> {
+    const MUST: f64 = 1e6;
+    let n = items.len();
+    let options: Vec<Vec<f64>> = items
+        .iter()
+        .map(|it| {
+            if let Some(&i) = fixed.get(&it.var) {
+                return vec![i];
+            }
+            let r = it.x.round();
+            let reach = if it.corner { CORNER_REACH } else { SOFT_REACH };
+            let mut o: Vec<f64> = [r, r - 1.0, r + 1.0]
+                .into_iter()
+                .filter(|o| *o == r || (it.x - o).abs() < reach)
+                .collect();
+            o.sort_by(f64::total_cmp);
+            o
+        })
+        .collect();
+    let gain = |k: usize, o: f64| {
+        let it = &items[k];
+        if it.corner {
+            MUST - CORNER_COST * (it.x - o).abs()
+        } else {
+            it.weight - SOFT_COST * (it.x - o).abs()
+        }
+    };
+    let skippable =
+        |r: std::ops::Range<usize>| r.len() <= SOFT_SKIP && items[r].iter().all(|it| !it.corner);
+    // best[k][a]: best score of a prefix whose last kept vertex is k at options[k][a]; from[k][a] its predecessor
+    let mut best: Vec<Vec<f64>> = options
+        .iter()
+        .map(|o| vec![f64::NEG_INFINITY; o.len()])
+        .collect();
+    let mut from: Vec<Vec<Option<(usize, usize)>>> =
+        options.iter().map(|o| vec![None; o.len()]).collect();
+    for k in 0..n {
+        if skippable(0..k) {
+            for (a, &ok) in options[k].iter().enumerate() {
+                best[k][a] = gain(k, ok);
+            }
+        }
+        for j in (0..k).rev() {
+            if !skippable(j + 1..k) {
+                break;
+            }
+            for (b, &oj) in options[j].iter().enumerate() {
+                if best[j][b] == f64::NEG_INFINITY {
+                    continue;
+                }
+                for (a, &ok) in options[k].iter().enumerate() {
+                    let s = best[j][b] + gain(k, ok);
+                    if ok > oj && s > best[k][a] {
+                        best[k][a] = s;
+                        from[k][a] = Some((j, b));
+                    }
+                }
+            }
+        }
+    }
+    let mut end: Option<(usize, usize)> = None;
+    let mut end_score = f64::NEG_INFINITY;
+    for k in 0..n {
+        if !skippable(k + 1..n) {
+            continue;
+        }
+        for (a, &s) in best[k].iter().enumerate() {
+            if s > end_score {
+                end_score = s;
+                end = Some((k, a));
+            }
+        }
+    }
+    let mut out = Vec::new();
+    let mut cur = end;
+    while let Some((k, a)) = cur {
+        if gain(k, options[k][a]) > 0.0 {
+            out.push((k, options[k][a]));
+        }
+        cur = from[k][a];
+    }
+    out
+}
+
+/// Stiffness of a rounded integer in the intermediate solves (the energy's entries are O(1)).
+const PENALTY: f64 = 1e7;
+
+/// Largest sum of rounding errors in one batch before it is tried (halved while it adds flips).
+const BATCH_ERROR: f64 = 1.0;
+
+fn internal(m: impl Into<String>) -> Problem {
+    Problem::new(ProblemKind::Internal, m)
+}
+
+/// The integer candidates, in priority order (chains, singular vertices, corners, cut translations), deduplicated.
+fn candidates(tm: &TriMesh, so: &SeamlessOutcome) -> Vec<Form> {
+    let lay = &so.layout;
+    let mut out = Vec::new();
+    let mut seen_var: HashSet<u32> = HashSet::new();
+    // chain constants
+    for h in 0..tm.opp.len() {
+        if lay.along[h] >= 0 {
+            let var = lay.corner_var[h][lay.along[h] as usize];
+            if seen_var.insert(var) {
+                out.push(Form {
+                    terms: vec![(var, 1.0)],
+                    kind: 0,
+                });
+            }
+        }
+    }
+    // singular vertices and corners: both coordinates of one corner
+    let mut first_corner = vec![u32::MAX; tm.n_verts()];
+    for c in 0..tm.opp.len() {
+        let v = tm.from(c as u32) as usize;
+        if first_corner[v] == u32::MAX {
+            first_corner[v] = c as u32;
+        }
+    }
+    for (kind, pick) in [(1u8, true), (2u8, false)] {
+        for v in 0..tm.n_verts() {
+            let want = if pick { lay.singular[v] } else { tm.corner[v] };
+            if !want || first_corner[v] == u32::MAX {
+                continue;
+            }
+            for comp in 0..2 {
+                let var = lay.corner_var[first_corner[v] as usize][comp];
+                if seen_var.insert(var) {
+                    out.push(Form {
+                        terms: vec![(var, 1.0)],
+                        kind,
+                    });
+                }
+            }
+        }
+    }
+    // cut translations: T = U'(A) − R^r U(A)
+    for h in 0..tm.opp.len() as u32 {
+        let o = tm.opp[h as usize];
+        if o == NONE || h > o || !lay.cut[h as usize] {
+            continue;
+        }
+        let m = rot_matrix(lay.rot[h as usize]);
+        let da = TriMesh::next(o);
+        for row in 0..2 {
+            let mut terms = vec![(lay.corner_var[da as usize][row], 1.0)];
+            for (col, &r) in m[row].iter().enumerate() {
+                if r != 0.0 {
+                    terms.push((lay.corner_var[h as usize][col], -r));
+                }
+            }
+            out.push(Form { terms, kind: 3 });
+        }
+    }
+    out
+}
+
+/// Incremental rank test of forms in the reduced variables y (x = N y + c).
+struct RankTest {
+    pivots: HashMap<u32, BTreeMap<u32, f64>>,
+}
+
+impl RankTest {
+    fn new() -> Self {
+        RankTest {
+            pivots: HashMap::new(),
+        }
+    }
+    /// True (and recorded) when the form is independent of those before.
+    fn add(&mut self, form: &Form, rows: &[Vec<(u32, f64)>]) -> bool {
+        let mut v: BTreeMap<u32, f64> = BTreeMap::new();
+        for &(j, a) in &form.terms {
+            for &(y, c) in &rows[j as usize] {
+                *v.entry(y).or_insert(0.0) += a * c;
+            }
+        }
+        v.retain(|_, c| c.abs() > 1e-12);
+        for _ in 0..10_000 {
+            let Some(&y) = v.keys().find(|y| self.pivots.contains_key(y)) else {
+                break;
+            };
+            let c = v[&y];
+            let row = &self.pivots[&y];
+            for (&k, &a) in row {
+                *v.entry(k).or_insert(0.0) -= c * a;
+            }
+            v.retain(|_, c| c.abs() > 1e-9);
+        }
+        let Some((&p, &cp)) = v.iter().max_by(|a, b| a.1.abs().total_cmp(&b.1.abs())) else {
+            return false;
+        };
+        if cp.abs() < 1e-6 {
+            return false;
+        }
+        let row: BTreeMap<u32, f64> = v.iter().map(|(&k, &a)| (k, a / cp)).collect();
+        self.pivots.insert(p, row);
+        true
+    }
+}
+
+/// `soft`: ask the polyline vertices that turn to be quad vertices (`soft_vertices`).
+pub fn quantize(so: &SeamlessOutcome, budget: &Budget, soft: bool) -> Result<Quantized> {
+    let tm = &so.mesh;
+    let lay = &so.layout;
+    // scale: least squares on a frame field that turns (curved boundaries, singularities) shrinks the map; every
+    // constraint is homogeneous, so scaling x keeps it seamless and sets the uv area to area/h² (the quad count)
+    let uv_area: f64 = (0..tm.n_tris()).map(|t| 0.5 * uv_det(&so.uv, t)).sum();
+    // the quad count aimed at: Σ A_t det(M_t)/h² with the local size and the target model (src/sizing.rs, src/multi.rs)
+    let target = match lay.target.as_ref() {
+        Some(m) => (0..tm.n_tris())
+            .map(|t| {
+                let d = m[t][0][0] * m[t][1][1] - m[t][0][1] * m[t][1][0];
+                tm.tri_area(t) * d
+            })
+            .sum::<f64>(),
+        None => tm.area(),
+    } / (tm.h * tm.h);
+    let scale = if uv_area > 0.0 {
+        (target / uv_area).sqrt()
+    } else {
+        1.0
+    };
+    let x0: Vec<f64> = so.x.iter().map(|v| v * scale).collect();
+    // the soft candidates come last, so the rank test keeps exactly the same held set before them
+    let mut cands = candidates(tm, so);
+    // per candidate: the integer a soft one was assigned (the others take the nearest)
+    let plan = soft_vertices(tm, so, &x0, soft);
+    let mut assigned: Vec<Option<f64>> = cands
+        .iter()
+        .map(|f| match f.terms[..] {
+            [(var, 1.0)] => plan.corners.get(&var).copied(),
+            _ => None,
+        })
+        .collect();
+    for (f, i) in plan.softs {
+        cands.push(f);
+        assigned.push(Some(i));
+    }
+    let round_to = |i: usize, v: f64| assigned[i].unwrap_or(v.round());
+    let mut diag = QuantDiagnostics {
+        candidates: cands.len(),
+        scale,
+        ..Default::default()
+    };
+    // independent subset, in priority order
+    // the rank test needs only the elimination, not a factorisation
+    let base = crate::quadcover::seamless::constraints::eliminate(
+        lay.n_vars,
+        &lay.relations,
+        &lay.priority,
+        1e-9,
+    )?;
+    let mut rank = RankTest::new();
+    let mut free: Vec<usize> = Vec::new();
+    for (i, f) in cands.iter().enumerate() {
+        if i % 256 == 0 {
+            budget.check("quantization")?;
+        }
+        if rank.add(f, &base.rows) {
+            free.push(i);
+        }
+    }
+    drop(base);
+    diag.integer_variables = free.iter().filter(|&&i| !cands[i].soft()).count();
+    // the integration target follows the scale: gradients a·scale/h
+    let mut scaled = tm.clone();
+    scaled.h = tm.h / scale;
+    let tm = &scaled;
+    // greedy rounding in batches
+    let mut x = x0;
+    let mut todo: Vec<usize> = free.clone();
+    // the seamless stage's weights already keep the unrounded map positive; intermediate solves hold the rounded
+    // integers by stiff penalties in one fixed pattern (numeric refactorisation only)
+    let w = &so.weights;
+    let slot: HashMap<usize, usize> = free.iter().enumerate().map(|(k, &i)| (i, k)).collect();
+    let free_forms: Vec<Vec<(u32, f64)>> = free.iter().map(|&i| cands[i].terms.clone()).collect();
+    let mut pint = PenalizedIntegrator::new(tm, lay, &free_forms)?;
+    let mut mu = vec![0.0; free.len()];
+    let mut target = vec![0.0; free.len()];
+    let mut solve = |mu: &[f64], target: &[f64]| -> Result<(usize, Vec<f64>)> {
+        let x = pint.solve(w, mu, target)?;
+        Ok((flipped(&corner_uv(lay, &x)).len(), x))
+    };
+    let mut flips_now = flipped(&corner_uv(lay, &x)).len();
+    let is_soft: Vec<bool> = free.iter().map(|&i| cands[i].soft()).collect();
+    let softs: Vec<usize> = free
+        .iter()
+        .zip(&is_soft)
+        .filter(|(_, &s)| s)
+        .map(|(&i, _)| i)
+        .collect();
+    let t_all: Vec<f64> = free
+        .iter()
+        .map(|&i| round_to(i, cands[i].eval(&x)))
+        .collect();
+    // first everything at once (soft vertices included, then without them); if that flips triangles, free the
+    // held integers near the flips and round only those greedily (the trouble is local: a thin part, a tight
+    // corner), the soft vertices after them
+    let mut last_try: Option<Vec<f64>> = None;
+    for with_soft in [true, false] {
+        if !with_soft && softs.is_empty() {
+            break;
+        }
+        let m: Vec<f64> = is_soft
+            .iter()
+            .map(|&s| if s && !with_soft { 0.0 } else { PENALTY })
+            .collect();
+        let (f, xa) = solve(&m, &t_all)?;
+        diag.rounding_batches += 1;
+        if f <= flips_now {
+            flips_now = f;
+            x = xa;
+            mu = m;
+            target = t_all.clone();
+            todo = if with_soft { Vec::new() } else { softs.clone() };
+            last_try = None;
+            break;
+        }
+        diag.undone_batches += 1;
+        last_try = Some(xa);
+    }
+    if let Some(xa) = last_try {
+        let uv = corner_uv(lay, &xa);
+        let bad: Vec<[f64; 2]> = flipped(&uv).iter().map(|&t| tm.centroid(t)).collect();
+        let mut var_pos: HashMap<u32, [f64; 2]> = HashMap::new();
+        for c in 0..tm.opp.len() {
+            for comp in 0..2 {
+                var_pos
+                    .entry(lay.corner_var[c][comp])
+                    .or_insert(tm.verts[tm.from(c as u32) as usize]);
+            }
+        }
+        let radius = 3.0 * tm.h;
+        let near: Vec<bool> = free
+            .iter()
+            .map(|&i| {
+                cands[i].soft()
+                    || cands[i].terms.iter().any(|&(v, _)| {
+                        var_pos.get(&v).is_some_and(|p| {
+                            bad.iter()
+                                .any(|b| crate::mesh::geom::dist(*b, *p) <= radius)
+                        })
+                    })
+            })
+            .collect();
+        let m2: Vec<f64> = near
+            .iter()
+            .map(|&n| if n { 0.0 } else { PENALTY })
+            .collect();
+        let (f2, x2) = solve(&m2, &t_all)?;
+        diag.rounding_batches += 1;
+        if f2 <= flips_now {
+            flips_now = f2;
+            x = x2;
+            mu = m2;
+            target = t_all;
+            todo = free
+                .iter()
+                .zip(&near)
+                .filter(|(_, &n)| n)
+                .map(|(&i, _)| i)
+                .collect();
+        } else {
+            diag.undone_batches += 1;
+        }
+    }
+    while !todo.is_empty() {
+        budget.check("quantization")?;
+        let mut errs: Vec<(bool, f64, usize, f64)> = todo
+            .iter()
+            .map(|&i| {
+                let v = cands[i].eval(&x);
+                (cands[i].soft(), (v - round_to(i, v)).abs(), i, v)
+            })
+            .collect();
+        // the held integers first, each kind by its rounding error
+        errs.sort_by(|a, b| a.0.cmp(&b.0).then(a.1.total_cmp(&b.1)));
+        // a batch: the smallest rounding errors of one kind, their sum at most BATCH_ERROR; halved while it adds
+        // flips
+        let mut sum = 0.0;
+        let mut batch = Vec::new();
+        for &(soft, e, i, v) in &errs {
+            if !batch.is_empty() && (sum + e > BATCH_ERROR || soft != errs[0].0) {
+                break;
+            }
+            sum += e;
+            batch.push((i, v));
+        }
+        diag.rounding_batches += 1;
+        let mut size = batch.len();
+        let done: Vec<usize>;
+        loop {
+            let (mut m2, mut t2) = (mu.clone(), target.clone());
+            for &(i, v) in &batch[..size] {
+                m2[slot[&i]] = PENALTY;
+                t2[slot[&i]] = round_to(i, v);
+            }
+            let (f, xn) = solve(&m2, &t2)?;
+            if f <= flips_now {
+                flips_now = f;
+                x = xn;
+                mu = m2;
+                target = t2;
+                done = batch[..size].iter().map(|b| b.0).collect();
+                break;
+            }
+            diag.undone_batches += 1;
+            if size > 1 {
+                size /= 2;
+                continue;
+            }
+            let (i, v) = batch[0];
+            if cands[i].soft() {
+                // a soft vertex that adds flips stays free
+                done = vec![i];
+                break;
+            }
+            // one held integer that adds flips: the other way round when that is close enough and better
+            let far = if v > v.round() {
+                v.round() + 1.0
+            } else {
+                v.round() - 1.0
+            };
+            let mut keep = (f, xn, v.round());
+            if (v - far).abs() < 0.75 {
+                t2[slot[&i]] = far;
+                let (f2, x2) = solve(&m2, &t2)?;
+                if f2 < f {
+                    keep = (f2, x2, far);
+                }
+            }
+            mu[slot[&i]] = PENALTY;
+            target[slot[&i]] = keep.2;
+            flips_now = keep.0;
+            x = keep.1;
+            done = vec![i];
+            break;
+        }
+        todo.retain(|i| !done.contains(i));
+    }
+    diag.soft_vertices = softs.len();
+    diag.soft_vertices_held = softs.iter().filter(|&&i| mu[slot[&i]] > 0.0).count();
+    let fixed: Vec<Relation> = free
+        .iter()
+        .enumerate()
+        .filter(|&(k, _)| mu[k] > 0.0)
+        .map(|(k, &i)| Relation::new(cands[i].terms.clone(), target[k]))
+        .collect();
+    // final solve with every integer held, reweighting against flips
+    let mut integ = Integrator::new(tm, lay, &fixed)?;
+    diag.flips_after_rounding = flips_now;
+    let res = integrate(tm, lay, &mut integ, budget)?;
+    let (mut xf, mut nflip) = (res.x, res.flipped);
+    // backstop: the foldover-free optimiser with every integer held, on 3 then 8 vertex rings around the flips
+    // (the whole mesh is too slow for a request: 50 s on seal_ucup in the dev profile)
+    for rings in [Some(3), Some(8)] {
+        if nflip == 0 {
+            break;
+        }
+        budget.check("quantization untangle")?;
+        let u = crate::quadcover::seamless::untangle::untangle(
+            tm, lay, &integ.red, &xf, rings, budget,
+        )?;
+        diag.untangle_iterations += u.iterations;
+        if u.flipped < nflip {
+            xf = u.x;
+            nflip = u.flipped;
+        }
+    }
+    diag.flips_repaired = diag.flips_after_rounding.saturating_sub(nflip);
+    let res = crate::quadcover::seamless::integrate::Integration {
+        x: xf,
+        flipped: nflip,
+        ..res
+    };
+    let uv = corner_uv(lay, &res.x);
+    diag.max_integer_error = cands
+        .iter()
+        .filter(|f| !f.soft())
+        .map(|f| {
+            let v = f.eval(&res.x);
+            (v - v.round()).abs()
+        })
+        .fold(0.0, f64::max);
+    diag.uv_area = (0..tm.n_tris()).map(|t| 0.5 * uv_det(&uv, t)).sum();
+    if !diag.uv_area.is_finite() {
+        return Err(internal("quantization produced a non-finite map"));
+    }
+    let flipped_at = flipped(&uv).iter().map(|&t| tm.centroid(t)).collect();
+    Ok(Quantized {
+        uv,
+        flipped: res.flipped,
+        flipped_at,
+        diag,
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn item(x: f64, corner: bool, deg: f64) -> ChainItem {
+        ChainItem {
+            x,
+            weight: if corner { 0.0 } else { deg.to_radians().sin() },
+            var: (x * 1000.0).abs() as u32,
+            corner,
+        }
+    }
+
+    /// The kept integers increase with x, each within its reach, every corner kept.
+    fn check(items: &[ChainItem], got: &[(usize, f64)]) {
+        let mut got = got.to_vec();
+        got.sort_by_key(|g| g.0);
+        for w in got.windows(2) {
+            assert!(w[1].1 > w[0].1, "not increasing: {got:?}");
+        }
+        for &(k, i) in &got {
+            let reach = if items[k].corner {
+                CORNER_REACH
+            } else {
+                SOFT_REACH
+            };
+            assert!(
+                i == items[k].x.round() || (items[k].x - i).abs() < reach,
+                "{k} at {i}"
+            );
+        }
+        for (k, it) in items.iter().enumerate() {
+            if it.corner {
+                assert!(got.iter().any(|g| g.0 == k), "corner {k} left out");
+            }
+        }
+    }
+
+    #[test]
+    fn a_compressed_fillet_keeps_most_vertices_on_distinct_lines() {
+        // six 20° vertices 0.72–0.77 apart (u_channel's fillet at weight 1 has this spacing): nearest rounding
+        // alone gives -3 twice; five distinct lines fit within reach
+        let xs = [-5.01, -4.24, -3.52, -2.81, -2.09, -1.34];
+        let items: Vec<ChainItem> = xs.iter().map(|&x| item(x, false, 20.0)).collect();
+        let got = assign_chain(&items, &HashMap::new());
+        check(&items, &got);
+        assert!(got.len() >= 5, "{got:?}");
+    }
+
+    #[test]
+    fn a_corner_moves_to_give_a_turning_vertex_between_two_corners_its_line() {
+        // two corners 1.35 apart with a 21° vertex between them: nearest rounding gives the corners -23 and -22
+        let items = vec![
+            item(-22.94, true, 0.0),
+            item(-22.21, false, 21.0),
+            item(-21.59, true, 0.0),
+        ];
+        let got = assign_chain(&items, &HashMap::new());
+        check(&items, &got);
+        let at = |k: usize| got.iter().find(|g| g.0 == k).map(|g| g.1);
+        assert_eq!(at(0), Some(-23.0));
+        assert_eq!(at(1), Some(-22.0));
+        assert_eq!(at(2), Some(-21.0));
+        // a corner already fixed by another chain stays where it is, and the vertex then has no line
+        let fixed: HashMap<u32, f64> = [(items[2].var, -22.0)].into_iter().collect();
+        let got = assign_chain(&items, &fixed);
+        check(&items, &got);
+        assert_eq!(got.iter().find(|g| g.0 == 2).map(|g| g.1), Some(-22.0));
+        assert!(!got.iter().any(|g| g.0 == 1), "{got:?}");
+    }
+
+    #[test]
+    fn vertices_closer_than_a_line_apart_never_share_one() {
+        let xs = [0.1, 0.3, 0.45, 0.6, 0.9, 1.2];
+        let items: Vec<ChainItem> = xs.iter().map(|&x| item(x, false, 30.0)).collect();
+        let got = assign_chain(&items, &HashMap::new());
+        check(&items, &got);
+        assert!((2..=3).contains(&got.len()), "{got:?}");
+    }
+}

@@ -1,0 +1,650 @@
+//! Seamless map (design.md §5): per-corner (u, v); combing over a dual spanning tree; cut graph = edges not
+//! crossed by the tree, pruned of dangling branches that end neither at a singularity nor on the boundary; corners
+//! merged across tree and pruned edges only (every cut edge keeps its rotation and its own translation); boundary
+//! edges are isolines of their triangle's chart (along a ⇒ v equal at both corners, along b ⇒ u equal); one corner
+//! pinned at (0, 0). Energy Σ w_t A_t (|∇u − a_t/h|² + |∇v − b_t/h|²) in the reduced variables, one symbolic
+//! Cholesky, numeric refactorisation per set of weights.
+//!
+//! Transition across halfedge h (of t, facing t'): U_t' = R^r U_t + T with r = rot[h] (mod 4), R = [[0,−1],[1,0]].
+
+use super::constraints::{eliminate, Reduction, Relation, UnionFind};
+use crate::budget::Budget;
+use crate::mesh::geom::{self, P2};
+use crate::mesh::linalg::SpdSolver;
+use crate::mesh::trimesh::{TriMesh, NONE};
+use crate::problem::{Problem, ProblemKind, Result};
+use crate::quadcover::field::topology::Topology;
+use std::collections::VecDeque;
+use std::f64::consts::FRAC_PI_2;
+
+/// R^r as a matrix (r taken mod 4).
+pub fn rot_matrix(r: i32) -> [[f64; 2]; 2] {
+    match r.rem_euclid(4) {
+        0 => [[1.0, 0.0], [0.0, 1.0]],
+        1 => [[0.0, -1.0], [1.0, 0.0]],
+        2 => [[-1.0, 0.0], [0.0, -1.0]],
+        _ => [[0.0, 1.0], [-1.0, 0.0]],
+    }
+}
+
+pub fn rotate(r: i32, u: P2) -> P2 {
+    let m = rot_matrix(r);
+    [
+        m[0][0] * u[0] + m[0][1] * u[1],
+        m[1][0] * u[0] + m[1][1] * u[1],
+    ]
+}
+
+/// Combing, cut graph and variable structure.
+#[derive(Debug, Clone)]
+pub struct Layout {
+    /// Per triangle: quarter turns added by the combing (θ' = θ + k·π/2).
+    pub k: Vec<i32>,
+    /// Per triangle: combed angle; the chart's axes are a = (cos θ', sin θ'), b = a turned by +90°.
+    pub theta: Vec<f64>,
+    /// Per halfedge: combed period jump r = p + k_t − k_t' (0 across the tree and on the boundary).
+    pub rot: Vec<i32>,
+    /// Per halfedge: crossed by the dual spanning tree.
+    pub tree: Vec<bool>,
+    /// Per halfedge: on the pruned cut graph (keeps a transition with its own translation).
+    pub cut: Vec<bool>,
+    /// Per vertex: interior with valence ≠ 4.
+    pub singular: Vec<bool>,
+    /// Per corner (3t + i): scalar variables of u and v.
+    pub corner_var: Vec<[u32; 2]>,
+    pub n_vars: usize,
+    /// Seam relations (two per cut edge) and the pin.
+    pub relations: Vec<Relation>,
+    /// Per halfedge: 1 if the constrained edge runs along a (v constant), 0 along b (u constant), −1 otherwise.
+    pub along: Vec<i8>,
+    /// The corner pinned at (0, 0).
+    pub pin_corner: u32,
+    /// Per variable: elimination priority (higher stays free): boundary, singular and corner unknowns.
+    pub priority: Vec<u8>,
+    /// Multi-geometry: per-triangle target model (Topology::target), read by `Integrator::new`.
+    pub target: Option<Vec<[[f64; 2]; 2]>>,
+}
+
+fn internal(msg: impl Into<String>) -> Problem {
+    Problem::new(ProblemKind::Internal, msg)
+}
+
+impl Layout {
+    /// The u variables of triangle t's three corners, then its v variables.
+    pub fn tri_vars(&self, t: usize) -> [u32; 6] {
+        let c = [3 * t, 3 * t + 1, 3 * t + 2];
+        [
+            self.corner_var[c[0]][0],
+            self.corner_var[c[1]][0],
+            self.corner_var[c[2]][0],
+            self.corner_var[c[0]][1],
+            self.corner_var[c[1]][1],
+            self.corner_var[c[2]][1],
+        ]
+    }
+}
+
+pub fn layout(tm: &TriMesh, topo: &Topology) -> Result<Layout> {
+    let nt = tm.n_tris();
+    let nh = tm.opp.len();
+    // combing over a BFS dual spanning tree
+    let mut k = vec![i32::MIN; nt];
+    let mut tree = vec![false; nh];
+    let mut q = VecDeque::new();
+    k[0] = 0;
+    q.push_back(0usize);
+    let mut reached = 1;
+    while let Some(t) = q.pop_front() {
+        for h in 3 * t..3 * t + 3 {
+            let o = tm.opp[h];
+            if o == NONE {
+                continue;
+            }
+            let u = (o / 3) as usize;
+            if k[u] != i32::MIN {
+                continue;
+            }
+            k[u] = k[t] + topo.p[h];
+            tree[h] = true;
+            tree[o as usize] = true;
+            reached += 1;
+            q.push_back(u);
+        }
+    }
+    if reached != nt {
+        return Err(internal(format!(
+            "the triangulation is not connected ({reached} of {nt} triangles reached)"
+        )));
+    }
+    let mut rot = vec![0i32; nh];
+    for h in 0..nh {
+        let o = tm.opp[h];
+        if o != NONE {
+            rot[h] = topo.p[h] + k[h / 3] - k[(o / 3) as usize];
+        }
+    }
+    let theta: Vec<f64> = (0..nt)
+        .map(|t| topo.theta[t] + k[t] as f64 * FRAC_PI_2)
+        .collect();
+    // cut graph, pruned
+    let nv = tm.n_verts();
+    let singular: Vec<bool> = (0..nv as u32)
+        .map(|v| !topo.fans.boundary[v as usize] && topo.count(tm, v) != 4)
+        .collect();
+    let mut cut: Vec<bool> = (0..nh).map(|h| tm.opp[h] != NONE && !tree[h]).collect();
+    let mut deg = vec![0u32; nv];
+    for h in 0..nh {
+        if cut[h] && (h as u32) < tm.opp[h] {
+            deg[tm.from(h as u32) as usize] += 1;
+            deg[tm.to(h as u32) as usize] += 1;
+        }
+    }
+    let eligible = |v: usize, deg: &[u32]| deg[v] == 1 && !topo.fans.boundary[v] && !singular[v];
+    let mut stack: Vec<u32> = (0..nv as u32)
+        .filter(|&v| eligible(v as usize, &deg))
+        .collect();
+    while let Some(x) = stack.pop() {
+        if !eligible(x as usize, &deg) {
+            continue;
+        }
+        let Some(h) = topo.fans.fan(tm, x).into_iter().find(|&h| cut[h as usize]) else {
+            return Err(internal(format!("cut graph degree of vertex {x} is wrong")));
+        };
+        let o = tm.opp[h as usize];
+        if rot[h as usize].rem_euclid(4) != 0 {
+            return Err(internal(format!(
+                "a pruned cut edge at vertex {x} has rotation {}",
+                rot[h as usize]
+            )));
+        }
+        cut[h as usize] = false;
+        cut[o as usize] = false;
+        let y = tm.to(h);
+        deg[x as usize] -= 1;
+        deg[y as usize] -= 1;
+        if eligible(y as usize, &deg) {
+            stack.push(y);
+        }
+    }
+    // corners merged across tree and pruned edges
+    let mut uf = UnionFind::new(nh);
+    for h in 0..nh as u32 {
+        let o = tm.opp[h as usize];
+        if o != NONE && h < o && !cut[h as usize] {
+            uf.union(h, TriMesh::next(o));
+            uf.union(TriMesh::next(h), o);
+        }
+    }
+    let (cls, ncls) = uf.classes();
+    // boundary isolines, edge by edge in each triangle's chart
+    let mut suf = UnionFind::new(2 * ncls);
+    let mut along = vec![-1i8; nh];
+    for h in 0..nh as u32 {
+        if !tm.constrained[h as usize] {
+            continue;
+        }
+        let t = (h / 3) as usize;
+        let e = geom::sub(tm.verts[tm.to(h) as usize], tm.verts[tm.from(h) as usize]);
+        let a = [theta[t].cos(), theta[t].sin()];
+        let b = [-a[1], a[0]];
+        let is_a = geom::dot(e, a).abs() >= geom::dot(e, b).abs();
+        along[h as usize] = is_a as i8;
+        let c = if is_a { 1 } else { 0 };
+        suf.union(
+            2 * cls[h as usize] + c,
+            2 * cls[TriMesh::next(h) as usize] + c,
+        );
+    }
+    let (svar, n_vars) = suf.classes();
+    let corner_var: Vec<[u32; 2]> = (0..nh)
+        .map(|c| [svar[2 * cls[c] as usize], svar[2 * cls[c] as usize + 1]])
+        .collect();
+    let mut priority = vec![0u8; n_vars];
+    for c in 0..nh as u32 {
+        let v = tm.from(c) as usize;
+        let pr = if tm.corner[v] || singular[v] {
+            3
+        } else if topo.fans.boundary[v] || topo.fans.n_constrained[v] > 0 {
+            2
+        } else {
+            0
+        };
+        for s in corner_var[c as usize] {
+            priority[s as usize] = priority[s as usize].max(pr);
+        }
+    }
+    // seam relations: U'(B) − U'(A) = R^r (U(B) − U(A)) on every cut edge
+    let mut relations = Vec::new();
+    for h in 0..nh as u32 {
+        let o = tm.opp[h as usize];
+        if o == NONE || h > o || !cut[h as usize] {
+            continue;
+        }
+        let m = rot_matrix(rot[h as usize]);
+        let (ca, cb, da, db) = (h, TriMesh::next(h), TriMesh::next(o), o);
+        for row in 0..2 {
+            let mut terms = vec![
+                (corner_var[db as usize][row], 1.0),
+                (corner_var[da as usize][row], -1.0),
+            ];
+            for (col, &r) in m[row].iter().enumerate() {
+                if r != 0.0 {
+                    terms.push((corner_var[cb as usize][col], -r));
+                    terms.push((corner_var[ca as usize][col], r));
+                }
+            }
+            relations.push(Relation::new(terms, 0.0));
+        }
+    }
+    let pin_vertex = tm
+        .corners
+        .first()
+        .copied()
+        .or_else(|| (0..nv as u32).find(|&v| topo.fans.boundary[v as usize]))
+        .ok_or_else(|| internal("no boundary vertex to pin"))?;
+    let pin_corner = topo.fans.out[pin_vertex as usize];
+    for s in corner_var[pin_corner as usize] {
+        relations.push(Relation::new(vec![(s, 1.0)], 0.0));
+    }
+    Ok(Layout {
+        k,
+        theta,
+        rot,
+        tree,
+        cut,
+        singular,
+        corner_var,
+        n_vars,
+        relations,
+        along,
+        pin_corner,
+        priority,
+        target: topo.target.clone(),
+    })
+}
+
+/// Least-squares integration in the reduced variables with a fixed pattern.
+pub struct Integrator {
+    pub red: Reduction,
+    tri_x: Vec<[u32; 6]>,
+    kloc: Vec<[[f64; 3]; 3]>,
+    bloc: Vec<[[f64; 3]; 2]>,
+    entry_tri: Vec<u32>,
+    entry_base: Vec<f64>,
+    solver: SpdSolver,
+}
+
+/// Per triangle: gradients of the barycentric coordinates and the area.
+pub fn gradients(tm: &TriMesh, t: usize) -> ([P2; 3], f64) {
+    let p = tm.tris[t].map(|v| tm.verts[v as usize]);
+    let a2 = geom::cross(geom::sub(p[1], p[0]), geom::sub(p[2], p[0]));
+    let g = |i: usize| {
+        let e = geom::sub(p[(i + 2) % 3], p[(i + 1) % 3]);
+        [-e[1] / a2, e[0] / a2]
+    };
+    ([g(0), g(1), g(2)], 0.5 * a2)
+}
+
+impl Integrator {
+    pub fn new(tm: &TriMesh, lay: &Layout, extra: &[Relation]) -> Result<Integrator> {
+        let mut rels = lay.relations.clone();
+        rels.extend_from_slice(extra);
+        let red = eliminate(lay.n_vars, &rels, &lay.priority, 1e-9)?;
+        let nt = tm.n_tris();
+        let mut tri_x = Vec::with_capacity(nt);
+        let mut kloc = Vec::with_capacity(nt);
+        let mut bloc = Vec::with_capacity(nt);
+        let mut entries = Vec::new();
+        let mut entry_tri = Vec::new();
+        let mut entry_base = Vec::new();
+        let mut diag = vec![false; red.n_y];
+        for t in 0..nt {
+            let (g, area) = gradients(tm, t);
+            let a0 = [lay.theta[t].cos() / tm.h, lay.theta[t].sin() / tm.h];
+            let b0 = [-a0[1], a0[0]];
+            // multi-geometry: target Jacobian rows M_t a_t/h, M_t b_t/h (src/multi.rs)
+            let (a, b) = match lay.target.as_ref().and_then(|s| s.get(t)) {
+                Some(m) => (mat_vec(m, a0), mat_vec(m, b0)),
+                None => (a0, b0),
+            };
+            let mut kl = [[0.0; 3]; 3];
+            let mut bl = [[0.0; 3]; 2];
+            for i in 0..3 {
+                for j in 0..3 {
+                    kl[i][j] = 2.0 * area * geom::dot(g[i], g[j]);
+                }
+                bl[0][i] = 2.0 * area * geom::dot(g[i], a);
+                bl[1][i] = 2.0 * area * geom::dot(g[i], b);
+            }
+            let xs = lay.tri_vars(t);
+            for comp in 0..2 {
+                for i in 0..3 {
+                    for j in 0..3 {
+                        for &(yi, ci) in &red.rows[xs[3 * comp + i] as usize] {
+                            for &(yj, cj) in &red.rows[xs[3 * comp + j] as usize] {
+                                if yi >= yj {
+                                    entries.push((yi as usize, yj as usize));
+                                    entry_tri.push(t as u32);
+                                    entry_base.push(ci * cj * kl[i][j]);
+                                    if yi == yj {
+                                        diag[yi as usize] = true;
+                                    }
+                                }
+                            }
+                        }
+                    }
+                }
+            }
+            tri_x.push(xs);
+            kloc.push(kl);
+            bloc.push(bl);
+        }
+        if let Some(y) = diag.iter().position(|&d| !d) {
+            return Err(internal(format!(
+                "reduced variable {y} appears in no triangle"
+            )));
+        }
+        let solver = SpdSolver::new(red.n_y, &entries)?;
+        Ok(Integrator {
+            red,
+            tri_x,
+            kloc,
+            bloc,
+            entry_tri,
+            entry_base,
+            solver,
+        })
+    }
+
+    /// The right-hand side of the weighted normal equations in y.
+    fn rhs(&self, w: &[f64]) -> Vec<f64> {
+        let mut rhs = vec![0.0; self.red.n_y];
+        for (t, xs) in self.tri_x.iter().enumerate() {
+            for comp in 0..2 {
+                for i in 0..3 {
+                    let mut r = self.bloc[t][comp][i];
+                    for j in 0..3 {
+                        r -= self.kloc[t][i][j] * self.red.c[xs[3 * comp + j] as usize];
+                    }
+                    r *= w[t];
+                    for &(y, c) in &self.red.rows[xs[3 * comp + i] as usize] {
+                        rhs[y as usize] += c * r;
+                    }
+                }
+            }
+        }
+        rhs
+    }
+
+    /// Minimises the weighted energy; returns the full x.
+    pub fn solve(&mut self, w: &[f64]) -> Result<Vec<f64>> {
+        let vals: Vec<f64> = self
+            .entry_base
+            .iter()
+            .zip(&self.entry_tri)
+            .map(|(b, &t)| b * w[t as usize])
+            .collect();
+        self.solver.factor(&vals)?;
+        let mut rhs = self.rhs(w);
+        self.solver.solve(&mut rhs)?;
+        Ok(self.red.expand(&rhs))
+    }
+}
+
+/// (u, v) of every corner from the variables.
+pub fn corner_uv(lay: &Layout, x: &[f64]) -> Vec<P2> {
+    lay.corner_var
+        .iter()
+        .map(|v| [x[v[0] as usize], x[v[1] as usize]])
+        .collect()
+}
+
+/// Twice the signed uv area of t.
+pub fn uv_det(uv: &[P2], t: usize) -> f64 {
+    let (a, b, c) = (uv[3 * t], uv[3 * t + 1], uv[3 * t + 2]);
+    geom::cross(geom::sub(b, a), geom::sub(c, a))
+}
+
+pub fn flipped(uv: &[P2]) -> Vec<usize> {
+    (0..uv.len() / 3)
+        .filter(|&t| uv_det(uv, t) <= 0.0)
+        .collect()
+}
+
+/// Largest mismatch of a seam relation (every interior edge) or boundary isoline, over the uv bbox diagonal.
+pub fn max_seam_error(tm: &TriMesh, lay: &Layout, uv: &[P2]) -> f64 {
+    let mut err: f64 = 0.0;
+    for h in 0..tm.opp.len() as u32 {
+        let o = tm.opp[h as usize];
+        if o != NONE && h < o {
+            let (ca, cb, da, db) = (h, TriMesh::next(h), TriMesh::next(o), o);
+            let d = geom::sub(uv[db as usize], uv[da as usize]);
+            let e = rotate(
+                lay.rot[h as usize],
+                geom::sub(uv[cb as usize], uv[ca as usize]),
+            );
+            err = err.max((d[0] - e[0]).abs()).max((d[1] - e[1]).abs());
+        }
+        if lay.along[h as usize] >= 0 {
+            let k = lay.along[h as usize] as usize;
+            err = err.max((uv[h as usize][k] - uv[TriMesh::next(h) as usize][k]).abs());
+        }
+    }
+    let (lo, hi) = geom::bbox(uv.iter().copied());
+    err / geom::dist(lo, hi).max(1e-300)
+}
+
+/// Translation of every interior halfedge's transition: T = U'(A) − R^r U(A) at its origin A (0 elsewhere).
+pub fn translations(tm: &TriMesh, lay: &Layout, uv: &[P2]) -> Vec<P2> {
+    (0..tm.opp.len() as u32)
+        .map(|h| {
+            let o = tm.opp[h as usize];
+            if o == NONE {
+                [0.0, 0.0]
+            } else {
+                geom::sub(
+                    uv[TriMesh::next(o) as usize],
+                    rotate(lay.rot[h as usize], uv[h as usize]),
+                )
+            }
+        })
+        .collect()
+}
+
+/// Result of one integration with reweighting.
+#[derive(Debug, Clone)]
+pub struct Integration {
+    pub x: Vec<f64>,
+    pub uv: Vec<P2>,
+    pub weights: Vec<f64>,
+    pub flipped: usize,
+    /// Solves done up to the kept one (1 = no reweighting needed).
+    pub iterations: usize,
+}
+
+pub const MAX_REWEIGHT: usize = 20;
+/// Weight factor of a flipped triangle per pass (on top of the ring factor).
+pub const REWEIGHT_FLIPPED: f64 = 2.0;
+/// Weight factor of every triangle sharing a vertex with a flipped one. (A measured choice: ×4 on the whole ring
+/// spreads the flips, 16 → 470 on the 10° dart; ×2 and ×1.25 converge in 3–7 passes on the sharp shapes.)
+pub const REWEIGHT_RING: f64 = 1.25;
+pub const WEIGHT_CAP: f64 = 1e4;
+
+/// Triangles sharing a vertex with one of `tris`.
+pub fn vertex_ring(tm: &TriMesh, vert_tris: &[Vec<u32>], tris: &[usize]) -> Vec<usize> {
+    let mut mark = vec![false; tm.n_tris()];
+    let mut out = Vec::new();
+    for &t in tris {
+        for &v in &tm.tris[t] {
+            for &s in &vert_tris[v as usize] {
+                if !mark[s as usize] {
+                    mark[s as usize] = true;
+                    out.push(s as usize);
+                }
+            }
+        }
+    }
+    out
+}
+
+pub fn vertex_triangles(tm: &TriMesh) -> Vec<Vec<u32>> {
+    let mut vt = vec![Vec::new(); tm.n_verts()];
+    for (t, tri) in tm.tris.iter().enumerate() {
+        for &v in tri {
+            vt[v as usize].push(t as u32);
+        }
+    }
+    vt
+}
+
+/// Solves (boundary triangles at `tm.boundary_weight`), then raises the weights of flipped triangles (×2.5) and their vertex ring (×1.25), capped, until none
+/// is flipped or the iterations run out; keeps the solve with fewest flips.
+pub fn integrate(
+    tm: &TriMesh,
+    lay: &Layout,
+    integ: &mut Integrator,
+    budget: &Budget,
+) -> Result<Integration> {
+    let vt = vertex_triangles(tm);
+    let mut w: Vec<f64> = (0..tm.n_tris())
+        .map(|t| {
+            if (0..3).any(|i| tm.constrained[3 * t + i]) {
+                tm.boundary_weight
+            } else {
+                1.0
+            }
+        })
+        .collect();
+    let mut best: Option<Integration> = None;
+    for it in 0..=MAX_REWEIGHT {
+        budget.check("seamless integration")?;
+        let x = integ.solve(&w)?;
+        let uv = corner_uv(lay, &x);
+        let fl = flipped(&uv);
+        let n = fl.len();
+        if best.as_ref().is_none_or(|b| n < b.flipped) {
+            best = Some(Integration {
+                x,
+                uv,
+                weights: w.clone(),
+                flipped: n,
+                iterations: it + 1,
+            });
+        }
+        if n == 0 {
+            break;
+        }
+        for t in vertex_ring(tm, &vt, &fl) {
+            w[t] = (w[t] * REWEIGHT_RING).min(WEIGHT_CAP);
+        }
+        for &t in &fl {
+            w[t] = (w[t] * REWEIGHT_FLIPPED).min(WEIGHT_CAP);
+        }
+    }
+    best.ok_or_else(|| internal("no integration"))
+}
+
+/// Soft integer targets for the greedy rounding of quantization: the same integration with penalty terms
+/// μ_k (g_k·y + c_k − target_k)² on linear forms of x, in one fixed sparsity pattern (explicit zeros while a
+/// form is not yet targeted), so that each rounding batch costs a numeric refactorisation, not a new elimination
+/// and symbolic analysis. The exact map is solved afterwards with the integers as relations.
+pub struct PenalizedIntegrator {
+    base: Integrator,
+    /// per form: its gradient in y and constant
+    forms: Vec<(Vec<(u32, f64)>, f64)>,
+    /// per penalty entry: (form, i, j) with the product g_i g_j
+    pen_entry: Vec<(u32, f64)>,
+    solver: SpdSolver,
+    n_tri_entries: usize,
+}
+
+impl PenalizedIntegrator {
+    pub fn new(
+        tm: &TriMesh,
+        lay: &Layout,
+        forms: &[Vec<(u32, f64)>],
+    ) -> Result<PenalizedIntegrator> {
+        let base = Integrator::new(tm, lay, &[])?;
+        let mut entries: Vec<(usize, usize)> = Vec::with_capacity(base.entry_tri.len());
+        // the base pattern, rebuilt in the same order as Integrator::new
+        for (t, xs) in base.tri_x.iter().enumerate() {
+            let _ = t;
+            for comp in 0..2 {
+                for i in 0..3 {
+                    for j in 0..3 {
+                        for &(yi, _) in &base.red.rows[xs[3 * comp + i] as usize] {
+                            for &(yj, _) in &base.red.rows[xs[3 * comp + j] as usize] {
+                                if yi >= yj {
+                                    entries.push((yi as usize, yj as usize));
+                                }
+                            }
+                        }
+                    }
+                }
+            }
+        }
+        let n_tri_entries = entries.len();
+        let mut fy = Vec::with_capacity(forms.len());
+        let mut pen_entry = Vec::new();
+        for (k, f) in forms.iter().enumerate() {
+            let mut g: std::collections::BTreeMap<u32, f64> = std::collections::BTreeMap::new();
+            let mut c0 = 0.0;
+            for &(xj, a) in f {
+                c0 += a * base.red.c[xj as usize];
+                for &(y, c) in &base.red.rows[xj as usize] {
+                    *g.entry(y).or_insert(0.0) += a * c;
+                }
+            }
+            let g: Vec<(u32, f64)> = g.into_iter().filter(|e| e.1.abs() > 1e-14).collect();
+            for &(yi, ci) in &g {
+                for &(yj, cj) in &g {
+                    if yi >= yj {
+                        entries.push((yi as usize, yj as usize));
+                        pen_entry.push((k as u32, ci * cj));
+                    }
+                }
+            }
+            fy.push((g, c0));
+        }
+        let solver = SpdSolver::new(base.red.n_y, &entries)?;
+        Ok(PenalizedIntegrator {
+            base,
+            forms: fy,
+            pen_entry,
+            solver,
+            n_tri_entries,
+        })
+    }
+
+    /// Minimises the weighted energy plus μ_k (form_k − target_k)² for the forms with μ_k > 0; returns x.
+    pub fn solve(&mut self, w: &[f64], mu: &[f64], target: &[f64]) -> Result<Vec<f64>> {
+        let b = &self.base;
+        let mut vals: Vec<f64> = Vec::with_capacity(self.n_tri_entries + self.pen_entry.len());
+        vals.extend(
+            b.entry_base
+                .iter()
+                .zip(&b.entry_tri)
+                .map(|(v, &t)| v * w[t as usize]),
+        );
+        vals.extend(self.pen_entry.iter().map(|&(k, gg)| mu[k as usize] * gg));
+        self.solver.factor(&vals)?;
+        let mut rhs = b.rhs(w);
+        for (k, (g, c0)) in self.forms.iter().enumerate() {
+            if mu[k] > 0.0 {
+                for &(y, c) in g {
+                    rhs[y as usize] += mu[k] * (target[k] - c0) * c;
+                }
+            }
+        }
+        self.solver.solve(&mut rhs)?;
+        Ok(b.red.expand(&rhs))
+    }
+}
+
+/// m·v for a 2×2 matrix.
+fn mat_vec(m: &[[f64; 2]; 2], v: P2) -> P2 {
+    [
+        m[0][0] * v[0] + m[0][1] * v[1],
+        m[1][0] * v[0] + m[1][1] * v[1],
+    ]
+}

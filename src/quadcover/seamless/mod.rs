@@ -1,0 +1,811 @@
+//! The first half of the quadcover pipeline: prepared triangulation → cross field → topology (period jumps,
+//! low-angle corners, dipoles) → seamless map (design.md §3–§5).
+
+pub mod constraints;
+pub mod integrate;
+pub mod untangle;
+
+use crate::budget::Budget;
+use crate::mesh::trimesh::TriMesh;
+use crate::problem::{Problem, ProblemKind, Result};
+use crate::quadcover::field::corner_angle;
+use crate::quadcover::field::cross::cross_field;
+use crate::quadcover::field::prep::try_prepare;
+use crate::quadcover::field::topology::{rng, Topology};
+use crate::quadcover::seamless::untangle::untangle;
+use integrate::{flipped, integrate, layout, Integration, Integrator, Layout};
+use rand_chacha::ChaCha8Rng;
+use serde::Serialize;
+use std::time::Instant;
+
+#[derive(Debug, Clone, Serialize, PartialEq)]
+pub struct Singularity {
+    /// Internal coordinates (the caller converts to user units).
+    pub position: [f64; 2],
+    pub valence: i32,
+}
+
+#[derive(Debug, Clone, Serialize, PartialEq)]
+pub struct BoundaryCount {
+    pub position: [f64; 2],
+    /// Domain-side angle at the corner.
+    pub angle_deg: f64,
+    /// Quads meeting at the corner (n_v).
+    pub quads: i32,
+}
+
+#[derive(Debug, Clone, Serialize, PartialEq)]
+pub struct Dipole {
+    /// The valence-5 end.
+    pub from: [f64; 2],
+    /// The valence-3 end.
+    pub to: [f64; 2],
+}
+
+#[derive(Debug, Clone, Serialize, PartialEq)]
+pub struct FieldDiagnostics {
+    pub singularities: Vec<Singularity>,
+    pub boundary_counts: Vec<BoundaryCount>,
+    /// Path edits that gave a low-angle corner its missing quad.
+    pub corners_fixed: usize,
+    /// Of those, edits that ended on an existing valence-5 vertex (which became regular).
+    pub corners_fixed_to_valence5: usize,
+    pub dipoles: Vec<Dipole>,
+    pub poincare_hopf: bool,
+    /// Multi-geometry: path edits that raised a boundary count to the best one over the steps.
+    pub steps_count_edits: usize,
+    /// Singularities next to the boundary moved onto it (src/field/snap.rs): (boundary vertex position, its new
+    /// quad count, the valence the singularity had).
+    pub snapped: Vec<(crate::mesh::geom::P2, i32, i32)>,
+    /// Singularities next to the boundary that no boundary vertex could take, moved inwards.
+    pub pushed: usize,
+}
+
+#[derive(Debug, Clone, Serialize, PartialEq)]
+pub struct SeamlessDiagnostics {
+    /// Triangles with det ≤ 0 in (u, v) at the end.
+    pub flipped: usize,
+    /// Solves of the kept attempt (1 = no reweighting needed).
+    pub iterations: usize,
+    /// Largest seam or boundary-isoline mismatch over the uv bbox diagonal.
+    pub max_seam_error: f64,
+    /// Flips left by reweighting that the foldover-free optimiser removed.
+    pub untangled: usize,
+    pub cut_edges: usize,
+    pub variables: usize,
+    pub free_variables: usize,
+    pub redundant_relations: usize,
+}
+
+#[derive(Debug, Clone, Serialize, PartialEq, Default)]
+pub struct StageTimings {
+    pub field_ms: f64,
+    pub topology_ms: f64,
+    pub integration_ms: f64,
+}
+
+/// What the first half of the pipeline hands to quantization and extraction.
+#[derive(Debug, Clone)]
+pub struct SeamlessOutcome {
+    /// The prepared triangulation every per-triangle, per-corner and per-halfedge array below refers to.
+    pub mesh: TriMesh,
+    /// Topology: θ per triangle (uncombed, consistent with p), p per halfedge (authoritative), fans.
+    pub topology: Topology,
+    /// Combing, cut graph, rotations per halfedge, corner variables, seam relations and pin.
+    pub layout: Layout,
+    /// The variables x (layout.corner_var indexes them).
+    pub x: Vec<f64>,
+    /// (u, v) per triangle corner 3t + i, in quad units (1 = one quad edge).
+    pub uv: Vec<[f64; 2]>,
+    /// Per halfedge h (of t facing t'): T with U_t' = R^rot[h] U_t + T (≈ 0 off the cut graph).
+    pub translation: Vec<[f64; 2]>,
+    /// Final per-triangle weights of the integration energy.
+    pub weights: Vec<f64>,
+    pub field: FieldDiagnostics,
+    pub seamless: SeamlessDiagnostics,
+    pub timings: StageTimings,
+}
+
+impl SeamlessOutcome {
+    /// `{ "field": …, "seamless": …, "timings_ms": { "field_ms", "topology_ms", "integration_ms" } }` with
+    /// positions in internal coordinates (`to_user` converts them).
+    pub fn diagnostics_json(&self) -> serde_json::Value {
+        let v = |x: serde_json::Result<serde_json::Value>| x.unwrap_or(serde_json::Value::Null);
+        let mut m = serde_json::Map::new();
+        m.insert("field".into(), v(serde_json::to_value(&self.field)));
+        m.insert("seamless".into(), v(serde_json::to_value(&self.seamless)));
+        m.insert("timings_ms".into(), v(serde_json::to_value(&self.timings)));
+        serde_json::Value::Object(m)
+    }
+    /// Converts every position of the diagnostics to user coordinates.
+    pub fn to_user(&mut self, t: &crate::input::domain::Transform) {
+        for s in &mut self.field.singularities {
+            s.position = t.to_user(s.position);
+        }
+        for b in &mut self.field.boundary_counts {
+            b.position = t.to_user(b.position);
+        }
+        for d in &mut self.field.dipoles {
+            d.from = t.to_user(d.from);
+            d.to = t.to_user(d.to);
+        }
+    }
+}
+
+fn ms(t: Instant) -> f64 {
+    t.elapsed().as_secs_f64() * 1e3
+}
+
+fn internal(msg: impl Into<String>) -> Problem {
+    Problem::new(ProblemKind::Internal, msg)
+}
+
+fn check_ph(tm: &TriMesh, topo: &Topology, when: &str) -> Result<()> {
+    let ok = topo.poincare_hopf(tm);
+    debug_assert!(ok, "Poincaré–Hopf fails {when}");
+    if ok {
+        Ok(())
+    } else {
+        Err(internal(format!("Poincaré–Hopf fails {when}")))
+    }
+}
+
+/// One integration attempt on a topology: layout, reweighted solve.
+fn attempt(
+    tm: &TriMesh,
+    topo: &Topology,
+    budget: &Budget,
+) -> Result<(Layout, Integrator, Integration)> {
+    let lay = layout(tm, topo)?;
+    let mut integ = Integrator::new(tm, &lay, &[])?;
+    let res = integrate(tm, &lay, &mut integ, budget)?;
+    Ok((lay, integ, res))
+}
+
+pub const MAX_DIPOLES: usize = 3;
+
+/// The backstop: foldover-free optimisation near the flips (16 vertex rings, then everywhere). Returns how many
+/// flips it removed.
+fn untangle_flips(
+    tm: &TriMesh,
+    lay: &Layout,
+    integ: &Integrator,
+    best: &mut Integration,
+    budget: &Budget,
+) -> Result<usize> {
+    let before = best.flipped;
+    for rings in [Some(16), None] {
+        if best.flipped == 0 {
+            break;
+        }
+        let u = untangle(tm, lay, &integ.red, &best.x, rings, budget)?;
+        if u.flipped < best.flipped {
+            best.uv = integrate::corner_uv(lay, &u.x);
+            best.x = u.x;
+            best.flipped = u.flipped;
+        }
+    }
+    Ok(before - best.flipped)
+}
+
+/// The integration with its retries.
+pub struct Integrated {
+    pub topo: Topology,
+    pub layout: Layout,
+    pub integrator: Integrator,
+    pub best: Integration,
+    pub dipoles: Vec<Dipole>,
+    /// Flips removed by the foldover-free optimiser.
+    pub untangled: usize,
+}
+
+/// Reweighted integration; while flips remain, up to `MAX_DIPOLES` seeded dipoles near them (each followed by
+/// re-smoothing θ and a new integration, kept only if it has fewer flips); then the foldover-free backstop.
+pub fn integrate_with_retries(
+    mesh: &TriMesh,
+    topo: Topology,
+    rng: &mut ChaCha8Rng,
+    budget: &Budget,
+) -> Result<Integrated> {
+    let (layout, integrator, best) = attempt(mesh, &topo, budget)?;
+    let mut r = Integrated {
+        topo,
+        layout,
+        integrator,
+        best,
+        dipoles: Vec::new(),
+        untangled: 0,
+    };
+    for _ in 0..MAX_DIPOLES {
+        if r.best.flipped == 0 {
+            break;
+        }
+        let fl = flipped(&r.best.uv);
+        let mut t2 = r.topo.clone();
+        let Some((a, b)) = t2.insert_dipole(mesh, &fl, rng) else {
+            break;
+        };
+        t2.resmooth(mesh, budget)?;
+        check_ph(mesh, &t2, "after a dipole")?;
+        let (l2, i2, b2) = attempt(mesh, &t2, budget)?;
+        if b2.flipped < r.best.flipped {
+            r.topo = t2;
+            r.layout = l2;
+            r.integrator = i2;
+            r.best = b2;
+            r.dipoles.push(Dipole {
+                from: mesh.verts[a as usize],
+                to: mesh.verts[b as usize],
+            });
+        }
+    }
+    r.untangled = untangle_flips(mesh, &r.layout, &r.integrator, &mut r.best, budget)?;
+    Ok(r)
+}
+
+/// Prepared mesh → cross field → topology → seamless map, with diagnostics and timings.
+pub fn seamless_stage(tm: &TriMesh, seed: u64, budget: &Budget) -> Result<SeamlessOutcome> {
+    seamless_stage_with(tm, seed, budget, &|_, _, _| Ok(0))
+}
+
+/// A topology edit run after the low-angle corner fixes (multi-geometry: boundary counts from the steps); it may
+/// mark vertices as corners of the prepared mesh. Returns the number of path edits.
+pub type TopologyHook<'a> = dyn Fn(&mut TriMesh, &mut Topology, &Budget) -> Result<usize> + 'a;
+
+/// The local quad size (src/sizing.rs) as the integration target: ∇u ≈ (h/L_t)·M_t a_t/h, i.e. the target model
+/// M_t (identity in single geometry) scaled by h/L_t.
+fn apply_size_field(mesh: &TriMesh, topo: &mut Topology) {
+    if mesh.size.len() != mesh.verts.len() {
+        return;
+    }
+    let nt = mesh.n_tris();
+    let base = topo
+        .target
+        .take()
+        .unwrap_or_else(|| vec![[[1.0, 0.0], [0.0, 1.0]]; nt]);
+    topo.target = Some(
+        (0..nt)
+            .map(|t| {
+                let f = mesh.h / mesh.tri_size(t);
+                base[t].map(|row| row.map(|x| x * f))
+            })
+            .collect(),
+    );
+}
+
+/// `seamless_stage` with a topology hook (multi-geometry, src/multi.rs).
+pub fn seamless_stage_with(
+    tm: &TriMesh,
+    seed: u64,
+    budget: &Budget,
+    hook: &TopologyHook<'_>,
+) -> Result<SeamlessOutcome> {
+    let t0 = Instant::now();
+    budget.check("field")?;
+    let mut mesh = try_prepare(tm.clone())?;
+    let cf = cross_field(&mesh, budget)?;
+    let field_ms = ms(t0);
+
+    let t1 = Instant::now();
+    let mut topo = Topology::new(&mesh, &cf);
+    check_ph(&mesh, &topo, "after the cross field")?;
+    let mut edited = topo.split_high_index(&mesh)? > 0;
+    edited |= topo.straighten_steps(&mesh) > 0;
+    let fixes = topo.fix_low_corners(&mesh, budget)?;
+    edited |= !fixes.is_empty();
+    let snaps = crate::quadcover::field::snap::snap_singularities(
+        &mut mesh,
+        &mut topo,
+        &fixes.iter().map(|f| f.end).collect::<Vec<_>>(),
+        budget,
+    )?;
+    edited |= !snaps.snaps.is_empty() || !snaps.pushed.is_empty();
+    let steps_count_edits = hook(&mut mesh, &mut topo, budget)?;
+    edited |= steps_count_edits > 0;
+    apply_size_field(&mesh, &mut topo);
+    let mesh = mesh;
+    if edited {
+        topo.resmooth(&mesh, budget)?;
+    }
+    check_ph(&mesh, &topo, "after the corner fixes")?;
+    let topology_ms = ms(t1);
+
+    let t2 = Instant::now();
+    let Integrated {
+        topo,
+        layout: lay,
+        integrator: integ,
+        best,
+        dipoles,
+        untangled,
+    } = integrate_with_retries(&mesh, topo, &mut rng(seed), budget)?;
+    let integration_ms = ms(t2);
+
+    let uv = best.uv.clone();
+    let max_seam_error = integrate::max_seam_error(&mesh, &lay, &uv);
+    let translation = integrate::translations(&mesh, &lay, &uv);
+    let singularities = topo
+        .singularities(&mesh)
+        .into_iter()
+        .map(|(v, d)| Singularity {
+            position: mesh.verts[v as usize],
+            valence: d,
+        })
+        .collect();
+    let boundary_counts = mesh
+        .corners
+        .iter()
+        .map(|&c| BoundaryCount {
+            position: mesh.verts[c as usize],
+            angle_deg: topo
+                .fans
+                .sectors(&mesh, c)
+                .iter()
+                .flatten()
+                .map(|&h| corner_angle(&mesh, h))
+                .sum::<f64>()
+                .to_degrees(),
+            quads: topo.count(&mesh, c),
+        })
+        .collect();
+    let field = FieldDiagnostics {
+        singularities,
+        boundary_counts,
+        corners_fixed: fixes.len(),
+        corners_fixed_to_valence5: fixes.iter().filter(|f| f.to_valence5).count(),
+        dipoles,
+        poincare_hopf: topo.poincare_hopf(&mesh),
+        steps_count_edits,
+        pushed: snaps.pushed.len(),
+        snapped: snaps
+            .snaps
+            .iter()
+            .map(|s| (mesh.verts[s.boundary as usize], s.count, s.valence))
+            .collect(),
+    };
+    let seamless = SeamlessDiagnostics {
+        flipped: best.flipped,
+        iterations: best.iterations,
+        max_seam_error,
+        untangled,
+        cut_edges: lay.cut.iter().filter(|&&c| c).count() / 2,
+        variables: lay.n_vars,
+        free_variables: integ.red.n_y,
+        redundant_relations: integ.red.redundant,
+    };
+    Ok(SeamlessOutcome {
+        mesh,
+        topology: topo,
+        layout: lay,
+        x: best.x,
+        uv,
+        translation,
+        weights: best.weights,
+        field,
+        seamless,
+        timings: StageTimings {
+            field_ms,
+            topology_ms,
+            integration_ms,
+        },
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    #[allow(unused_imports)]
+    use crate::bench::seamless::{bench_seamless, load_shape};
+    use crate::quadcover::field::prep::prepare;
+
+    fn topo_of(name: &str) -> (TriMesh, Topology) {
+        let tm = prepare(
+            load_shape(
+                &crate::quadcover::field::topology::tests::shapes_dir()
+                    .join(format!("{name}.json")),
+            )
+            .expect("load")
+            .1,
+        );
+        let cf = cross_field(&tm, &Budget::unlimited()).expect("field");
+        let mut topo = Topology::new(&tm, &cf);
+        topo.fix_low_corners(&tm, &Budget::unlimited())
+            .expect("fix");
+        topo.resmooth(&tm, &Budget::unlimited()).expect("re");
+        (tm, topo)
+    }
+
+    fn all_shapes() -> Vec<std::path::PathBuf> {
+        let mut v: Vec<_> =
+            std::fs::read_dir(crate::quadcover::field::topology::tests::shapes_dir())
+                .expect("shapes")
+                .filter_map(|e| e.ok())
+                .map(|e| e.path())
+                .filter(|p| p.extension().is_some_and(|x| x == "json"))
+                .collect();
+        v.sort();
+        v
+    }
+
+    /// The acceptance: on every shape Poincaré–Hopf holds, every corner (and every boundary vertex) has
+    /// n ≥ 1, no triangle is flipped, at most 3 dipoles, seams exact to 1e-9.
+    #[test]
+    fn every_shape_integrates() {
+        let t = Instant::now();
+        let shapes = all_shapes();
+        assert_eq!(shapes.len(), 30);
+        for p in shapes {
+            let name = p
+                .file_stem()
+                .map(|s| s.to_string_lossy().to_string())
+                .unwrap_or_default();
+            let tm = load_shape(&p).expect("load").1;
+            let o = seamless_stage(&tm, 0, &Budget::unlimited())
+                .unwrap_or_else(|e| panic!("{name}: {e}"));
+            assert!(o.field.poincare_hopf, "{name}: Poincaré–Hopf");
+            for c in &o.field.boundary_counts {
+                assert!(
+                    c.quads >= 1,
+                    "{name}: corner at {:?} ({:.1}°) has {} quads",
+                    c.position,
+                    c.angle_deg,
+                    c.quads
+                );
+            }
+            for v in 0..o.mesh.n_verts() as u32 {
+                if o.topology.fans.boundary[v as usize] {
+                    assert!(
+                        o.topology.count(&o.mesh, v) >= 1,
+                        "{name}: boundary vertex {v}"
+                    );
+                }
+            }
+            assert_eq!(o.seamless.flipped, 0, "{name}: flipped");
+            assert!(o.field.dipoles.len() <= MAX_DIPOLES, "{name}: dipoles");
+            assert!(
+                o.seamless.max_seam_error < 1e-9,
+                "{name}: seam error {:e}",
+                o.seamless.max_seam_error
+            );
+            assert_eq!(o.uv.len(), 3 * o.mesh.n_tris());
+            assert!(o
+                .mesh
+                .tris
+                .iter()
+                .enumerate()
+                .all(|(t, _)| integrate::uv_det(&o.uv, t) > 0.0));
+            let json = o.diagnostics_json();
+            assert_eq!(
+                json["field"]["poincare_hopf"],
+                serde_json::Value::Bool(true)
+            );
+            assert_eq!(json["seamless"]["flipped"], serde_json::json!(0));
+        }
+        eprintln!("every_shape_integrates: {:.1} s", t.elapsed().as_secs_f64());
+    }
+
+    #[test]
+    fn annulus_hole_cut_carries_a_translation() {
+        let p = crate::quadcover::field::topology::tests::shapes_dir().join("annulus.json");
+        let tm = load_shape(&p).expect("load").1;
+        let o = seamless_stage(&tm, 0, &Budget::unlimited()).expect("stage");
+        assert!(o.field.singularities.is_empty());
+        // Σp = ±4 around the hole: over the fans of the hole's vertices
+        let topo = &o.topology;
+        let s: i32 = o.mesh.loops[1]
+            .iter()
+            .map(|&v| {
+                let f = topo.fans.fan(&o.mesh, v);
+                f[..f.len() - 1]
+                    .iter()
+                    .map(|&h| topo.p[TriMesh::prev(h) as usize])
+                    .sum::<i32>()
+            })
+            .sum();
+        assert_eq!(s.abs(), 4);
+        // the cut joins the hole to the outer boundary, with identity rotation and a translation of many quads
+        let cut: Vec<u32> = (0..o.mesh.opp.len() as u32)
+            .filter(|&h| o.layout.cut[h as usize])
+            .collect();
+        assert!(!cut.is_empty());
+        for &h in &cut {
+            assert_eq!(o.layout.rot[h as usize].rem_euclid(4), 0);
+            let t = o.translation[h as usize];
+            assert!(t[0].abs().max(t[1].abs()) > 10.0, "translation {t:?}");
+        }
+        assert!(o.seamless.max_seam_error < 1e-9);
+    }
+
+    #[test]
+    fn non_integrable_field_gets_a_dipole() {
+        // a square whose cross field is twisted on purpose by a rotation bump (6 rad, radius 3h) that p does not
+        // record: its curl is far from integrable and reweighting leaves hundreds of flips; the retry (a dipole
+        // near the flips, θ re-smoothed with p fixed, a new integration) integrates
+        let tm = crate::quadcover::field::topology::tests::mesh(
+            &[[0., 0.], [20., 0.], [20., 20.], [0., 20.]],
+            &[],
+            1.0,
+        );
+        let cf = cross_field(&tm, &Budget::unlimited()).expect("field");
+        let mut topo = Topology::new(&tm, &cf);
+        let r = 3.0 * tm.h;
+        for t in 0..tm.n_tris() {
+            if !topo.held[t] {
+                let c = tm.centroid(t);
+                topo.theta[t] += 6.0 * (-(c[0] * c[0] + c[1] * c[1]) / (r * r)).exp();
+            }
+        }
+        assert!(topo.poincare_hopf(&tm));
+        let (_, _, plain) = attempt(&tm, &topo, &Budget::unlimited()).expect("attempt");
+        assert!(plain.flipped > 0, "the field should not integrate");
+        let res =
+            integrate_with_retries(&tm, topo, &mut rng(7), &Budget::unlimited()).expect("retries");
+        assert!(!res.dipoles.is_empty(), "no dipole");
+        assert_eq!(res.best.flipped, 0);
+        assert!(integrate::max_seam_error(&tm, &res.layout, &res.best.uv) < 1e-9);
+        assert!(res.topo.poincare_hopf(&tm));
+    }
+
+    #[test]
+    fn untangler_removes_flips_of_an_unweighted_solve() {
+        // the 30° star without reweighting: hundreds of flips at the valleys
+        let (tm, topo) = topo_of("star8_tip30");
+        let lay = layout(&tm, &topo).expect("layout");
+        let mut integ = Integrator::new(&tm, &lay, &[]).expect("integ");
+        let x = integ.solve(&vec![1.0; tm.n_tris()]).expect("solve");
+        let uv = integrate::corner_uv(&lay, &x);
+        let n0 = flipped(&uv).len();
+        assert!(n0 > 50, "{n0} flips");
+        let mut best = Integration {
+            x,
+            uv,
+            weights: vec![1.0; tm.n_tris()],
+            flipped: n0,
+            iterations: 1,
+        };
+        let removed =
+            untangle_flips(&tm, &lay, &integ, &mut best, &Budget::unlimited()).expect("untangle");
+        assert_eq!(best.flipped, 0, "{} flips left of {n0}", best.flipped);
+        assert_eq!(removed, n0);
+        assert!(integrate::max_seam_error(&tm, &lay, &best.uv) < 1e-9);
+    }
+
+    #[test]
+    #[ignore]
+    fn bench_print() {
+        let dir = crate::quadcover::field::topology::tests::shapes_dir();
+        eprintln!("{}", bench_seamless(&dir));
+    }
+}
+
+/// Debug pictures: `QC_SHAPE=star8_tip30 cargo test --lib dump_svgs -- --ignored` writes /tmp/qc_<shape>_*.svg.
+#[cfg(test)]
+#[allow(dead_code)]
+pub(crate) mod svg_debug {
+    use super::*;
+    #[allow(unused_imports)]
+    use crate::bench::seamless::{bench_seamless, load_shape};
+    use std::fmt::Write;
+
+    #[test]
+    #[ignore]
+    fn dump_svgs() {
+        let name = std::env::var("QC_SHAPE").unwrap_or_else(|_| "star8_tip30".into());
+        let tm = load_shape(
+            &crate::quadcover::field::topology::tests::shapes_dir().join(format!("{name}.json")),
+        )
+        .expect("load")
+        .1;
+        let o = seamless_stage(&tm, 0, &Budget::unlimited()).expect("stage");
+        field_svg(
+            &o.mesh,
+            &o.topology,
+            Some(&o.layout),
+            &flipped(&o.uv),
+            &format!("/tmp/qc_{name}_field.svg"),
+        );
+        uv_svg(&o.mesh, &o.uv, &format!("/tmp/qc_{name}_uv.svg"));
+    }
+
+    /// Mesh-space picture: boundary, crosses every few triangles, singularities, flipped triangles, cut graph.
+    pub fn field_svg(
+        tm: &TriMesh,
+        topo: &Topology,
+        lay: Option<&Layout>,
+        flips: &[usize],
+        path: &str,
+    ) {
+        let (lo, hi) = crate::mesh::geom::bbox(tm.verts.iter().copied());
+        let s = 1000.0 / (hi[0] - lo[0]).max(hi[1] - lo[1]);
+        let tx = |p: [f64; 2]| ((p[0] - lo[0]) * s + 10.0, (hi[1] - p[1]) * s + 10.0);
+        let mut o = String::new();
+        let _ = writeln!(o, "<svg xmlns='http://www.w3.org/2000/svg' width='1020' height='1020'><rect width='100%' height='100%' fill='white'/>");
+        for h in 0..tm.opp.len() as u32 {
+            if tm.constrained[h as usize] {
+                let (a, b) = (
+                    tx(tm.verts[tm.from(h) as usize]),
+                    tx(tm.verts[tm.to(h) as usize]),
+                );
+                let _ = writeln!(o, "<line x1='{:.1}' y1='{:.1}' x2='{:.1}' y2='{:.1}' stroke='black' stroke-width='1.5'/>", a.0, a.1, b.0, b.1);
+            }
+            if let Some(l) = lay {
+                if l.cut[h as usize] && h < tm.opp[h as usize] {
+                    let (a, b) = (
+                        tx(tm.verts[tm.from(h) as usize]),
+                        tx(tm.verts[tm.to(h) as usize]),
+                    );
+                    let _ = writeln!(o, "<line x1='{:.1}' y1='{:.1}' x2='{:.1}' y2='{:.1}' stroke='orange' stroke-width='1'/>", a.0, a.1, b.0, b.1);
+                }
+            }
+        }
+        let step = (tm.n_tris() / 3000).max(1);
+        let r = 0.35 * tm.h;
+        for t in (0..tm.n_tris()).step_by(step) {
+            let c = tm.centroid(t);
+            let th = topo.theta[t];
+            for k in 0..2 {
+                let a = th + k as f64 * std::f64::consts::FRAC_PI_2;
+                let d = [r * a.cos(), r * a.sin()];
+                let (p, q) = (
+                    tx(crate::mesh::geom::sub(c, d)),
+                    tx(crate::mesh::geom::add(c, d)),
+                );
+                let _ = writeln!(o, "<line x1='{:.1}' y1='{:.1}' x2='{:.1}' y2='{:.1}' stroke='#88a' stroke-width='0.5'/>", p.0, p.1, q.0, q.1);
+            }
+        }
+        for &t in flips {
+            let pts: Vec<String> = tm.tris[t]
+                .iter()
+                .map(|&v| {
+                    let p = tx(tm.verts[v as usize]);
+                    format!("{:.1},{:.1}", p.0, p.1)
+                })
+                .collect();
+            let _ = writeln!(o, "<polygon points='{}' fill='red'/>", pts.join(" "));
+        }
+        for (v, d) in topo.singularities(tm) {
+            let p = tx(tm.verts[v as usize]);
+            let col = if d < 4 { "blue" } else { "green" };
+            let _ = writeln!(
+                o,
+                "<circle cx='{:.1}' cy='{:.1}' r='4' fill='{col}'/>",
+                p.0, p.1
+            );
+        }
+        let _ = writeln!(o, "</svg>");
+        let _ = std::fs::write(path, o);
+    }
+
+    /// uv picture: every triangle, flipped ones red.
+    pub fn uv_svg(tm: &TriMesh, uv: &[[f64; 2]], path: &str) {
+        let (lo, hi) = crate::mesh::geom::bbox(uv.iter().copied());
+        let s = 1000.0 / (hi[0] - lo[0]).max(hi[1] - lo[1]);
+        let tx = |p: [f64; 2]| ((p[0] - lo[0]) * s + 10.0, (hi[1] - p[1]) * s + 10.0);
+        let mut o = String::new();
+        let _ = writeln!(o, "<svg xmlns='http://www.w3.org/2000/svg' width='1020' height='1020'><rect width='100%' height='100%' fill='white'/>");
+        for t in 0..tm.n_tris() {
+            let pts: Vec<String> = (0..3)
+                .map(|i| {
+                    let p = tx(uv[3 * t + i]);
+                    format!("{:.1},{:.1}", p.0, p.1)
+                })
+                .collect();
+            let fl = integrate::uv_det(uv, t) <= 0.0;
+            let _ = writeln!(
+                o,
+                "<polygon points='{}' fill='{}' stroke='#999' stroke-width='0.2'/>",
+                pts.join(" "),
+                if fl { "red" } else { "none" }
+            );
+        }
+        let _ = writeln!(o, "</svg>");
+        let _ = std::fs::write(path, o);
+    }
+}
+
+#[cfg(test)]
+mod profile {
+    use super::*;
+    #[allow(unused_imports)]
+    use crate::bench::seamless::{bench_seamless, load_shape};
+    use crate::quadcover::field::prep::prepare;
+
+    #[test]
+    #[ignore]
+    fn profile_l_shape() {
+        let name = std::env::var("QC_SHAPE").unwrap_or_else(|_| "l_shape".into());
+        let tm = load_shape(
+            &crate::quadcover::field::topology::tests::shapes_dir().join(format!("{name}.json")),
+        )
+        .expect("load")
+        .1;
+        for _ in 0..2 {
+            let t = Instant::now();
+            let m = prepare(tm.clone());
+            let a = ms(t);
+            let t = Instant::now();
+            let cf = cross_field(&m, &Budget::unlimited()).expect("f");
+            let b = ms(t);
+            let t = Instant::now();
+            let topo = Topology::new(&m, &cf);
+            let ph = topo.poincare_hopf(&m);
+            let c = ms(t);
+            let t = Instant::now();
+            let lay = layout(&m, &topo).expect("l");
+            let d = ms(t);
+            let t = Instant::now();
+            let mut integ = Integrator::new(&m, &lay, &[]).expect("i");
+            let e = ms(t);
+            let t = Instant::now();
+            let _x = integ.solve(&vec![1.0; m.n_tris()]).expect("s");
+            let f = ms(t);
+            eprintln!("prep {a:.1} field {b:.1} topo+ph {c:.1} ({ph}) layout {d:.1} integrator {e:.1} solve {f:.1}  n_y {}", integ.red.n_y);
+        }
+    }
+}
+
+#[cfg(test)]
+mod feature_tests {
+    use super::*;
+    #[allow(unused_imports)]
+    use crate::bench::seamless::{bench_seamless, load_shape};
+    use crate::input::domain::validate_polygon;
+
+    fn run(
+        outer: &[[f64; 2]],
+        holes: &[Vec<[f64; 2]>],
+        feats: &[Vec<[f64; 2]>],
+        h_user: f64,
+    ) -> SeamlessOutcome {
+        let d = validate_polygon(outer, holes, feats, 30.0).expect("valid");
+        let h = h_user / d.transform.scale;
+        let tm =
+            crate::input::triangulate::triangulate_uniform(&d, h / 3.0, h, &Budget::unlimited())
+                .expect("tri");
+        seamless_stage(&tm, 0, &Budget::unlimited()).expect("stage")
+    }
+
+    fn check(o: &SeamlessOutcome) {
+        assert!(o.field.poincare_hopf);
+        assert_eq!(o.seamless.flipped, 0);
+        assert!(
+            o.seamless.max_seam_error < 1e-9,
+            "{:e}",
+            o.seamless.max_seam_error
+        );
+        for v in 0..o.mesh.n_verts() as u32 {
+            for (_, n) in o.topology.sector_counts(&o.mesh, v) {
+                assert!(
+                    n >= 1 || o.topology.fans.closed(v),
+                    "vertex {v} has a sector with {n} quads"
+                );
+            }
+        }
+    }
+
+    #[test]
+    fn square_with_hole_and_feature() {
+        let outer = vec![[0., 0.], [10., 0.], [10., 10.], [0., 10.]];
+        let holes = vec![vec![[4., 4.], [4., 6.], [6., 6.], [6., 4.]]];
+        let feats = vec![vec![[1., 2.], [2.5, 5.], [1., 8.]]];
+        check(&run(&outer, &holes, &feats, 0.5));
+    }
+
+    #[test]
+    fn sharp_feature_kink_and_feature_to_boundary() {
+        let outer = vec![[0., 0.], [20., 0.], [20., 10.], [0., 10.]];
+        // a 20° V feature (kink at (10, 2)) and a feature from the boundary into the domain
+        let a = 10f64.to_radians();
+        let feats = vec![
+            vec![
+                [10.0 - 6.0 * a.sin(), 2.0 + 6.0 * a.cos()],
+                [10., 2.],
+                [10.0 + 6.0 * a.sin(), 2.0 + 6.0 * a.cos()],
+            ],
+            vec![[0., 5.], [4., 5.]],
+        ];
+        let o = run(&outer, &[], &feats, 0.8);
+        check(&o);
+        assert!(o.field.corners_fixed >= 1, "the 20° kink needs a fix");
+    }
+}
