@@ -105,11 +105,7 @@ mod tests {
         assert_eq!(q.loops[0].len(), 8);
         // every vertex reproduces from its barycentric origin
         for (i, &(t, b)) in q.origin.iter().enumerate() {
-            let tri = tm.tris[t as usize];
-            let p = (0..3).fold([0.0, 0.0], |acc, k| {
-                let x = tm.verts[tri[k] as usize];
-                [acc[0] + b[k] * x[0], acc[1] + b[k] * x[1]]
-            });
+            let p = crate::mesh::locate::interpolate(&tm, (t, b), &tm.verts);
             assert!((p[0] - q.verts[i][0]).abs() < 1e-15 && (p[1] - q.verts[i][1]).abs() < 1e-15);
         }
     }

@@ -47,35 +47,6 @@ fn check_index(i: i64, n: usize, ptr: String) -> Result<u32> {
     Ok(i as u32)
 }
 
-/// Steps converted to internal coordinates, checked for count, finiteness and (given triangles) inversion.
-pub fn check_steps(steps: &[Vec<Pt>], n: usize, t: &Transform) -> Result<Vec<Vec<P2>>> {
-    let mut out = Vec::with_capacity(steps.len());
-    for (k, s) in steps.iter().enumerate() {
-        if s.len() != n {
-            return Err(Problem::at(
-                ProblemKind::InvalidSteps,
-                format!("/steps/{k}"),
-                format!(
-                    "step {} has {} positions, the input has {n} vertices",
-                    k + 1,
-                    s.len()
-                ),
-            ));
-        }
-        for (i, p) in s.iter().enumerate() {
-            if !p[0].is_finite() || !p[1].is_finite() {
-                return Err(Problem::at(
-                    ProblemKind::InvalidSteps,
-                    format!("/steps/{k}/{i}"),
-                    "coordinates must be finite numbers",
-                ));
-            }
-        }
-        out.push(s.iter().map(|&p| t.to_internal(p)).collect());
-    }
-    Ok(out)
-}
-
 /// Validates a triangle mesh (indices into `vertices`) and builds the TriMesh. `elem` names the element list in
 /// pointers ("triangles"); `elem_of_tri` maps each triangle back to its input element for messages.
 #[allow(clippy::too_many_arguments)]
@@ -380,7 +351,7 @@ pub fn from_triangles(
         }
         tris.push(out);
     }
-    let st = check_steps(steps, n, &t)?;
+    let st = crate::input::steps::check_steps(steps, n, &t)?;
     let elem: Vec<usize> = (0..tris.len()).collect();
     let m = build(
         vertices,
@@ -419,7 +390,7 @@ pub fn from_quads(
         return Err(bad("/geometry/quads", "the mesh has no quads"));
     }
     let n = vertices.len();
-    let st = check_steps(steps, n, &t)?;
+    let st = crate::input::steps::check_steps(steps, n, &t)?;
     let pts: Vec<P2> = vertices.iter().map(|&p| t.to_internal(p)).collect();
     // orientation of the whole mesh from the sum of areas
     let mut qs = Vec::with_capacity(quads.len());

@@ -4,4 +4,5 @@
 pub mod domain;
 pub mod meshinput;
 pub mod sizing;
+pub mod steps;
 pub mod triangulate;

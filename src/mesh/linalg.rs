@@ -130,6 +130,35 @@ impl SpdSolver {
     }
 }
 
+/// 2×2 matrices as rows, `[[a, b], [c, d]]`.
+pub mod mat2 {
+    use crate::mesh::geom::P2;
+
+    pub type M2 = [[f64; 2]; 2];
+
+    pub fn mul(a: &M2, b: &M2) -> M2 {
+        let mut c = [[0.0; 2]; 2];
+        for i in 0..2 {
+            for j in 0..2 {
+                c[i][j] = a[i][0] * b[0][j] + a[i][1] * b[1][j];
+            }
+        }
+        c
+    }
+
+    pub fn det(a: &M2) -> f64 {
+        a[0][0] * a[1][1] - a[0][1] * a[1][0]
+    }
+
+    /// m·v.
+    pub fn vec(m: &M2, v: P2) -> P2 {
+        [
+            m[0][0] * v[0] + m[0][1] * v[1],
+            m[1][0] * v[0] + m[1][1] * v[1],
+        ]
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

@@ -164,3 +164,34 @@ impl TriMesh {
         (0..self.tris.len()).map(|t| self.tri_area(t)).sum()
     }
 }
+
+/// Per triangle: gradients of the barycentric coordinates and the area.
+pub fn gradients(tm: &TriMesh, t: usize) -> ([P2; 3], f64) {
+    let p = tm.tris[t].map(|v| tm.verts[v as usize]);
+    let a2 = crate::mesh::geom::cross(geom::sub(p[1], p[0]), crate::mesh::geom::sub(p[2], p[0]));
+    let g = |i: usize| {
+        let e = geom::sub(p[(i + 2) % 3], p[(i + 1) % 3]);
+        [-e[1] / a2, e[0] / a2]
+    };
+    ([g(0), g(1), g(2)], 0.5 * a2)
+}
+
+/// Edge matrix [x1 − x0, x2 − x0] of triangle t at positions `pos`.
+pub fn edge_matrix(tm: &TriMesh, pos: &[P2], t: usize) -> [[f64; 2]; 2] {
+    let [i, j, k] = tm.tris[t].map(|v| pos[v as usize]);
+    let (e1, e2) = (geom::sub(j, i), crate::mesh::geom::sub(k, i));
+    [[e1[0], e2[0]], [e1[1], e2[1]]]
+}
+
+/// The inverse of triangle t's edge matrix at `from` (the identity for a degenerate triangle).
+pub fn inverse_edges(tm: &TriMesh, from: &[P2], t: usize) -> [[f64; 2]; 2] {
+    let d0 = edge_matrix(tm, from, t);
+    let dd = crate::mesh::linalg::mat2::det(&d0);
+    if dd == 0.0 {
+        return [[1.0, 0.0], [0.0, 1.0]];
+    }
+    [
+        [d0[1][1] / dd, -d0[0][1] / dd],
+        [-d0[1][0] / dd, d0[0][0] / dd],
+    ]
+}

@@ -315,7 +315,8 @@ fn prepare(
             }
             let d = domain::validate_polygon(outer, holes, features, corner_deg)?;
             // polygon steps: positions of the input points per step (multi-geometry, src/multi.rs)
-            let steps_pts = meshinput::check_steps(steps_in, d.points.len(), &d.transform)?;
+            let steps_pts =
+                crate::input::steps::check_steps(steps_in, d.points.len(), &d.transform)?;
             // sizes in internal units: area_user = area·s² overflows near 1e300 and underflows near 1e-300
             let s = d.transform.scale;
             let h = h_opt.map_or((d.area / 1000.0).sqrt(), |hu| hu / s);
@@ -329,9 +330,9 @@ fn prepare(
                 crate::input::sizing::SizeField::uniform(h)
             };
             let tm = triangulate(&d, h * tri_size_factor, h, &size, budget)?;
-            let steps = crate::multi::harmonic_steps(&d, &tm, &steps_pts)?;
+            let steps = crate::input::steps::harmonic_steps(&d, &tm, &steps_pts)?;
             let steps_motion =
-                (!steps.is_empty()).then(|| crate::multi::HARMONIC_MOTION.to_string());
+                (!steps.is_empty()).then(|| crate::input::steps::HARMONIC_MOTION.to_string());
             let mut chains_input = Vec::new();
             let strip = |p: &Vec<Pt>| -> Vec<Pt> {
                 if p.len() >= 2 && p[0] == p[p.len() - 1] {
@@ -659,7 +660,7 @@ pub fn mesh(req: &MeshRequest, limits: &Limits, budget: &Budget) -> Result<Meshe
                             steps_motion: p.steps_motion.clone(),
                             ..Default::default()
                         };
-                        let steps = crate::multi::extend_steps(&p.tm, &p.steps, &qc.mesh);
+                        let steps = crate::multi::steps::extend_steps(&p.tm, &p.steps, &qc.mesh);
                         let off = if hd > QUADCOVER_BOUNDARY_TARGET {
                             deviating_points(
                                 &qc.quads,
@@ -1042,15 +1043,13 @@ fn quadcover_mesh(
     trouble: &mut Vec<P2>,
 ) -> Result<QuadcoverResult> {
     let so = if optimize {
-        crate::multi::seamless_stage_steps(
-            &p.tm,
-            &p.steps,
-            seed,
-            budget,
-            crate::multi::DEFAULT_MODEL,
-        )?
+        let steps = crate::multi::Steps {
+            positions: &p.steps,
+            model: crate::multi::models::DEFAULT_MODEL,
+        };
+        crate::quadcover::seamless::seamless_stage(&p.tm, Some(steps), seed, budget)?
     } else {
-        crate::quadcover::seamless::seamless_stage(&p.tm, seed, budget)?
+        crate::quadcover::seamless::seamless_stage(&p.tm, None, seed, budget)?
     };
     *overlays = Some((
         field_overlay(p, &so),
@@ -1140,7 +1139,7 @@ fn quadcover_mesh(
     // boundary quad vertices onto the polyline vertices their edges cut across, then interior smoothing; both judged
     // over every step in multi-geometry (src/boundary_fit.rs, src/multi.rs)
     let (slides, chords, moves) = if optimize {
-        let steps = crate::multi::extend_steps(&p.tm, &p.steps, &so.mesh);
+        let steps = crate::multi::steps::extend_steps(&p.tm, &p.steps, &so.mesh);
         let slides =
             crate::quadcover::post::boundary_fit::fit_boundary(&mut quads, &so.mesh, &steps);
         let chords =
@@ -1148,7 +1147,7 @@ fn quadcover_mesh(
         (
             slides,
             chords,
-            crate::multi::smooth_steps(&mut quads, &so.mesh, &steps, 20),
+            crate::quadcover::post::smooth::smooth(&mut quads, &so.mesh, &steps, 20),
         )
     } else {
         let slides = crate::quadcover::post::boundary_fit::fit_boundary(&mut quads, &so.mesh, &[]);
@@ -1157,7 +1156,7 @@ fn quadcover_mesh(
         (
             slides,
             chords,
-            crate::quadcover::post::smooth::smooth(&mut quads, &so.mesh, 20),
+            crate::quadcover::post::smooth::smooth(&mut quads, &so.mesh, &[], 20),
         )
     };
     timer.lap("smoothing");
@@ -1180,85 +1179,6 @@ fn quadcover_mesh(
     })
 }
 
-/// (triangle, barycentric) of each point in the mesh (the nearest triangle for points on no triangle).
-pub fn locate(tm: &TriMesh, pts: &[P2]) -> Vec<(u32, [f64; 3])> {
-    Locator::new(tm).locate(pts)
-}
-
-/// Point location in a triangulation: a uniform grid of about √T × √T cells, each listing the triangles whose
-/// bounding box meets it; built once, asked many times.
-pub struct Locator {
-    tris: Vec<[P2; 3]>,
-    lo: P2,
-    cell: (f64, f64),
-    n: usize,
-    grid: std::collections::HashMap<(usize, usize), Vec<u32>>,
-}
-
-impl Locator {
-    pub fn new(tm: &TriMesh) -> Self {
-        let (lo, hi) = crate::mesh::geom::bbox(tm.verts.iter().copied());
-        let n = (tm.n_tris() as f64).sqrt().ceil().max(1.0) as usize;
-        let cw = ((hi[0] - lo[0]) / n as f64).max(1e-300);
-        let ch = ((hi[1] - lo[1]) / n as f64).max(1e-300);
-        let tris: Vec<[P2; 3]> = tm
-            .tris
-            .iter()
-            .map(|t| t.map(|v| tm.verts[v as usize]))
-            .collect();
-        let mut l = Locator {
-            tris,
-            lo,
-            cell: (cw, ch),
-            n,
-            grid: std::collections::HashMap::new(),
-        };
-        for t in 0..l.tris.len() {
-            let (a, b) = crate::mesh::geom::bbox(l.tris[t].iter().copied());
-            let (x0, y0) = l.cell_of(a);
-            let (x1, y1) = l.cell_of(b);
-            for x in x0..=x1 {
-                for y in y0..=y1 {
-                    l.grid.entry((x, y)).or_default().push(t as u32);
-                }
-            }
-        }
-        l
-    }
-    fn cell_of(&self, p: P2) -> (usize, usize) {
-        (
-            (((p[0] - self.lo[0]) / self.cell.0) as usize).min(self.n - 1),
-            (((p[1] - self.lo[1]) / self.cell.1) as usize).min(self.n - 1),
-        )
-    }
-    /// (triangle, barycentric) of each point: the triangle of its cell with the largest smallest barycentric
-    /// coordinate (the triangle containing it, or the nearest of its cell's).
-    pub fn locate(&self, pts: &[P2]) -> Vec<(u32, [f64; 3])> {
-        let bary = |t: usize, p: P2| -> [f64; 3] {
-            let [a, b, c] = self.tris[t];
-            let d = crate::mesh::geom::orient(a, b, c);
-            [
-                crate::mesh::geom::orient(b, c, p) / d,
-                crate::mesh::geom::orient(c, a, p) / d,
-                crate::mesh::geom::orient(a, b, p) / d,
-            ]
-        };
-        pts.iter()
-            .map(|&p| {
-                let mut best = (f64::NEG_INFINITY, 0u32, [1.0, 0.0, 0.0]);
-                for t in self.grid.get(&self.cell_of(p)).into_iter().flatten() {
-                    let b = bary(*t as usize, p);
-                    let m = b[0].min(b[1]).min(b[2]);
-                    if m > best.0 {
-                        best = (m, *t, b);
-                    }
-                }
-                (best.1, best.2)
-            })
-            .collect()
-    }
-}
-
 #[allow(clippy::too_many_arguments)]
 fn finish(
     req: &MeshRequest,
@@ -1276,16 +1196,7 @@ fn finish(
         .map(|s| {
             q.origin
                 .iter()
-                .map(|&(t, b)| {
-                    let tri = origin_mesh.tris[t as usize];
-                    let mut x = [0.0, 0.0];
-                    for k in 0..3 {
-                        let v = s[tri[k] as usize];
-                        x[0] += b[k] * v[0];
-                        x[1] += b[k] * v[1];
-                    }
-                    x
-                })
+                .map(|&o| crate::mesh::locate::interpolate(origin_mesh, o, s))
                 .collect()
         })
         .collect();

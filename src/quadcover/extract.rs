@@ -8,6 +8,7 @@
 //! cut edges with their transitions) to the next grid point; the quads are the faces of that graph, found by
 //! turning left at every grid point inside its own fan of charts (so valence 3 and 5 need no special case).
 
+use crate::mesh::locate::interpolate;
 use crate::mesh::trimesh::{TriMesh, NONE};
 use std::collections::HashMap;
 
@@ -404,16 +405,7 @@ pub fn extract(igm: &IntegerGridMap) -> Result<Extracted, String> {
             }
         }
     }
-    let pos = |g: u32| {
-        let (t, b) = points[g as usize].origin;
-        let tri = tm.tris[t as usize];
-        (0..3).fold([0.0, 0.0], |a, k| {
-            [
-                a[0] + b[k] * tm.verts[tri[k] as usize][0],
-                a[1] + b[k] * tm.verts[tri[k] as usize][1],
-            ]
-        })
-    };
+    let pos = |g: u32| interpolate(tm, points[g as usize].origin, &tm.verts);
     let mut quads: Vec<[u32; 4]> = Vec::new();
     let mut seen = vec![false; edges.len()];
     for e0 in 0..edges.len() {
@@ -472,17 +464,7 @@ pub fn extract(igm: &IntegerGridMap) -> Result<Extracted, String> {
     // 6. positions, chains, corners
     let verts: Vec<[f64; 2]> = points
         .iter()
-        .map(|gp| {
-            let (t, b) = gp.origin;
-            let tri = tm.tris[t as usize];
-            let mut x = [0.0, 0.0];
-            for k in 0..3 {
-                let p = tm.verts[tri[k] as usize];
-                x[0] += b[k] * p[0];
-                x[1] += b[k] * p[1];
-            }
-            x
-        })
+        .map(|gp| interpolate(tm, gp.origin, &tm.verts))
         .collect();
     let mut he_of: HashMap<(u32, u32), u32> = HashMap::with_capacity(3 * nt);
     for h in 0..3 * nt as u32 {
@@ -585,13 +567,7 @@ fn gp_param(ctx: &Ctx, hc: u32, gp: &GridPoint) -> f64 {
     }
     let a = ctx.tm.verts[ctx.tm.from(hc) as usize];
     let c = ctx.tm.verts[ctx.tm.to(hc) as usize];
-    let tri = ctx.tm.tris[ot as usize];
-    let mut x = [0.0, 0.0];
-    for k in 0..3 {
-        let p = ctx.tm.verts[tri[k] as usize];
-        x[0] += b[k] * p[0];
-        x[1] += b[k] * p[1];
-    }
+    let x = interpolate(ctx.tm, (ot, b), &ctx.tm.verts);
     let e = [c[0] - a[0], c[1] - a[1]];
     ((x[0] - a[0]) * e[0] + (x[1] - a[1]) * e[1]) / (e[0] * e[0] + e[1] * e[1])
 }
@@ -919,13 +895,7 @@ mod tests {
         // every quad vertex lies on its origin triangle
         for (i, &(t, b)) in q.origin.iter().enumerate() {
             assert!(b.iter().all(|&x| x >= -1e-12), "barycentric of {i}: {b:?}");
-            let tri = tm.tris[t as usize];
-            let p = (0..3).fold([0.0, 0.0], |a, k| {
-                [
-                    a[0] + b[k] * tm.verts[tri[k] as usize][0],
-                    a[1] + b[k] * tm.verts[tri[k] as usize][1],
-                ]
-            });
+            let p = crate::mesh::locate::interpolate(&tm, (t, b), &tm.verts);
             assert!((p[0] - q.verts[i][0]).abs() < 1e-12 && (p[1] - q.verts[i][1]).abs() < 1e-12);
         }
         q

@@ -54,13 +54,13 @@ pub fn snap_singularities(
 ) -> Result<Snapped> {
     let h = tm.h;
     // boundary vertices with one sector (corners included): (prev, v, next) at quad scale
-    let plain: Vec<(u32, u32, u32)> = crate::multi::quad_scale_neighbours(tm)
+    let plain: Vec<(u32, u32, u32)> = crate::mesh::boundary::quad_scale_neighbours(tm)
         .into_iter()
         .filter(|&(_, v, _)| topo.fans.n_constrained[v as usize] == 2)
         .collect();
     let mut angle = vec![f64::NAN; tm.n_verts()];
     for &(a, v, b) in &plain {
-        angle[v as usize] = crate::multi::domain_angle(&tm.verts, a, v, b);
+        angle[v as usize] = crate::mesh::boundary::domain_angle(&tm.verts, a, v, b);
     }
     let bverts: Vec<u32> = plain.iter().map(|&(_, v, _)| v).collect();
     let near_boundary = |tm: &TriMesh, s: u32| -> f64 {

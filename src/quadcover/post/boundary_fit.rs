@@ -298,7 +298,7 @@ pub(crate) mod test_support {
         let (_, mut tm) = crate::bench::seamless::load_shape(&path).expect("shape");
         tm.boundary_weight = boundary_weight;
         let b = Budget::unlimited();
-        let so = crate::quadcover::seamless::seamless_stage(&tm, 0, &b).expect("seamless");
+        let so = crate::quadcover::seamless::seamless_stage(&tm, None, 0, &b).expect("seamless");
         let qz = crate::quadcover::quantize::quantize(&so, &b, soft).expect("quantize");
         assert_eq!(qz.flipped, 0);
         let ex = crate::quadcover::extract::extract(&crate::quadcover::extract::IntegerGridMap {

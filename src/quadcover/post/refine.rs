@@ -79,7 +79,7 @@ pub fn refine_chords(
 
 /// What the splits look up in the triangulation, built on the first split tried.
 struct Context {
-    locator: crate::pipeline::Locator,
+    locator: crate::mesh::locate::Locator,
     /// The origin of each triangulation vertex itself (TriMesh::vertex_origins).
     vertex_origin: Vec<Option<Origin>>,
     /// A triangle on each triangulation edge (by sorted vertex pair): (triangle, corner of the first, of the second).
@@ -101,7 +101,7 @@ impl Context {
             }
         }
         Context {
-            locator: crate::pipeline::Locator::new(tm),
+            locator: crate::mesh::locate::Locator::new(tm),
             vertex_origin: tm.vertex_origins(),
             tri_on,
         }

@@ -1,12 +1,260 @@
 //! Quality-monotone smoothing of the interior vertices of an extracted quad mesh: each vertex tries the
 //! parallelogram-rule average of its quads (and shorter steps towards it) and moves only when the worst scaled
-//! Jacobian of its quads improves. Boundary vertices stay where extraction put them (on the input boundary).
-//! Moved vertices get a new (triangle, barycentric) origin so that step positions stay exact interpolations.
+//! Jacobian of its quads improves, over the initial geometry and every step. Boundary vertices stay where
+//! extraction put them (on the input boundary). Moved vertices get a new (triangle, barycentric) origin so that
+//! step positions stay exact interpolations.
 
-use crate::mesh::quadmesh::QuadMesh;
-use crate::mesh::trimesh::TriMesh;
+use crate::mesh::geom::{self, P2};
+use crate::mesh::linalg::mat2;
+use crate::mesh::locate::{interpolate, locate};
+use crate::mesh::trimesh::{edge_matrix, inverse_edges, TriMesh};
 
-/// Returns the number of vertex moves made. The single-geometry case of `multi::smooth_steps` (no steps).
-pub fn smooth(q: &mut QuadMesh, tm: &TriMesh, passes: usize) -> usize {
-    crate::multi::smooth_steps(q, tm, &[], passes)
+/// Quality-monotone smoothing over the initial geometry and every step (none in single geometry): an interior quad
+/// vertex moves (parallelogram-rule average in the initial geometry, and shorter steps towards it) only when the
+/// worst scaled Jacobian of its quads over the initial geometry and all steps improves. A trial position's step
+/// positions follow its origin triangle's deformation gradient; moved vertices are relocated at the end, so step
+/// positions stay exact interpolations. `steps` per step, per vertex of `tm`. Returns the number of moves.
+///
+/// The cost is that of the trials over every step, so: each quad's worst over the steps and its step are kept
+/// (the "before" of its vertices), a trial looks first at each quad's worst step and stops at the first quad and
+/// step not above, edge lengths are kept per quad and step (a trial recomputes the two edges at the vertex), the
+/// deformation gradients per vertex, and a vertex is tried again only when a vertex of its quads (or itself)
+/// moved since its last trial. None of this changes a decision: the result is bit for bit that of the plain loop.
+pub fn smooth(
+    q: &mut crate::mesh::quadmesh::QuadMesh,
+    tm: &TriMesh,
+    steps: &[Vec<P2>],
+    passes: usize,
+) -> usize {
+    use crate::quality::{quad_edges, quad_min_sj_of};
+    let n = q.verts.len();
+    let nq = q.quads.len();
+    let ns = steps.len() + 1;
+    // x[k][v]: position of quad vertex v at step k (k = 0: initial)
+    let mut x: Vec<Vec<P2>> = Vec::with_capacity(ns);
+    x.push(q.verts.clone());
+    for s in steps {
+        x.push(q.origin.iter().map(|&o| interpolate(tm, o, s)).collect());
+    }
+    // incident[v]: (quad, position of v in it)
+    let mut incident: Vec<Vec<(u32, u8)>> = vec![Vec::new(); n];
+    for (k, quad) in q.quads.iter().enumerate() {
+        for (i, &v) in quad.iter().enumerate() {
+            incident[v as usize].push((k as u32, i as u8));
+        }
+    }
+    // star[v]: the vertices of v's quads (v included)
+    let star: Vec<Vec<u32>> = incident
+        .iter()
+        .map(|qs| {
+            let mut s: Vec<u32> = qs.iter().flat_map(|&(k, _)| q.quads[k as usize]).collect();
+            s.sort_unstable();
+            s.dedup();
+            s
+        })
+        .collect();
+    let topo = crate::quality::topology(n, &q.quads);
+    // len[(qk·ns + k)·4 + j]: length of edge j of quad qk at step k; qmin[qk]: its worst over the steps
+    let mut len = vec![0.0; nq * ns * 4];
+    let mut qmin = vec![f64::INFINITY; nq];
+    let mut qarg = vec![0u32; nq];
+    for (qk, quad) in q.quads.iter().enumerate() {
+        for (k, xk) in x.iter().enumerate() {
+            let e = quad_edges(quad.map(|i| xk[i as usize]));
+            let l = e.map(geom::norm);
+            len[(qk * ns + k) * 4..(qk * ns + k) * 4 + 4].copy_from_slice(&l);
+            let s = quad_min_sj_of(&e, &l);
+            if s < qmin[qk] {
+                (qmin[qk], qarg[qk]) = (s, k as u32);
+            }
+        }
+    }
+    // Are all quads of v, v displaced by f[k]·d at step k, above `bar` at every step? On success `out` holds each
+    // incident quad's new worst over the steps and `out_len` the new lengths of its two edges at v, per step.
+    // (A NaN figure is skipped, as f64::min skips it.)
+    let above = |x: &[Vec<P2>],
+                 len: &[f64],
+                 f: &[[[f64; 2]; 2]],
+                 v: usize,
+                 d: P2,
+                 bar: f64,
+                 qarg: &[u32],
+                 out: &mut Vec<(f64, u32)>,
+                 out_len: &mut Vec<[f64; 2]>| {
+        let m = incident[v].len();
+        let sj_at = |k: usize, qk: u32, i: u8, pv: P2| -> ([P2; 4], [f64; 4]) {
+            let xk = &x[k];
+            let quad = q.quads[qk as usize];
+            let i = i as usize;
+            let (ip, io) = ((i + 3) % 4, (i + 2) % 4);
+            let mut p = [pv; 4];
+            p[(i + 1) % 4] = xk[quad[(i + 1) % 4] as usize];
+            p[io] = xk[quad[io] as usize];
+            p[ip] = xk[quad[ip] as usize];
+            let e = quad_edges(p);
+            let base = (qk as usize * ns + k) * 4;
+            let mut l = [len[base], len[base + 1], len[base + 2], len[base + 3]];
+            l[i] = geom::norm(e[i]);
+            l[ip] = geom::norm(e[ip]);
+            (e, l)
+        };
+        // first each quad at its current worst step, where a trial that fails mostly fails
+        for &(qk, i) in &incident[v] {
+            let k = qarg[qk as usize] as usize;
+            let (e, l) = sj_at(k, qk, i, geom::add(x[k][v], mat2::vec(&f[k], d)));
+            if quad_min_sj_of(&e, &l) <= bar {
+                return false;
+            }
+        }
+        out.clear();
+        out.resize(m, (f64::INFINITY, 0));
+        out_len.resize(m * ns, [0.0; 2]);
+        for k in 0..ns {
+            let xk = &x[k];
+            let pv = geom::add(xk[v], mat2::vec(&f[k], d));
+            for (j, &(qk, i)) in incident[v].iter().enumerate() {
+                let (e, l) = sj_at(k, qk, i, pv);
+                let s = quad_min_sj_of(&e, &l);
+                if s <= bar {
+                    return false;
+                }
+                if s < out[j].0 {
+                    out[j] = (s, k as u32);
+                }
+                let (i, ip) = (i as usize, (i as usize + 3) % 4);
+                out_len[j * ns + k] = [l[i], l[ip]];
+            }
+        }
+        true
+    };
+    let mut moved = vec![false; n];
+    let mut moves = 0;
+    // clock: number of moves so far; moved_at[v]: clock after v's last move; tried_at[v]: clock at v's last trial
+    let mut clock = 0u64;
+    let mut moved_at = vec![0u64; n];
+    let mut tried_at: Vec<Option<u64>> = vec![None; n];
+    // per vertex: the deformation gradient of its origin triangle at every step (k = 0: the identity)
+    let mut grads: Vec<Vec<[[f64; 2]; 2]>> = vec![Vec::new(); n];
+    let mut fresh: Vec<(f64, u32)> = Vec::new();
+    let mut fresh_len: Vec<[f64; 2]> = Vec::new();
+    for _ in 0..passes {
+        let mut changed = 0;
+        for v in 0..n {
+            if topo.on_boundary[v] || incident[v].is_empty() {
+                continue;
+            }
+            if let Some(t0) = tried_at[v] {
+                if star[v].iter().all(|&w| moved_at[w as usize] <= t0) {
+                    continue; // nothing it depends on has moved: the same trial would fail again
+                }
+            }
+            tried_at[v] = Some(clock);
+            if grads[v].is_empty() {
+                let t = q.origin[v].0 as usize;
+                let f = &mut grads[v];
+                f.push([[1.0, 0.0], [0.0, 1.0]]);
+                if mat2::det(&edge_matrix(tm, &tm.verts, t)) == 0.0 {
+                    f.extend(steps.iter().map(|_| [[1.0, 0.0], [0.0, 1.0]]));
+                } else {
+                    let inv = inverse_edges(tm, &tm.verts, t);
+                    f.extend(
+                        steps
+                            .iter()
+                            .map(|s| mat2::mul(&edge_matrix(tm, s, t), &inv)),
+                    );
+                }
+            }
+            let f = &grads[v];
+            let old = x[0][v];
+            let before = incident[v]
+                .iter()
+                .map(|&(k, _)| qmin[k as usize])
+                .fold(f64::INFINITY, f64::min);
+            let mut target = [0.0, 0.0];
+            for &(k, i) in &incident[v] {
+                let quad = q.quads[k as usize];
+                let i = i as usize;
+                let (a, b, c) = (
+                    x[0][quad[(i + 1) % 4] as usize],
+                    x[0][quad[(i + 2) % 4] as usize],
+                    x[0][quad[(i + 3) % 4] as usize],
+                );
+                target = geom::add(target, geom::sub(geom::add(a, c), b));
+            }
+            target = geom::scale(target, 1.0 / incident[v].len() as f64);
+            // the parallelogram average, then shorter steps towards it; for a vertex of a bad quad also steps in
+            // eight directions, a fraction of its shortest edge long (untangles a corner the extraction left
+            // folded, as beside a tiny step)
+            let mut trials: Vec<P2> = [1.0, 0.5, 0.25]
+                .iter()
+                .map(|&s| geom::scale(geom::sub(target, old), s))
+                .collect();
+            if before < BAD_QUAD {
+                let rmin = incident[v]
+                    .iter()
+                    .map(|&(qk, i)| {
+                        let base = qk as usize * ns * 4;
+                        let (i, ip) = (i as usize, (i as usize + 3) % 4);
+                        len[base + i].min(len[base + ip])
+                    })
+                    .fold(f64::INFINITY, f64::min);
+                for r in [0.5, 0.25, 0.1] {
+                    for j in 0..8 {
+                        let a = j as f64 * std::f64::consts::FRAC_PI_4;
+                        trials.push([r * rmin * a.cos(), r * rmin * a.sin()]);
+                    }
+                }
+            }
+            let best = trials.into_iter().find(|&d| {
+                above(
+                    &x,
+                    &len,
+                    f,
+                    v,
+                    d,
+                    before + 1e-9,
+                    &qarg,
+                    &mut fresh,
+                    &mut fresh_len,
+                )
+            });
+            if let Some(d) = best {
+                for k in 0..ns {
+                    x[k][v] = geom::add(x[k][v], mat2::vec(&f[k], d));
+                }
+                for (j, &(qk, i)) in incident[v].iter().enumerate() {
+                    (qmin[qk as usize], qarg[qk as usize]) = fresh[j];
+                    let (i, ip) = (i as usize, (i as usize + 3) % 4);
+                    for k in 0..ns {
+                        let base = (qk as usize * ns + k) * 4;
+                        len[base + i] = fresh_len[j * ns + k][0];
+                        len[base + ip] = fresh_len[j * ns + k][1];
+                    }
+                }
+                clock += 1;
+                moved_at[v] = clock;
+                moved[v] = true;
+                changed += 1;
+            }
+        }
+        moves += changed;
+        if changed == 0 {
+            break;
+        }
+    }
+    let idx: Vec<usize> = (0..n).filter(|&v| moved[v]).collect();
+    if !idx.is_empty() {
+        let pts: Vec<P2> = idx.iter().map(|&v| x[0][v]).collect();
+        let loc = locate(tm, &pts);
+        for (&v, &(t, b)) in idx.iter().zip(&loc) {
+            if b.iter().all(|&y| y >= -1e-9) {
+                q.origin[v] = (t, b);
+                q.verts[v] = x[0][v];
+            }
+        }
+    }
+    moves
 }
+
+/// Worst scaled Jacobian below which a vertex the parallelogram average cannot improve tries directional steps.
+const BAD_QUAD: f64 = 0.2;

@@ -10,7 +10,9 @@
 use super::constraints::{eliminate, Reduction, Relation, UnionFind};
 use crate::budget::Budget;
 use crate::mesh::geom::{self, P2};
+use crate::mesh::linalg::mat2;
 use crate::mesh::linalg::SpdSolver;
+use crate::mesh::trimesh::gradients;
 use crate::mesh::trimesh::{TriMesh, NONE};
 use crate::problem::{Problem, ProblemKind, Result};
 use crate::quadcover::field::topology::Topology;
@@ -274,17 +276,6 @@ pub struct Integrator {
     solver: SpdSolver,
 }
 
-/// Per triangle: gradients of the barycentric coordinates and the area.
-pub fn gradients(tm: &TriMesh, t: usize) -> ([P2; 3], f64) {
-    let p = tm.tris[t].map(|v| tm.verts[v as usize]);
-    let a2 = geom::cross(geom::sub(p[1], p[0]), geom::sub(p[2], p[0]));
-    let g = |i: usize| {
-        let e = geom::sub(p[(i + 2) % 3], p[(i + 1) % 3]);
-        [-e[1] / a2, e[0] / a2]
-    };
-    ([g(0), g(1), g(2)], 0.5 * a2)
-}
-
 impl Integrator {
     pub fn new(tm: &TriMesh, lay: &Layout, extra: &[Relation]) -> Result<Integrator> {
         let mut rels = lay.relations.clone();
@@ -304,7 +295,7 @@ impl Integrator {
             let b0 = [-a0[1], a0[0]];
             // multi-geometry: target Jacobian rows M_t a_t/h, M_t b_t/h (src/multi.rs)
             let (a, b) = match lay.target.as_ref().and_then(|s| s.get(t)) {
-                Some(m) => (mat_vec(m, a0), mat_vec(m, b0)),
+                Some(m) => (mat2::vec(m, a0), mat2::vec(m, b0)),
                 None => (a0, b0),
             };
             let mut kl = [[0.0; 3]; 3];
@@ -639,12 +630,4 @@ impl PenalizedIntegrator {
         self.solver.solve(&mut rhs)?;
         Ok(b.red.expand(&rhs))
     }
-}
-
-/// m·v for a 2×2 matrix.
-fn mat_vec(m: &[[f64; 2]; 2], v: P2) -> P2 {
-    [
-        m[0][0] * v[0] + m[0][1] * v[1],
-        m[1][0] * v[0] + m[1][1] * v[1],
-    ]
 }

@@ -7,6 +7,7 @@ pub mod untangle;
 
 use crate::budget::Budget;
 use crate::mesh::trimesh::TriMesh;
+use crate::multi::Steps;
 use crate::problem::{Problem, ProblemKind, Result};
 use crate::quadcover::field::corner_angle;
 use crate::quadcover::field::cross::cross_field;
@@ -243,15 +244,6 @@ pub fn integrate_with_retries(
     Ok(r)
 }
 
-/// Prepared mesh → cross field → topology → seamless map, with diagnostics and timings.
-pub fn seamless_stage(tm: &TriMesh, seed: u64, budget: &Budget) -> Result<SeamlessOutcome> {
-    seamless_stage_with(tm, seed, budget, &|_, _, _| Ok(0))
-}
-
-/// A topology edit run after the low-angle corner fixes (multi-geometry: boundary counts from the steps); it may
-/// mark vertices as corners of the prepared mesh. Returns the number of path edits.
-pub type TopologyHook<'a> = dyn Fn(&mut TriMesh, &mut Topology, &Budget) -> Result<usize> + 'a;
-
 /// The local quad size (src/sizing.rs) as the integration target: ∇u ≈ (h/L_t)·M_t a_t/h, i.e. the target model
 /// M_t (identity in single geometry) scaled by h/L_t.
 fn apply_size_field(mesh: &TriMesh, topo: &mut Topology) {
@@ -273,12 +265,14 @@ fn apply_size_field(mesh: &TriMesh, topo: &mut Topology) {
     );
 }
 
-/// `seamless_stage` with a topology hook (multi-geometry, src/multi.rs).
-pub fn seamless_stage_with(
+/// Prepared mesh → cross field → topology → seamless map, with diagnostics and timings. With `steps`
+/// (multi-geometry, `steps` per vertex of `tm`), the boundary counts come from the steps' angles and the
+/// integration targets the steps' models.
+pub fn seamless_stage(
     tm: &TriMesh,
+    steps: Option<Steps<'_>>,
     seed: u64,
     budget: &Budget,
-    hook: &TopologyHook<'_>,
 ) -> Result<SeamlessOutcome> {
     let t0 = Instant::now();
     budget.check("field")?;
@@ -300,7 +294,15 @@ pub fn seamless_stage_with(
         budget,
     )?;
     edited |= !snaps.snaps.is_empty() || !snaps.pushed.is_empty();
-    let steps_count_edits = hook(&mut mesh, &mut topo, budget)?;
+    let steps_count_edits = match steps {
+        Some(st) => {
+            let n =
+                crate::multi::counts::count_edits(tm, st.positions, &mut mesh, &mut topo, budget)?;
+            crate::multi::models::set_target(st.model, tm, st.positions, &mesh, &mut topo, budget)?;
+            n
+        }
+        None => 0,
+    };
     edited |= steps_count_edits > 0;
     apply_size_field(&mesh, &mut topo);
     let mesh = mesh;
@@ -440,7 +442,7 @@ mod tests {
                 .map(|s| s.to_string_lossy().to_string())
                 .unwrap_or_default();
             let tm = load_shape(&p).expect("load").1;
-            let o = seamless_stage(&tm, 0, &Budget::unlimited())
+            let o = seamless_stage(&tm, None, 0, &Budget::unlimited())
                 .unwrap_or_else(|e| panic!("{name}: {e}"));
             assert!(o.field.poincare_hopf, "{name}: Poincaré–Hopf");
             for c in &o.field.boundary_counts {
@@ -488,7 +490,7 @@ mod tests {
     fn annulus_hole_cut_carries_a_translation() {
         let p = crate::quadcover::field::topology::tests::shapes_dir().join("annulus.json");
         let tm = load_shape(&p).expect("load").1;
-        let o = seamless_stage(&tm, 0, &Budget::unlimited()).expect("stage");
+        let o = seamless_stage(&tm, None, 0, &Budget::unlimited()).expect("stage");
         assert!(o.field.singularities.is_empty());
         // Σp = ±4 around the hole: over the fans of the hole's vertices
         let topo = &o.topology;
@@ -596,7 +598,7 @@ pub(crate) mod svg_debug {
         )
         .expect("load")
         .1;
-        let o = seamless_stage(&tm, 0, &Budget::unlimited()).expect("stage");
+        let o = seamless_stage(&tm, None, 0, &Budget::unlimited()).expect("stage");
         field_svg(
             &o.mesh,
             &o.topology,
@@ -762,7 +764,7 @@ mod feature_tests {
         let tm =
             crate::input::triangulate::triangulate_uniform(&d, h / 3.0, h, &Budget::unlimited())
                 .expect("tri");
-        seamless_stage(&tm, 0, &Budget::unlimited()).expect("stage")
+        seamless_stage(&tm, None, 0, &Budget::unlimited()).expect("stage")
     }
 
     fn check(o: &SeamlessOutcome) {
