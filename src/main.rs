@@ -267,10 +267,11 @@ fn mesh_file(input: &std::path::Path, output: Option<&std::path::Path>, layers: 
             .as_ref()
             .and_then(|o| o.deadline_ms)
             .unwrap_or(300_000);
-        pipeline::mesh(
+        pipeline::mesh_with(
             &req,
             &Limits::default(),
             &Budget::new(Duration::from_millis(deadline)),
+            fmt == Format::Svg && layers.wants_overlays(),
         )
     });
     match res {

@@ -328,7 +328,7 @@ pub fn hausdorff(
         let mut m: f64 = 0.0;
         for (k, &x) in samples.iter().enumerate() {
             if k % 8192 == 0 {
-                budget.check("quality")?;
+                budget.check(crate::budget::Stage::Quality)?;
             }
             m = m.max(grid.nearest(x));
         }
@@ -353,7 +353,7 @@ pub fn quality(
         .iter()
         .map(|&(a, b)| (verts[a as usize], verts[b as usize]))
         .collect();
-    budget.check("quality")?;
+    budget.check(crate::budget::Stage::Quality)?;
     let hd = hausdorff(&mesh_b, input_boundary, h / 20.0, budget)?;
     let q = Quality {
         quads: quads.len(),

@@ -160,7 +160,7 @@ async fn a_job_past_its_deadline_frees_its_slot_within_a_second() {
         }
         assert_eq!(status, 503, "{j}");
         assert_eq!(j["type"], "/problems/deadline-exceeded", "{j}");
-        assert!(headers.get("retry-after").is_some());
+        assert!(headers.contains_key("retry-after"));
     }
     let (status, _, _) = post(addr, &small_req()).await;
     assert_eq!(status, 200);
@@ -170,9 +170,10 @@ async fn a_job_past_its_deadline_frees_its_slot_within_a_second() {
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn a_panic_in_a_stage_is_a_500_and_the_service_keeps_serving() {
     let _serial = SERIAL.lock().await;
-    for stage in ["tri_split", "quality", "render"] {
+    use quadmesh::budget::Stage;
+    for stage in [Stage::TriSplit, Stage::Quality, Stage::Render] {
         let (addr, st, srv) = start(Config {
-            inject_panic_stage: Some(stage.to_string()),
+            inject_panic_stage: Some(stage),
             ..one_worker()
         })
         .await;

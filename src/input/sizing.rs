@@ -307,7 +307,7 @@ fn thickness_sources(
         for j in 0..m {
             count += 1;
             if count % 4096 == 0 {
-                budget.check("sizing")?;
+                budget.check(crate::budget::Stage::Sizing)?;
             }
             let p = geom::lerp(a, b, (j as f64 + 0.5) / m as f64);
             let c = key(p);

@@ -35,7 +35,7 @@ pub fn triangulate(
     size: &SizeField,
     budget: &Budget,
 ) -> Result<TriMesh> {
-    budget.check("triangulate")?;
+    budget.check(crate::budget::Stage::Triangulate)?;
     let n_pts = d.points.len();
     // unified vertices: one per representative point
     let mut verts: Vec<P2> = Vec::new();
@@ -100,7 +100,7 @@ pub fn triangulate(
         feature_chains.push(chain);
     }
     let n_fixed = verts.len();
-    budget.check("triangulate")?;
+    budget.check(crate::budget::Stage::Triangulate)?;
 
     let pts: Vec<Point2<f64>> = verts.iter().map(|p| Point2::new(p[0], p[1])).collect();
     let mut conflict = false;
@@ -133,7 +133,7 @@ pub fn triangulate(
         .keep_constraint_edges()
         .exclude_outer_faces(!has_features);
     let result = cdt.refine(params);
-    budget.check("triangulate")?;
+    budget.check(crate::budget::Stage::Triangulate)?;
     let excluded: HashSet<usize> = result.excluded_faces.iter().map(|f| f.index()).collect();
 
     let ring_pts: Vec<Vec<P2>> = ring_chains

@@ -125,8 +125,8 @@ pub(crate) mod testutil {
                 ..Default::default()
             },
             diagnostics: Diagnostics {
-                algorithm: "tri-split".into(),
-                requested_algorithm: "quadcover".into(),
+                algorithm: crate::request::Algorithm::TriSplit,
+                requested_algorithm: crate::request::Algorithm::Quadcover,
                 fallback_reason: Some("field <failed> & fell back".into()),
                 ..Default::default()
             },

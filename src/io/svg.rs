@@ -37,6 +37,13 @@ pub struct Layers {
 }
 
 impl Layers {
+    /// Whether a layer needs the quadcover stages' pictures.
+    pub fn wants_overlays(&self) -> bool {
+        self.field.is_some() || self.uv.is_some()
+    }
+}
+
+impl Layers {
     pub fn mesh_only() -> Layers {
         Layers {
             mesh: true,

@@ -27,7 +27,7 @@ fn metadata(e: &Export) -> [(&'static str, String); 3] {
     let a = e.answer;
     [
         ("name", a.name.clone().unwrap_or_default()),
-        ("algorithm", a.diagnostics.algorithm.clone()),
+        ("algorithm", a.diagnostics.algorithm.to_string()),
         (
             "fallback_reason",
             a.diagnostics.fallback_reason.clone().unwrap_or_default(),

@@ -55,7 +55,7 @@ pub fn count_edits(
     let pos = extend_steps(coarse, steps, mesh);
     let mut edits = 0;
     for (prev, v, next) in quad_scale_neighbours(mesh) {
-        budget.check("topology")?;
+        budget.check(crate::budget::Stage::Topology)?;
         let sectors = topo.sector_counts(mesh, v);
         if sectors.len() != 1 || topo.fans.n_constrained[v as usize] != 2 {
             continue;

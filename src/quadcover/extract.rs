@@ -164,7 +164,42 @@ fn best_rotation(e: [f64; 2], e2: [f64; 2]) -> u8 {
     best.1
 }
 
-pub fn extract(igm: &IntegerGridMap) -> Result<Extracted, String> {
+/// Why an integer grid map gave no quads: the reason, and where (internal coordinates) when it is a place.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ExtractError {
+    pub reason: String,
+    pub at: Vec<[f64; 2]>,
+}
+
+impl From<String> for ExtractError {
+    fn from(reason: String) -> Self {
+        ExtractError {
+            reason,
+            at: Vec::new(),
+        }
+    }
+}
+
+impl From<&str> for ExtractError {
+    fn from(reason: &str) -> Self {
+        reason.to_string().into()
+    }
+}
+
+impl std::fmt::Display for ExtractError {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(&self.reason)?;
+        if !self.at.is_empty() {
+            f.write_str(" at internal")?;
+            for p in &self.at {
+                write!(f, " ({:.4}, {:.4})", p[0], p[1])?;
+            }
+        }
+        Ok(())
+    }
+}
+
+pub fn extract(igm: &IntegerGridMap) -> Result<Extracted, ExtractError> {
     let tm = igm.tm;
     let nt = tm.n_tris();
     if igm.uv.len() != 3 * nt {
@@ -211,7 +246,8 @@ pub fn extract(igm: &IntegerGridMap) -> Result<Extracted, String> {
         return Err(format!(
             "not an integer grid map: a transition translation is off an integer by {:.3e}",
             stats.max_transition_error
-        ));
+        )
+        .into());
     }
     // 2. exact uv: one rounded value per vertex, propagated around its fan
     let mut iuv = vec![[i64::MIN, i64::MIN]; 3 * nt];
@@ -266,7 +302,7 @@ pub fn extract(igm: &IntegerGridMap) -> Result<Extracted, String> {
             c = o as usize;
             if c == c0 {
                 if x != iuv[c0] {
-                    return Err(format!("the map does not close around vertex {v} (a singular vertex off the integer lattice?)"));
+                    return Err(format!("the map does not close around vertex {v} (a singular vertex off the integer lattice?)").into());
                 }
                 break;
             }
@@ -294,9 +330,9 @@ pub fn extract(igm: &IntegerGridMap) -> Result<Extracted, String> {
     for t in 0..nt {
         let [a, b, c] = ctx.tri(t as u32);
         if orient(a, b, c) <= 0 {
-            return Err(format!(
-                "triangle {t} is not positively oriented in the integer grid map"
-            ));
+            return Err(
+                format!("triangle {t} is not positively oriented in the integer grid map").into(),
+            );
         }
     }
 
@@ -323,7 +359,7 @@ pub fn extract(igm: &IntegerGridMap) -> Result<Extracted, String> {
             hi[1].div_euclid(S),
         );
         if (kx1 - kx0 + 1).max(0) * (ky1 - ky0 + 1).max(0) > 1_000_000 {
-            return Err(format!("triangle {t} covers too many grid points"));
+            return Err(format!("triangle {t} covers too many grid points").into());
         }
         for kx in kx0..=kx1 {
             for ky in ky0..=ky1 {
@@ -425,19 +461,14 @@ pub fn extract(igm: &IntegerGridMap) -> Result<Extracted, String> {
             continue; // an open walk: ends at the boundary (outer side of a boundary edge)
         }
         if cyc.len() != 4 {
-            let at: Vec<String> = cyc
-                .iter()
-                .take(8)
-                .map(|&c| {
-                    let p = pos(edges[c as usize].0);
-                    format!("({:.4}, {:.4})", p[0], p[1])
-                })
-                .collect();
-            return Err(format!(
-                "a face of the grid graph has {} sides, not 4, at internal {}",
-                cyc.len(),
-                at.join(" ")
-            ));
+            return Err(ExtractError {
+                reason: format!("a face of the grid graph has {} sides, not 4,", cyc.len()),
+                at: cyc
+                    .iter()
+                    .take(8)
+                    .map(|&c| pos(edges[c as usize].0))
+                    .collect(),
+            });
         }
         quads.push([
             edges[cyc[0] as usize].0,
@@ -452,11 +483,10 @@ pub fn extract(igm: &IntegerGridMap) -> Result<Extracted, String> {
             let (g, _, _) = edges[e];
             let (g2, _, _) = arrival[e];
             if !(points[g as usize].on_boundary && points[g2 as usize].on_boundary) {
-                let (a, b) = (pos(g), pos(g2));
-                return Err(format!(
-                    "an interior quad edge has no face on its left at internal ({:.4}, {:.4}) ({:.4}, {:.4})",
-                    a[0], a[1], b[0], b[1]
-                ));
+                return Err(ExtractError {
+                    reason: "an interior quad edge has no face on its left".into(),
+                    at: vec![pos(g), pos(g2)],
+                });
             }
         }
     }
@@ -503,7 +533,7 @@ pub fn extract(igm: &IntegerGridMap) -> Result<Extracted, String> {
     for &c in &tm.corners {
         match ids.get(&Key::V(c)) {
             Some(&id) => corners.push(id),
-            None => return Err(format!("corner vertex {c} is not on the integer lattice")),
+            None => return Err(format!("corner vertex {c} is not on the integer lattice").into()),
         }
     }
     let on_boundary = points.iter().map(|p| p.on_boundary).collect();
@@ -895,7 +925,7 @@ mod tests {
         // every quad vertex lies on its origin triangle
         for (i, &(t, b)) in q.origin.iter().enumerate() {
             assert!(b.iter().all(|&x| x >= -1e-12), "barycentric of {i}: {b:?}");
-            let p = crate::mesh::locate::interpolate(&tm, (t, b), &tm.verts);
+            let p = crate::mesh::locate::interpolate(tm, (t, b), &tm.verts);
             assert!((p[0] - q.verts[i][0]).abs() < 1e-12 && (p[1] - q.verts[i][1]).abs() < 1e-12);
         }
         q

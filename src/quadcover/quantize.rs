@@ -11,7 +11,7 @@ use crate::quadcover::seamless::integrate::{
     corner_uv, flipped, integrate, rot_matrix, uv_det, Integrator, PenalizedIntegrator,
 };
 use crate::quadcover::seamless::SeamlessOutcome;
-use serde::Serialize;
+use crate::request::diagnostics::QuantDiagnostics;
 use std::collections::{BTreeMap, HashMap, HashSet};
 
 /// A linear form Σ a_j x_j that must be an integer.
@@ -33,31 +33,6 @@ impl Form {
     fn eval(&self, x: &[f64]) -> f64 {
         self.terms.iter().map(|&(j, a)| a * x[j as usize]).sum()
     }
-}
-
-#[derive(Debug, Clone, Default, Serialize)]
-pub struct QuantDiagnostics {
-    /// Integer candidates (before the rank test).
-    pub candidates: usize,
-    /// Independent integer variables that were rounded.
-    pub integer_variables: usize,
-    pub rounding_batches: usize,
-    pub undone_batches: usize,
-    /// Triangles flipped after rounding, before the final repair.
-    pub flips_after_rounding: usize,
-    /// Flips removed by the final repair (reweighting with every integer held).
-    pub flips_repaired: usize,
-    /// Largest distance of any candidate from an integer at the end (dependent ones included).
-    pub max_integer_error: f64,
-    /// Σ uv area (= the quad count of a valid integer grid map).
-    pub uv_area: f64,
-    /// Newton iterations of the foldover-free backstop.
-    pub untangle_iterations: usize,
-    /// Polyline vertices that turn (not corners) asked to be quad vertices, and those rounded without a flip.
-    pub soft_vertices: usize,
-    pub soft_vertices_held: usize,
-    /// Factor applied to the seamless map so that its uv area is area/h².
-    pub scale: f64,
 }
 
 pub struct Quantized {
@@ -444,7 +419,7 @@ pub fn quantize(so: &SeamlessOutcome, budget: &Budget, soft: bool) -> Result<Qua
     let mut free: Vec<usize> = Vec::new();
     for (i, f) in cands.iter().enumerate() {
         if i % 256 == 0 {
-            budget.check("quantization")?;
+            budget.check(crate::budget::Stage::Quantization)?;
         }
         if rank.add(f, &base.rows) {
             free.push(i);
@@ -555,7 +530,7 @@ pub fn quantize(so: &SeamlessOutcome, budget: &Budget, soft: bool) -> Result<Qua
         }
     }
     while !todo.is_empty() {
-        budget.check("quantization")?;
+        budget.check(crate::budget::Stage::Quantization)?;
         let mut errs: Vec<(bool, f64, usize, f64)> = todo
             .iter()
             .map(|&i| {
@@ -647,7 +622,7 @@ pub fn quantize(so: &SeamlessOutcome, budget: &Budget, soft: bool) -> Result<Qua
         if nflip == 0 {
             break;
         }
-        budget.check("quantization untangle")?;
+        budget.check(crate::budget::Stage::Quantization)?;
         let u = crate::quadcover::seamless::untangle::untangle(
             tm, lay, &integ.red, &xf, rings, budget,
         )?;

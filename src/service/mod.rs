@@ -39,7 +39,7 @@ pub struct Config {
     pub limits: Limits,
     /// Test-only fault hook: every job's budget panics at this stage's check (see `Budget::with_injected_panic`).
     #[doc(hidden)]
-    pub inject_panic_stage: Option<String>,
+    pub inject_panic_stage: Option<crate::budget::Stage>,
 }
 
 impl Default for Config {
@@ -410,18 +410,19 @@ async fn mesh_request(
     let cancel = Arc::new(AtomicBool::new(false));
     let mut guard = CancelOnDrop(cancel.clone(), false);
     let limits = st.cfg.limits.clone();
-    let inject = st.cfg.inject_panic_stage.clone();
+    let inject = st.cfg.inject_panic_stage;
     let rx = st.pool.submit(deadline, cancel, move |budget| {
         let faulty;
-        let budget = match inject.as_deref() {
+        let budget = match inject {
             Some(stage) => {
                 faulty = budget.clone().with_injected_panic(stage);
                 &faulty
             }
             None => budget,
         };
-        let m = pipeline::mesh(&req, &limits, budget)?;
-        budget.check("render")?;
+        let overlays = fmt == Format::Svg && layers.wants_overlays();
+        let m = pipeline::mesh_with(&req, &limits, budget, overlays)?;
+        budget.check(crate::budget::Stage::Render)?;
         let (ct, bytes) = render(&m, fmt, &layers);
         Ok((m.answer.diagnostics.clone(), ct, bytes))
     })?;
@@ -435,7 +436,7 @@ async fn mesh_request(
     if let Ok(v) = HeaderValue::from_str(&ct) {
         h.insert(header::CONTENT_TYPE, v);
     }
-    if let Ok(v) = HeaderValue::from_str(&diag.algorithm) {
+    if let Ok(v) = HeaderValue::from_str(diag.algorithm.as_str()) {
         h.insert("x-quadmesh-algorithm", v);
     }
     if let Some(f) = &diag.fallback_reason {

@@ -416,7 +416,7 @@ mod tests {
             Arc::new(AtomicBool::new(false)),
             |b| -> Result<(), Problem> {
                 loop {
-                    b.check("spin")?;
+                    b.check(crate::budget::Stage::Render)?;
                     std::thread::sleep(Duration::from_millis(1));
                 }
             },

@@ -103,7 +103,7 @@ pub fn cross_field(tm: &TriMesh, budget: &Budget) -> Result<CrossField> {
             if pass <= 1 {
                 solver.factor(&assemble(pull))?;
             }
-            budget.check("cross field")?;
+            budget.check(crate::budget::Stage::Field)?;
             let mut rhs = vec![0.0; 2 * nf];
             for c in 0..2 {
                 let r = &mut rhs[c * nf..(c + 1) * nf];

@@ -87,7 +87,7 @@ pub fn snap_singularities(
     let mut out = Vec::new();
     let mut pushed = Vec::new();
     for (_, s, val) in sing {
-        budget.check("topology")?;
+        budget.check(crate::budget::Stage::Topology)?;
         if topo.count(tm, s) != val {
             continue; // changed by an earlier snap
         }

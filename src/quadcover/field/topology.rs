@@ -305,7 +305,7 @@ impl Topology {
                 continue;
             }
             for _round in 0..4 {
-                budget.check("topology")?;
+                budget.check(crate::budget::Stage::Topology)?;
                 let Some((sector, n)) =
                     self.sector_counts(tm, v).into_iter().find(|(_, n)| *n <= 0)
                 else {
@@ -622,7 +622,7 @@ impl Topology {
 
     /// Re-smooths θ with p fixed: minimises Σ_edges w_e (θ_t' − θ_t + p_h π/2)² with held triangles fixed.
     pub fn resmooth(&mut self, tm: &TriMesh, budget: &Budget) -> Result<()> {
-        budget.check("topology")?;
+        budget.check(crate::budget::Stage::Topology)?;
         let Some(mut sys) = ThetaSystem::new(tm, &self.held)? else {
             return Ok(());
         };
@@ -646,7 +646,7 @@ impl Topology {
         held_delta: &[Vec<f64>],
         budget: &Budget,
     ) -> Result<Vec<Vec<f64>>> {
-        budget.check("topology")?;
+        budget.check(crate::budget::Stage::Topology)?;
         let nt = tm.n_tris();
         let mut out: Vec<Vec<f64>> = held_delta
             .iter()
@@ -671,7 +671,7 @@ impl Topology {
         for d in &out {
             rhs.extend(sys.rhs(&self.held, d, None));
         }
-        budget.check("topology")?;
+        budget.check(crate::budget::Stage::Topology)?;
         sys.solver.solve_many(&mut rhs, out.len())?;
         for (k, d) in out.iter_mut().enumerate() {
             for (i, &t) in sys.free.iter().enumerate() {

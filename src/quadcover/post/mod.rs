@@ -4,3 +4,29 @@
 pub mod boundary_fit;
 pub mod refine;
 pub mod smooth;
+
+use crate::budget::Budget;
+use crate::mesh::geom::P2;
+use crate::mesh::quadmesh::QuadMesh;
+use crate::mesh::trimesh::TriMesh;
+use crate::problem::Result;
+use crate::request::diagnostics::PostDiagnostics;
+
+/// The three post-processing steps in order, each judged over the initial geometry and every step (`steps` per
+/// vertex of `tm`; none in single geometry).
+pub fn post_process(
+    q: &mut QuadMesh,
+    tm: &TriMesh,
+    steps: &[Vec<P2>],
+    smoothing_passes: usize,
+    budget: &Budget,
+) -> Result<PostDiagnostics> {
+    let boundary_slides = boundary_fit::fit_boundary(q, tm, steps);
+    let chord_splits = refine::refine_chords(q, tm, steps, budget)?;
+    let smoothing_moves = smooth::smooth(q, tm, steps, smoothing_passes);
+    Ok(PostDiagnostics {
+        boundary_slides,
+        chord_splits,
+        smoothing_moves,
+    })
+}

@@ -67,7 +67,7 @@ pub fn refine_chords(
     // seeds (boundary edges) whose chord was refused: not tried again
     let mut refused: HashSet<(u32, u32)> = HashSet::new();
     while split < MAX_CHORDS {
-        budget.check("chord refinement")?;
+        budget.check(crate::budget::Stage::Smoothing)?;
         let room = limit.saturating_sub(q.quads.len());
         if !refine_round(q, tm, steps, room, &mut ctx, &mut refused, budget)? {
             break;
@@ -197,7 +197,7 @@ fn refine_round(
         .flat_map(|l| (0..l.len()).map(|i| ekey(l[i], l[(i + 1) % l.len()])))
         .collect();
     for (&(a, b), _) in seeds {
-        budget.check("chord refinement")?;
+        budget.check(crate::budget::Stage::Smoothing)?;
         // the chord's edge class
         let mut class: Vec<(u32, u32)> = vec![ekey(a, b)];
         let mut in_class: HashSet<(u32, u32)> = class.iter().copied().collect();

@@ -508,7 +508,7 @@ pub fn integrate(
         .collect();
     let mut best: Option<Integration> = None;
     for it in 0..=MAX_REWEIGHT {
-        budget.check("seamless integration")?;
+        budget.check(crate::budget::Stage::Integration)?;
         let x = integ.solve(&w)?;
         let uv = corner_uv(lay, &x);
         let fl = flipped(&uv);

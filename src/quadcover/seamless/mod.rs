@@ -14,69 +14,13 @@ use crate::quadcover::field::cross::cross_field;
 use crate::quadcover::field::prep::try_prepare;
 use crate::quadcover::field::topology::{rng, Topology};
 use crate::quadcover::seamless::untangle::untangle;
+use crate::request::diagnostics::{
+    BoundaryCount, Dipole, FieldDiagnostics, SeamlessDiagnostics, Singularity, SnappedSingularity,
+};
 use integrate::{flipped, integrate, layout, Integration, Integrator, Layout};
 use rand_chacha::ChaCha8Rng;
 use serde::Serialize;
 use std::time::Instant;
-
-#[derive(Debug, Clone, Serialize, PartialEq)]
-pub struct Singularity {
-    /// Internal coordinates (the caller converts to user units).
-    pub position: [f64; 2],
-    pub valence: i32,
-}
-
-#[derive(Debug, Clone, Serialize, PartialEq)]
-pub struct BoundaryCount {
-    pub position: [f64; 2],
-    /// Domain-side angle at the corner.
-    pub angle_deg: f64,
-    /// Quads meeting at the corner (n_v).
-    pub quads: i32,
-}
-
-#[derive(Debug, Clone, Serialize, PartialEq)]
-pub struct Dipole {
-    /// The valence-5 end.
-    pub from: [f64; 2],
-    /// The valence-3 end.
-    pub to: [f64; 2],
-}
-
-#[derive(Debug, Clone, Serialize, PartialEq)]
-pub struct FieldDiagnostics {
-    pub singularities: Vec<Singularity>,
-    pub boundary_counts: Vec<BoundaryCount>,
-    /// Path edits that gave a low-angle corner its missing quad.
-    pub corners_fixed: usize,
-    /// Of those, edits that ended on an existing valence-5 vertex (which became regular).
-    pub corners_fixed_to_valence5: usize,
-    pub dipoles: Vec<Dipole>,
-    pub poincare_hopf: bool,
-    /// Multi-geometry: path edits that raised a boundary count to the best one over the steps.
-    pub steps_count_edits: usize,
-    /// Singularities next to the boundary moved onto it (src/field/snap.rs): (boundary vertex position, its new
-    /// quad count, the valence the singularity had).
-    pub snapped: Vec<(crate::mesh::geom::P2, i32, i32)>,
-    /// Singularities next to the boundary that no boundary vertex could take, moved inwards.
-    pub pushed: usize,
-}
-
-#[derive(Debug, Clone, Serialize, PartialEq)]
-pub struct SeamlessDiagnostics {
-    /// Triangles with det ≤ 0 in (u, v) at the end.
-    pub flipped: usize,
-    /// Solves of the kept attempt (1 = no reweighting needed).
-    pub iterations: usize,
-    /// Largest seam or boundary-isoline mismatch over the uv bbox diagonal.
-    pub max_seam_error: f64,
-    /// Flips left by reweighting that the foldover-free optimiser removed.
-    pub untangled: usize,
-    pub cut_edges: usize,
-    pub variables: usize,
-    pub free_variables: usize,
-    pub redundant_relations: usize,
-}
 
 #[derive(Debug, Clone, Serialize, PartialEq, Default)]
 pub struct StageTimings {
@@ -105,32 +49,6 @@ pub struct SeamlessOutcome {
     pub field: FieldDiagnostics,
     pub seamless: SeamlessDiagnostics,
     pub timings: StageTimings,
-}
-
-impl SeamlessOutcome {
-    /// `{ "field": …, "seamless": …, "timings_ms": { "field_ms", "topology_ms", "integration_ms" } }` with
-    /// positions in internal coordinates (`to_user` converts them).
-    pub fn diagnostics_json(&self) -> serde_json::Value {
-        let v = |x: serde_json::Result<serde_json::Value>| x.unwrap_or(serde_json::Value::Null);
-        let mut m = serde_json::Map::new();
-        m.insert("field".into(), v(serde_json::to_value(&self.field)));
-        m.insert("seamless".into(), v(serde_json::to_value(&self.seamless)));
-        m.insert("timings_ms".into(), v(serde_json::to_value(&self.timings)));
-        serde_json::Value::Object(m)
-    }
-    /// Converts every position of the diagnostics to user coordinates.
-    pub fn to_user(&mut self, t: &crate::input::domain::Transform) {
-        for s in &mut self.field.singularities {
-            s.position = t.to_user(s.position);
-        }
-        for b in &mut self.field.boundary_counts {
-            b.position = t.to_user(b.position);
-        }
-        for d in &mut self.field.dipoles {
-            d.from = t.to_user(d.from);
-            d.to = t.to_user(d.to);
-        }
-    }
 }
 
 fn ms(t: Instant) -> f64 {
@@ -275,7 +193,7 @@ pub fn seamless_stage(
     budget: &Budget,
 ) -> Result<SeamlessOutcome> {
     let t0 = Instant::now();
-    budget.check("field")?;
+    budget.check(crate::budget::Stage::Field)?;
     let mut mesh = try_prepare(tm.clone())?;
     let cf = cross_field(&mesh, budget)?;
     let field_ms = ms(t0);
@@ -362,7 +280,11 @@ pub fn seamless_stage(
         snapped: snaps
             .snaps
             .iter()
-            .map(|s| (mesh.verts[s.boundary as usize], s.count, s.valence))
+            .map(|s| SnappedSingularity {
+                position: mesh.verts[s.boundary as usize],
+                quads: s.count,
+                valence: s.valence,
+            })
             .collect(),
     };
     let seamless = SeamlessDiagnostics {
@@ -476,12 +398,8 @@ mod tests {
                 .iter()
                 .enumerate()
                 .all(|(t, _)| integrate::uv_det(&o.uv, t) > 0.0));
-            let json = o.diagnostics_json();
-            assert_eq!(
-                json["field"]["poincare_hopf"],
-                serde_json::Value::Bool(true)
-            );
-            assert_eq!(json["seamless"]["flipped"], serde_json::json!(0));
+            assert!(o.field.poincare_hopf);
+            assert_eq!(o.seamless.flipped, 0);
         }
         eprintln!("every_shape_integrates: {:.1} s", t.elapsed().as_secs_f64());
     }

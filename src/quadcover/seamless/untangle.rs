@@ -347,7 +347,7 @@ fn newton(
     let mut hv = vec![0.0; npat + n];
     let mut it = 0;
     while it < max_iter {
-        budget.check("untangle")?;
+        budget.check(crate::budget::Stage::Untangle)?;
         it += 1;
         let f = pb.eval_newton(z, eps, &mut g, &mut hv[..npat]);
         let dmax = (0..npat).fold(0.0f64, |m, k| m.max(hv[k].abs()));

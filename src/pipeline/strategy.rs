@@ -1,0 +1,454 @@
+//! Which quadcover runs one request gets, in what order, and which mesh it is answered with: the policy as data
+//! (`Policy`, `POLICY`) and the search over it as a small state machine (`Search`).
+//!
+//! A run that fails with a few flipped triangles in its integer grid map runs again with the size reduced around
+//! them (local refinement). A valid mesh more than `boundary_target`·h off the input boundary runs again with the
+//! size reduced where it is off (boundary re-runs), then the next variant is tried. The first variant's mesh on
+//! the boundary but below `quality_rerun_sj` is compared with the second's. Another run starts only while
+//! `runs_ahead` more like the last one fit before the deadline. The best valid mesh (`Best::better_than`) is the
+//! answer; without one, the driver falls back to tri-split and says why.
+
+use super::finish::{self, Origin, Provenance};
+use super::prepare::{prepare, Prepared, Purpose};
+use super::timer::Timer;
+use super::{Job, Meshed};
+use crate::budget::{Budget, Stage};
+use crate::mesh::geom::P2;
+use crate::mesh::quadmesh::QuadMesh;
+use crate::mesh::trimesh::TriMesh;
+use crate::problem::{ProblemKind, Result};
+use crate::quadcover::{self, Failed, Overlay, Report};
+use crate::request::diagnostics::AttemptDiagnostics;
+use crate::request::{Algorithm, StepsMode};
+use std::time::Instant;
+
+/// One way of running quadcover: the boundary triangles' weight in the integration (`seamless::integrate`) and
+/// whether the polyline vertices that turn are asked to be quad vertices (`quantize`).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Tuning {
+    pub boundary_weight: f64,
+    pub soft_vertices: bool,
+}
+
+/// The search's rules.
+#[derive(Debug, Clone, Copy)]
+pub struct Policy {
+    /// Tried in this order while the boundary is off or a run fails. {1, soft} and {50, soft} are each the better
+    /// on some shapes (a stiff boundary keeps a turning polyline on grid lines; a soft one leaves room inside);
+    /// without soft vertices a mesh more often misses the boundary, so those come last.
+    pub variants: [Tuning; 4],
+    /// Largest boundary deviation (in h) a quadcover mesh may have and still be returned: boundary quad vertices
+    /// lie on the input boundary exactly, their straight edges cut curves by the sagitta h²/8R.
+    pub max_hausdorff: f64,
+    /// Boundary deviation (in h) above which the search goes on (the quality target of a mesh).
+    pub boundary_target: f64,
+    /// Runs with the size reduced around the flips of a failed integer grid map, at most.
+    pub refine_retries: usize,
+    /// Local refinement only for local trouble: at most this many flipped triangles (thousands, as on a 1:128
+    /// sliver, are not a thin spot, and refining around each multiplies the triangulation).
+    pub refine_max_spots: usize,
+    /// The local size around a flip becomes this fraction of what it was.
+    pub refine_size: f64,
+    /// Re-runs of the best mesh's variant while it is off the boundary, at most.
+    pub boundary_runs: usize,
+    /// The local size at an input point the boundary misses becomes this fraction of what it was.
+    pub boundary_size: f64,
+    /// Min scaled Jacobian below which the first variant's mesh (on the boundary) is compared with the second's,
+    /// unless the sharpest corner caps it lower (`quality::corner_sj_cap`, less a margin of `cap_margin`).
+    pub quality_rerun_sj: f64,
+    pub cap_margin: f64,
+    /// Another run starts only while this many more like the last one fit before the deadline.
+    pub runs_ahead: u32,
+}
+
+pub const POLICY: Policy = Policy {
+    variants: [
+        Tuning {
+            boundary_weight: 1.0,
+            soft_vertices: true,
+        },
+        Tuning {
+            boundary_weight: 50.0,
+            soft_vertices: true,
+        },
+        Tuning {
+            boundary_weight: 50.0,
+            soft_vertices: false,
+        },
+        Tuning {
+            boundary_weight: 1.0,
+            soft_vertices: false,
+        },
+    ],
+    max_hausdorff: 0.25,
+    boundary_target: 0.05,
+    refine_retries: 4,
+    refine_max_spots: 64,
+    refine_size: 0.5,
+    boundary_runs: 3,
+    boundary_size: 0.6,
+    quality_rerun_sj: 0.7,
+    cap_margin: 0.02,
+    runs_ahead: 3,
+};
+
+/// A valid quadcover mesh and what chose it.
+pub struct Best {
+    /// Its boundary deviation / h.
+    pub hd: f64,
+    /// Its min scaled Jacobian (initial geometry).
+    pub sj: f64,
+    pub answer: Meshed,
+    /// The index in `Policy::variants` that produced it.
+    pub variant: usize,
+    /// The input points its boundary is more than `boundary_target`·h from.
+    pub off: Vec<P2>,
+}
+
+impl Best {
+    /// On the boundary beats off it; of two on it, the higher min scaled Jacobian; of two off it, the closer.
+    fn better_than(&self, other: &Best, target: f64) -> bool {
+        match (self.hd <= target, other.hd <= target) {
+            (true, true) => self.sj > other.sj,
+            (false, false) => self.hd < other.hd,
+            (on, _) => on,
+        }
+    }
+}
+
+/// How the search ended.
+pub enum Ending {
+    /// The best valid quadcover mesh.
+    Answer(Box<Meshed>),
+    /// No valid quadcover mesh.
+    Fallback(Box<Fallback>),
+}
+
+/// Why no quadcover mesh, what the last run's stages reported, their pictures.
+#[derive(Default)]
+pub struct Fallback {
+    pub reason: Option<String>,
+    pub report: Option<Report>,
+    pub overlay: Option<Overlay>,
+}
+
+/// The search's state between runs.
+struct Search {
+    policy: Policy,
+    variant: usize,
+    retries: usize,
+    boundary_runs: usize,
+    /// The current run is the second variant's, only for quality: no local refinement, nothing after it.
+    quality_run: bool,
+    /// Size sources (internal point, size) added by refinement and boundary re-runs.
+    extra: Vec<(P2, f64)>,
+    best: Option<Best>,
+    fallback_reason: Option<String>,
+    partial: Option<Report>,
+    overlay: Option<Overlay>,
+}
+
+impl Search {
+    fn new(policy: Policy) -> Self {
+        Search {
+            policy,
+            variant: 0,
+            retries: 0,
+            boundary_runs: 0,
+            quality_run: false,
+            extra: Vec::new(),
+            best: None,
+            fallback_reason: None,
+            partial: None,
+            overlay: None,
+        }
+    }
+
+    /// Local refinement around a failed run's flips, if the rules allow it.
+    fn refine(&mut self, f: &Failed, tm: &TriMesh, time_for_more: bool) -> bool {
+        let spots = f.failure.trouble();
+        let allowed = !f.failure.ends_the_job()
+            && !spots.is_empty()
+            && spots.len() <= self.policy.refine_max_spots
+            && time_for_more
+            && self.retries < self.policy.refine_retries
+            && !self.quality_run;
+        if allowed {
+            let k = self.policy.refine_size;
+            self.extra
+                .extend(spots.iter().map(|&x| (x, k * local_size(tm, x))));
+            self.retries += 1;
+        }
+        allowed
+    }
+
+    /// A boundary re-run of the best mesh's variant, if it is off the boundary and runs and time are left.
+    fn boundary_rerun(&mut self, tm: &TriMesh, time_for_more: bool) -> bool {
+        let Some(b) = self.best.as_ref().filter(|_| !self.quality_run) else {
+            return false;
+        };
+        if b.hd <= self.policy.boundary_target
+            || b.off.is_empty()
+            || !time_for_more
+            || self.boundary_runs >= self.policy.boundary_runs
+        {
+            return false;
+        }
+        self.boundary_runs += 1;
+        let k = self.policy.boundary_size;
+        self.extra
+            .extend(b.off.iter().map(|&x| (x, k * local_size(tm, x))));
+        self.variant = b.variant;
+        true
+    }
+
+    /// Whether the best mesh so far still asks for the next variant: off the boundary, or (single geometry, after
+    /// the first variant) below the quality the sharpest corner allows.
+    fn wants_next_variant(&self, optimize: bool, cap: f64) -> bool {
+        let pol = &self.policy;
+        self.best.as_ref().is_some_and(|b| {
+            b.hd > pol.boundary_target
+                || (self.variant == 0
+                    && !optimize
+                    && b.sj < pol.quality_rerun_sj.min(cap - pol.cap_margin))
+        })
+    }
+
+    fn keep(&mut self, run: Best) {
+        let target = self.policy.boundary_target;
+        if self
+            .best
+            .as_ref()
+            .is_none_or(|b| run.better_than(b, target))
+        {
+            self.best = Some(run);
+        }
+    }
+}
+
+/// The quadcover search of one request.
+pub fn run(job: &Job<'_>, budget: &Budget, timer: &mut Timer) -> Result<Ending> {
+    let mut s = Search::new(POLICY);
+    while s.variant < s.policy.variants.len() {
+        let started = Instant::now();
+        let tuning = s.policy.variants[s.variant];
+        let mut p = prepare(
+            job.geometry,
+            job.steps,
+            job.settings,
+            job.limits,
+            budget,
+            Purpose::Quadcover,
+            &s.extra,
+        )?;
+        p.tm.boundary_weight = tuning.boundary_weight;
+        timer.lap(Stage::Triangulate);
+        let optimize = !p.steps.is_empty() && job.settings.steps_mode != StepsMode::Evaluate;
+        let cap = crate::quality::corner_sj_cap(
+            &p.tm.verts,
+            &p.tm.loops,
+            &p.tm.loop_reversed,
+            &p.tm.corner,
+        );
+        let input = quadcover::Input {
+            tm: &p.tm,
+            steps: optimize.then_some(crate::multi::Steps {
+                positions: &p.steps,
+                model: crate::multi::models::DEFAULT_MODEL,
+            }),
+            seed: job.settings.seed,
+            soft_vertices: tuning.soft_vertices,
+            overlay: job.overlays,
+        };
+        let result = quadcover::run(&input, budget);
+        timer.add_measured(match &result {
+            Ok(r) => &r.report.timings,
+            Err(f) => &f.report.timings,
+        });
+        tracing::debug!(
+            variant = s.variant,
+            retries = s.retries,
+            triangles = p.tm.n_tris(),
+            ms = started.elapsed().as_secs_f64() * 1e3,
+            error = result
+                .as_ref()
+                .err()
+                .map(|f| f.failure.describe(|x| x))
+                .unwrap_or_default(),
+            "quadcover attempt"
+        );
+        let stop = matches!(&result, Err(f) if f.failure.ends_the_job());
+        let time_for_more = budget
+            .deadline()
+            .checked_duration_since(Instant::now())
+            .is_some_and(|left| left > s.policy.runs_ahead * started.elapsed());
+        if let Err(f) = &result {
+            if s.refine(f, &p.tm, time_for_more) {
+                continue;
+            }
+        }
+        let mut next = !stop && time_for_more && s.variant + 1 < s.policy.variants.len();
+        match result {
+            Ok(run) => {
+                let check = finish::validate_quads(
+                    &run.quads,
+                    &run.mesh,
+                    &p.input_boundary,
+                    s.policy.max_hausdorff,
+                    crate::mesh::quadmesh::MIN_CORNER_SJ,
+                    budget,
+                )?;
+                timer.lap(Stage::Validate);
+                match check {
+                    Ok(hd) => {
+                        let best = valid_mesh(job, &p, run, hd, &s, timer, budget)?;
+                        tracing::debug!(variant = s.variant, hd, "quadcover valid mesh");
+                        s.keep(best);
+                        next &= s.wants_next_variant(optimize, cap);
+                    }
+                    Err(e) => {
+                        tracing::debug!(variant = s.variant, error = %e, "quadcover mesh failed its check");
+                        s.fallback_reason =
+                            Some(format!("the quadcover mesh failed its check ({e})"));
+                        s.partial = Some(run.report);
+                        s.overlay = run.overlay;
+                    }
+                }
+            }
+            Err(f) => {
+                if let quadcover::Failure::Stopped(e) = &f.failure {
+                    if f.failure.ends_the_job() {
+                        return match s.best {
+                            Some(b) if e.kind == ProblemKind::DeadlineExceeded => {
+                                Ok(Ending::Answer(Box::new(b.answer)))
+                            }
+                            _ => Err(e.clone()),
+                        };
+                    }
+                }
+                let after = if s.retries > 0 {
+                    format!(" after {} local refinements", s.retries)
+                } else {
+                    String::new()
+                };
+                let reason = f.failure.describe(|x| p.transform.to_user(x));
+                s.fallback_reason = Some(format!("quadcover failed{after}: {reason}"));
+                s.partial = Some(f.report);
+                s.overlay = f.overlay;
+            }
+        }
+        if s.boundary_rerun(&p.tm, time_for_more && !stop) {
+            continue;
+        }
+        if next && !s.quality_run {
+            let target = s.policy.boundary_target;
+            s.quality_run = s.best.as_ref().is_some_and(|b| b.hd <= target);
+            s.variant += 1;
+            continue;
+        }
+        if let Some(b) = s.best.take() {
+            return Ok(Ending::Answer(Box::new(b.answer)));
+        }
+        break;
+    }
+    Ok(Ending::Fallback(Box::new(Fallback {
+        reason: s.fallback_reason,
+        report: s.partial,
+        overlay: s.overlay,
+    })))
+}
+
+/// A validated run as a candidate answer.
+fn valid_mesh(
+    job: &Job<'_>,
+    p: &Prepared,
+    run: quadcover::Run,
+    hd: f64,
+    s: &Search,
+    timer: &Timer,
+    budget: &Budget,
+) -> Result<Best> {
+    let diag = finish::diagnostics(
+        p,
+        Provenance {
+            requested: job.settings.algorithm,
+            algorithm: Algorithm::Quadcover,
+            triangles: run.mesh.n_tris(),
+            fallback_reason: None,
+            report: Some(&run.report),
+            attempts: Some(AttemptDiagnostics {
+                variant: s.variant,
+                refinement_retries: s.retries,
+            }),
+        },
+    );
+    let steps = crate::multi::steps::extend_steps(&p.tm, &p.steps, &run.mesh);
+    let target = s.policy.boundary_target;
+    let off = if hd > target {
+        deviating_points(&run.quads, &p.input_boundary, target * p.tm.h)
+    } else {
+        Vec::new()
+    };
+    let origin = Origin {
+        mesh: &run.mesh,
+        steps: &steps,
+    };
+    let mut m = finish::finish(
+        job.name.clone(),
+        p,
+        origin,
+        run.quads,
+        diag,
+        timer.clone(),
+        budget,
+    )?;
+    m.overlays = run
+        .overlay
+        .map(|o| finish::overlays(&p.transform, &o, p.h_user));
+    Ok(Best {
+        hd,
+        sj: m.answer.quality.figures.min_scaled_jacobian,
+        answer: m,
+        variant: s.variant,
+        off,
+    })
+}
+
+/// The input boundary points (segment ends) farther than `limit` from the quad mesh's boundary.
+fn deviating_points(q: &QuadMesh, input_boundary: &[(P2, P2)], limit: f64) -> Vec<P2> {
+    // loops are closed chains, features open ones
+    let chains = q
+        .loops
+        .iter()
+        .map(|l| (l, l.len()))
+        .chain(q.features.iter().map(|f| (f, f.len().saturating_sub(1))));
+    let edges: Vec<(P2, P2)> = chains
+        .flat_map(|(l, m)| (0..m).map(move |i| (l[i], l[(i + 1) % l.len()])))
+        .map(|(a, b)| (q.verts[a as usize], q.verts[b as usize]))
+        .collect();
+    let mut out: Vec<P2> = Vec::new();
+    for &(a, _) in input_boundary {
+        let d = edges
+            .iter()
+            .map(|&(u, v)| crate::mesh::geom::point_segment_distance(a, u, v))
+            .fold(f64::INFINITY, f64::min);
+        if d > limit && !out.contains(&a) {
+            out.push(a);
+        }
+    }
+    out
+}
+
+/// The local size of a triangulation at x: its nearest vertex's (h without a size field).
+fn local_size(tm: &TriMesh, x: P2) -> f64 {
+    if tm.size.len() != tm.verts.len() {
+        return tm.h;
+    }
+    tm.verts
+        .iter()
+        .zip(&tm.size)
+        .min_by(|a, b| {
+            crate::mesh::geom::dist(*a.0, x).total_cmp(&crate::mesh::geom::dist(*b.0, x))
+        })
+        .map_or(tm.h, |(_, &s)| s)
+}

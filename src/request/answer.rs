@@ -1,0 +1,138 @@
+//! What a client gets back: the mesh, its quality figures, what the pipeline did, and stage times.
+
+use super::diagnostics::{
+    AttemptDiagnostics, ExtractionDiagnostics, FieldDiagnostics, PostDiagnostics, QuantDiagnostics,
+    SeamlessDiagnostics,
+};
+use super::types::{Algorithm, Pt};
+use serde::{Deserialize, Serialize};
+use std::collections::BTreeMap;
+use utoipa::ToSchema;
+
+/// Shape figures of a set of quads (docs/design.md §9).
+#[derive(Debug, Clone, Serialize, Deserialize, ToSchema, Default, PartialEq)]
+pub struct ShapeFigures {
+    #[schema(example = 0.71)]
+    pub min_scaled_jacobian: f64,
+    #[schema(example = 0.95)]
+    pub mean_scaled_jacobian: f64,
+    #[schema(example = 0.8)]
+    pub p5_scaled_jacobian: f64,
+    #[schema(example = 0.0)]
+    pub fraction_below_0_3: f64,
+    #[schema(example = 0.7)]
+    pub min_shape: f64,
+    #[schema(example = 45.0)]
+    pub min_angle_deg: f64,
+    #[schema(example = 135.0)]
+    pub max_angle_deg: f64,
+    #[schema(example = 2.0)]
+    pub max_edge_ratio: f64,
+    /// Quads whose min scaled Jacobian < -1e-6.
+    #[schema(example = 0)]
+    pub inverted: usize,
+    /// Quads with |min scaled Jacobian| <= 1e-6.
+    #[schema(example = 0)]
+    pub flat: usize,
+}
+
+/// Quality of one step k = 1..K.
+#[derive(Debug, Clone, Serialize, Deserialize, ToSchema, PartialEq)]
+pub struct StepQuality {
+    #[schema(example = 1)]
+    pub step: usize,
+    #[serde(flatten)]
+    pub figures: ShapeFigures,
+}
+
+/// Mesh quality (docs/design.md §9).
+#[derive(Debug, Clone, Serialize, Deserialize, ToSchema, Default, PartialEq)]
+pub struct Quality {
+    #[schema(example = 1000)]
+    pub quads: usize,
+    #[schema(example = 1061)]
+    pub vertices: usize,
+    #[serde(flatten)]
+    pub figures: ShapeFigures,
+    /// Interior vertices with valence != 4.
+    #[schema(example = 8)]
+    pub irregular_interior: usize,
+    /// Boundary vertices whose quad count differs from max(1, round(angle / 90°)).
+    #[schema(example = 0)]
+    pub irregular_boundary: usize,
+    /// Hausdorff distance between the quad boundary and the input boundary, divided by h.
+    #[schema(example = 0.0)]
+    pub boundary_hausdorff_rel: f64,
+    /// One entry per request step (k = 1..K); absent without steps.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub per_step: Option<Vec<StepQuality>>,
+    /// The step with the lowest min scaled Jacobian; absent without steps.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub worst_step: Option<usize>,
+}
+
+/// What the pipeline did.
+#[derive(Debug, Clone, Serialize, Deserialize, ToSchema, Default)]
+pub struct Diagnostics {
+    /// The algorithm that actually produced the mesh.
+    pub algorithm: Algorithm,
+    /// The algorithm the request asked for.
+    pub requested_algorithm: Algorithm,
+    /// Why the requested algorithm was not the one used, if it was not.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub fallback_reason: Option<String>,
+    /// Triangles of the triangulation the quads were built from.
+    #[schema(example = 1200)]
+    pub triangles: usize,
+    /// The target edge length used (input units).
+    #[schema(example = 3.1)]
+    pub target_edge_length: f64,
+    /// Input corners (mesh vertices that every quad mesh keeps).
+    #[schema(example = 4)]
+    pub corners: usize,
+    /// How the interior motion of polygon steps was obtained, when it applies.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub steps_motion: Option<String>,
+    /// Cross-field and topology figures (quadcover), positions in input units.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub field: Option<FieldDiagnostics>,
+    /// Seamless-map figures (quadcover).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub seamless: Option<SeamlessDiagnostics>,
+    /// Integer-grid-map figures (quadcover).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub quantization: Option<QuantDiagnostics>,
+    /// Quad-extraction figures (quadcover).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub extraction: Option<ExtractionDiagnostics>,
+    /// What the post-processing of the extracted quads changed (quadcover).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub post_processing: Option<PostDiagnostics>,
+    /// Which quadcover run produced the mesh (quadcover).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub attempts: Option<AttemptDiagnostics>,
+}
+
+/// The meshing answer (JSON format).
+#[derive(Debug, Clone, Serialize, Deserialize, ToSchema)]
+pub struct MeshAnswer {
+    #[schema(example = "l_shape")]
+    pub name: Option<String>,
+    #[schema(value_type = Vec<[f64; 2]>, example = json!([[0.0, 0.0], [1.0, 0.0], [1.0, 1.0], [0.0, 1.0]]))]
+    pub vertices: Vec<Pt>,
+    /// Quads as counter-clockwise vertex indices.
+    #[schema(example = json!([[0, 1, 2, 3]]))]
+    pub quads: Vec<[u32; 4]>,
+    /// For each input loop (outer, then holes, in input order) the closed chain of quad-mesh vertices on it (first
+    /// vertex not repeated), then for each feature the open chain.
+    #[schema(example = json!([[0, 1, 2, 3]]))]
+    pub boundary: Vec<Vec<u32>>,
+    /// One entry per request step: every quad vertex's position at that step.
+    #[schema(value_type = Vec<Vec<[f64; 2]>>, example = json!([]))]
+    pub steps: Vec<Vec<Pt>>,
+    pub quality: Quality,
+    pub diagnostics: Diagnostics,
+    /// Wall time per stage, milliseconds.
+    #[schema(example = json!({"triangulate": 2.1, "tri_split": 0.3, "quality": 0.2}))]
+    pub timings_ms: BTreeMap<String, f64>,
+}
