@@ -20,6 +20,8 @@ pub enum ProblemKind {
     ShuttingDown,
     NotAcceptable,
     Cancelled,
+    NotFound,
+    MethodNotAllowed,
     Internal,
 }
 
@@ -40,6 +42,8 @@ impl ProblemKind {
             ProblemKind::ShuttingDown => "shutting-down",
             ProblemKind::NotAcceptable => "not-acceptable",
             ProblemKind::Cancelled => "cancelled",
+            ProblemKind::NotFound => "not-found",
+            ProblemKind::MethodNotAllowed => "method-not-allowed",
             ProblemKind::Internal => "internal",
         }
     }
@@ -49,6 +53,8 @@ impl ProblemKind {
             ProblemKind::UnsupportedMediaType => 415,
             ProblemKind::PayloadTooLarge => 413,
             ProblemKind::NotAcceptable => 406,
+            ProblemKind::NotFound => 404,
+            ProblemKind::MethodNotAllowed => 405,
             ProblemKind::InvalidRequest
             | ProblemKind::InvalidGeometry
             | ProblemKind::InvalidMesh
@@ -78,6 +84,8 @@ impl ProblemKind {
             ProblemKind::ShuttingDown => "The service is shutting down",
             ProblemKind::NotAcceptable => "No supported output format was requested",
             ProblemKind::Cancelled => "The job was cancelled",
+            ProblemKind::NotFound => "No such route",
+            ProblemKind::MethodNotAllowed => "The route does not take this method",
             ProblemKind::Internal => "Internal error",
         }
     }
@@ -86,11 +94,17 @@ impl ProblemKind {
     }
 }
 
-/// One located reason: `pointer` is a JSON pointer into the request.
+/// One located reason: `pointer` is a JSON pointer into the request body; a reason about a query parameter names
+/// it in `parameter` instead (and has no pointer).
 #[derive(Debug, Clone, Serialize, ToSchema, PartialEq)]
 pub struct FieldError {
     #[schema(example = "/geometry/outer/17")]
+    #[serde(skip_serializing_if = "String::is_empty")]
     pub pointer: String,
+    /// The query parameter the reason is about.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    #[schema(example = json!(null))]
+    pub parameter: Option<String>,
     #[schema(example = "segment 17 crosses segment 3")]
     pub reason: String,
 }
@@ -118,16 +132,41 @@ impl Problem {
     pub fn at(kind: ProblemKind, pointer: impl Into<String>, reason: impl Into<String>) -> Self {
         let pointer = pointer.into();
         let reason = reason.into();
+        // an empty pointer is the whole document: the detail is the reason alone
+        let detail = if pointer.is_empty() {
+            reason.clone()
+        } else {
+            format!("{pointer}: {reason}")
+        };
         Problem {
             kind,
-            detail: format!("{pointer}: {reason}"),
-            errors: vec![FieldError { pointer, reason }],
+            detail,
+            errors: vec![FieldError {
+                pointer,
+                parameter: None,
+                reason,
+            }],
+            retry_after: None,
+        }
+    }
+    /// A reason about the query parameter `name` (`?name=`).
+    pub fn in_query(kind: ProblemKind, name: &str, reason: impl Into<String>) -> Self {
+        let reason = reason.into();
+        Problem {
+            kind,
+            detail: format!("?{name}=: {reason}"),
+            errors: vec![FieldError {
+                pointer: String::new(),
+                parameter: Some(name.to_string()),
+                reason,
+            }],
             retry_after: None,
         }
     }
     pub fn with_error(mut self, pointer: impl Into<String>, reason: impl Into<String>) -> Self {
         self.errors.push(FieldError {
             pointer: pointer.into(),
+            parameter: None,
             reason: reason.into(),
         });
         self

@@ -118,6 +118,9 @@ async fn formats_by_query_option_and_accept() {
     assert!(String::from_utf8_lossy(&a.body).starts_with("# vtk DataFile"));
     let a = post(&app, "/quadmesh?format=stl", square_req().to_string()).await;
     assert_eq!(a.status, StatusCode::UNPROCESSABLE_ENTITY);
+    let e = &a.json()["errors"][0];
+    assert_eq!(e["parameter"], "format", "{}", a.json());
+    assert!(e.get("pointer").is_none(), "{}", a.json());
 }
 
 #[tokio::test]
@@ -535,4 +538,70 @@ async fn svg_layers_field_and_uv() {
     }
     let a = post(&app, "/quadmesh?format=svg&layers=bogus", shape("l_shape")).await;
     assert_eq!(a.status, StatusCode::UNPROCESSABLE_ENTITY);
+    let j = a.json();
+    assert_eq!(j["errors"][0]["parameter"], "layers", "{j}");
+    assert!(j["errors"][0].get("pointer").is_none(), "{j}");
+    assert!(
+        j["detail"]
+            .as_str()
+            .is_some_and(|d| d.starts_with("?layers=: unknown layer 'bogus'")),
+        "{j}"
+    );
+}
+
+#[tokio::test]
+async fn unknown_routes_and_methods_answer_problem_json() {
+    let app = app();
+    let a = send(
+        &app,
+        Request::get("/nowhere").body(Body::empty()).expect("req"),
+    )
+    .await;
+    assert_eq!(a.status, StatusCode::NOT_FOUND);
+    assert_eq!(
+        a.header("content-type").as_deref(),
+        Some("application/problem+json")
+    );
+    assert_eq!(a.json()["type"], "/problems/not-found");
+    assert_eq!(a.json()["status"], 404);
+    let a = send(
+        &app,
+        Request::get("/quadmesh").body(Body::empty()).expect("req"),
+    )
+    .await;
+    assert_eq!(a.status, StatusCode::METHOD_NOT_ALLOWED);
+    assert_eq!(
+        a.header("content-type").as_deref(),
+        Some("application/problem+json")
+    );
+    assert_eq!(a.json()["type"], "/problems/method-not-allowed");
+    assert!(
+        a.header("allow").is_some_and(|v| v.contains("POST")),
+        "{:?}",
+        a.headers
+    );
+    let a = send(
+        &app,
+        Request::delete("/healthz")
+            .body(Body::empty())
+            .expect("req"),
+    )
+    .await;
+    assert_eq!(a.status, StatusCode::METHOD_NOT_ALLOWED);
+    assert_eq!(a.json()["type"], "/problems/method-not-allowed");
+}
+
+#[tokio::test]
+async fn a_whole_body_problem_has_no_empty_pointer_in_its_detail() {
+    let app = app();
+    let req = Request::post("/quadmesh")
+        .header("content-type", "text/plain")
+        .body(Body::from(square_req().to_string()))
+        .expect("req");
+    let a = send(&app, req).await;
+    assert_eq!(a.status, StatusCode::UNSUPPORTED_MEDIA_TYPE);
+    assert_eq!(
+        a.json()["detail"],
+        "the Content-Type must be application/json"
+    );
 }

@@ -134,6 +134,8 @@ pub fn router_and_spec(st: AppState) -> (Router, utoipa::openapi::OpenApi) {
             }),
         )
         .merge(SwaggerUi::new("/docs").url("/openapi-ui.json", api.clone()))
+        .fallback(not_found)
+        .method_not_allowed_fallback(method_not_allowed)
         .layer(DefaultBodyLimit::max(st.cfg.max_body_bytes))
         .layer(middleware::from_fn(count_requests))
         .layer(PropagateRequestIdLayer::x_request_id())
@@ -167,8 +169,14 @@ async fn count_requests(req: Request, next: Next) -> Response {
     resp
 }
 
-/// A problem as an HTTP answer.
-pub fn problem_response(p: &Problem) -> Response {
+/// A problem as an HTTP answer: `application/problem+json`, and `Retry-After` on every 503.
+impl IntoResponse for Problem {
+    fn into_response(self) -> Response {
+        problem_response(&self)
+    }
+}
+
+fn problem_response(p: &Problem) -> Response {
     let status = StatusCode::from_u16(p.status()).unwrap_or(StatusCode::INTERNAL_SERVER_ERROR);
     let body = serde_json::to_vec(&p.body()).unwrap_or_default();
     let mut r = (status, body).into_response();
@@ -343,7 +351,7 @@ async fn post_quadmesh(
             } else {
                 tracing::info!(kind = p.kind.slug(), detail = %p.detail, "request refused");
             }
-            problem_response(&p)
+            p.into_response()
         }
     }
 }
@@ -380,10 +388,10 @@ async fn mesh_request(
     let req = pipeline::parse_request(&body)?;
     let fmt = match q.format.as_deref() {
         Some(s) => Format::parse(s).ok_or_else(|| {
-            Problem::at(
+            Problem::in_query(
                 ProblemKind::InvalidRequest,
-                "/options/format",
-                format!("unknown format '{s}' in ?format= (json, gmsh, vtu, vtk, svg)"),
+                "format",
+                format!("unknown format '{s}' (json, gmsh, vtu, vtk, svg)"),
             )
         })?,
         None => req
@@ -394,7 +402,7 @@ async fn mesh_request(
             .unwrap_or(Format::Json),
     };
     let layers = parse_layers(q.layers.as_deref().unwrap_or("mesh"))
-        .map_err(|r| Problem::at(ProblemKind::InvalidRequest, "/options/format", r))?;
+        .map_err(|r| Problem::in_query(ProblemKind::InvalidRequest, "layers", r))?;
     let deadline = req
         .options
         .as_ref()
@@ -456,6 +464,20 @@ async fn mesh_request(
     Ok(r)
 }
 
+async fn not_found(req: Request) -> Problem {
+    Problem::new(
+        ProblemKind::NotFound,
+        format!("no route {} (see /openapi.json)", req.uri().path()),
+    )
+}
+
+async fn method_not_allowed(req: Request) -> Problem {
+    Problem::new(
+        ProblemKind::MethodNotAllowed,
+        format!("{} does not take {}", req.uri().path(), req.method()),
+    )
+}
+
 /// Liveness: 200 while the process serves.
 #[utoipa::path(get, path = "/healthz", responses((status = 200, description = "Alive", body = String)))]
 async fn healthz() -> &'static str {
@@ -466,10 +488,7 @@ async fn healthz() -> &'static str {
 #[utoipa::path(get, path = "/readyz", responses((status = 200, description = "Accepting jobs", body = String), (status = 503, description = "Draining", body = ProblemBody, content_type = "application/problem+json")))]
 async fn readyz(State(st): State<AppState>) -> Response {
     if st.pool.is_draining() {
-        problem_response(&Problem::new(
-            ProblemKind::ShuttingDown,
-            "the service is draining",
-        ))
+        Problem::new(ProblemKind::ShuttingDown, "the service is draining").into_response()
     } else {
         "ready".into_response()
     }
