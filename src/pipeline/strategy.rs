@@ -231,113 +231,27 @@ pub fn run(job: &Job<'_>, budget: &Budget, timer: &mut Timer) -> Result<Ending> 
     let mut s = Search::new(POLICY);
     while s.variant < s.policy.variants.len() {
         let started = Instant::now();
-        let tuning = s.policy.variants[s.variant];
-        let mut p = prepare(
-            job.geometry,
-            job.steps,
-            job.settings,
-            job.limits,
-            budget,
-            Purpose::Quadcover,
-            &s.extra,
-        )?;
-        p.tm.boundary_weight = tuning.boundary_weight;
-        timer.lap(Stage::Triangulate);
-        let optimize = !p.steps.is_empty() && job.settings.steps_mode != StepsMode::Evaluate;
-        let cap = crate::quality::corner_sj_cap(
-            &p.tm.verts,
-            &p.tm.loops,
-            &p.tm.loop_reversed,
-            &p.tm.corner,
-        );
-        let input = quadcover::Input {
-            tm: &p.tm,
-            steps: optimize.then_some(crate::multi::Steps {
-                positions: &p.steps,
-                model: crate::multi::models::DEFAULT_MODEL,
-            }),
-            seed: job.settings.seed,
-            soft_vertices: tuning.soft_vertices,
-            overlay: job.overlays,
-        };
-        let result = quadcover::run(&input, budget);
-        timer.add_measured(match &result {
-            Ok(r) => &r.report.timings,
-            Err(f) => &f.report.timings,
-        });
-        tracing::debug!(
-            variant = s.variant,
-            retries = s.retries,
-            triangles = p.tm.n_tris(),
-            ms = started.elapsed().as_secs_f64() * 1e3,
-            error = result
-                .as_ref()
-                .err()
-                .map(|f| f.failure.describe(|x| x))
-                .unwrap_or_default(),
-            "quadcover attempt"
-        );
-        let stop = matches!(&result, Err(f) if f.failure.ends_the_job());
+        let a = attempt(job, &s, budget, timer)?;
+        let stop = matches!(&a.result, Err(f) if f.failure.ends_the_job());
         let time_for_more = budget
             .deadline()
             .checked_duration_since(Instant::now())
             .is_some_and(|left| left > s.policy.runs_ahead * started.elapsed());
-        if let Err(f) = &result {
-            if s.refine(f, &p.tm, time_for_more) {
+        if let Err(f) = &a.result {
+            if s.refine(f, &a.p.tm, time_for_more) {
                 continue;
             }
         }
         let mut next = !stop && time_for_more && s.variant + 1 < s.policy.variants.len();
-        match result {
-            Ok(run) => {
-                let check = finish::validate_quads(
-                    &run.quads,
-                    &run.mesh,
-                    &p.input_boundary,
-                    s.policy.max_hausdorff,
-                    crate::mesh::quadmesh::MIN_CORNER_SJ,
-                    budget,
-                )?;
-                timer.lap(Stage::Validate);
-                match check {
-                    Ok(hd) => {
-                        let best = valid_mesh(job, &p, run, hd, &s, timer, budget)?;
-                        tracing::debug!(variant = s.variant, hd, "quadcover valid mesh");
-                        s.keep(best);
-                        next &= s.wants_next_variant(optimize, cap);
-                    }
-                    Err(e) => {
-                        tracing::debug!(variant = s.variant, error = %e, "quadcover mesh failed its check");
-                        s.fallback_reason =
-                            Some(format!("the quadcover mesh failed its check ({e})"));
-                        s.partial = Some(run.report);
-                        s.overlay = run.overlay;
-                    }
-                }
-            }
+        match a.result {
+            Ok(run) => next &= s.judge(job, &a.p, run, (a.optimize, a.cap), timer, budget)?,
             Err(f) => {
-                if let quadcover::Failure::Stopped(e) = &f.failure {
-                    if f.failure.ends_the_job() {
-                        return match s.best {
-                            Some(b) if e.kind == ProblemKind::DeadlineExceeded => {
-                                Ok(Ending::Answer(Box::new(b.answer)))
-                            }
-                            _ => Err(e.clone()),
-                        };
-                    }
+                if let Some(end) = s.failed(*f, &a.p) {
+                    return end;
                 }
-                let after = if s.retries > 0 {
-                    format!(" after {} local refinements", s.retries)
-                } else {
-                    String::new()
-                };
-                let reason = f.failure.describe(|x| p.transform.to_user(x));
-                s.fallback_reason = Some(format!("quadcover failed{after}: {reason}"));
-                s.partial = Some(f.report);
-                s.overlay = f.overlay;
             }
         }
-        if s.boundary_rerun(&p.tm, time_for_more && !stop) {
+        if s.boundary_rerun(&a.p.tm, time_for_more && !stop) {
             continue;
         }
         if next && !s.quality_run {
@@ -356,6 +270,133 @@ pub fn run(job: &Job<'_>, budget: &Budget, timer: &mut Timer) -> Result<Ending> 
         report: s.partial,
         overlay: s.overlay,
     })))
+}
+
+/// One quadcover run and what the search needs to judge it.
+struct Attempt {
+    p: Prepared,
+    result: std::result::Result<quadcover::Run, Box<Failed>>,
+    /// Multi-geometry (the run took the steps).
+    optimize: bool,
+    /// The best min scaled Jacobian the sharpest corner allows (`quality::corner_sj_cap`).
+    cap: f64,
+}
+
+/// Prepares the input at the search's current sizes and runs quadcover with the current variant.
+fn attempt(job: &Job<'_>, s: &Search, budget: &Budget, timer: &mut Timer) -> Result<Attempt> {
+    let started = Instant::now();
+    let tuning = s.policy.variants[s.variant];
+    let mut p = prepare(
+        job.geometry,
+        job.steps,
+        job.settings,
+        job.limits,
+        budget,
+        Purpose::Quadcover,
+        &s.extra,
+    )?;
+    p.tm.boundary_weight = tuning.boundary_weight;
+    timer.lap(Stage::Triangulate);
+    let optimize = !p.steps.is_empty() && job.settings.steps_mode != StepsMode::Evaluate;
+    let cap =
+        crate::quality::corner_sj_cap(&p.tm.verts, &p.tm.loops, &p.tm.loop_reversed, &p.tm.corner);
+    let input = quadcover::Input {
+        tm: &p.tm,
+        steps: optimize.then_some(crate::multi::Steps {
+            positions: &p.steps,
+            model: crate::multi::models::DEFAULT_MODEL,
+        }),
+        seed: job.settings.seed,
+        soft_vertices: tuning.soft_vertices,
+        overlay: job.overlays,
+    };
+    let result = quadcover::run(&input, budget);
+    timer.add_measured(match &result {
+        Ok(r) => &r.report.timings,
+        Err(f) => &f.report.timings,
+    });
+    tracing::debug!(
+        variant = s.variant,
+        retries = s.retries,
+        triangles = p.tm.n_tris(),
+        ms = started.elapsed().as_secs_f64() * 1e3,
+        error = result
+            .as_ref()
+            .err()
+            .map(|f| f.failure.describe(|x| x))
+            .unwrap_or_default(),
+        "quadcover attempt"
+    );
+    Ok(Attempt {
+        p,
+        result,
+        optimize,
+        cap,
+    })
+}
+
+impl Search {
+    /// Validates a run's quads and keeps them if they are the best so far; whether the search still wants the
+    /// next variant (also when the quads failed their check).
+    fn judge(
+        &mut self,
+        job: &Job<'_>,
+        p: &Prepared,
+        run: quadcover::Run,
+        (optimize, cap): (bool, f64),
+        timer: &mut Timer,
+        budget: &Budget,
+    ) -> Result<bool> {
+        let check = finish::validate_quads(
+            &run.quads,
+            &run.mesh,
+            &p.input_boundary,
+            self.policy.max_hausdorff,
+            crate::mesh::quadmesh::MIN_CORNER_SJ,
+            budget,
+        )?;
+        timer.lap(Stage::Validate);
+        match check {
+            Ok(hd) => {
+                let best = valid_mesh(job, p, run, hd, self, timer, budget)?;
+                tracing::debug!(variant = self.variant, hd, "quadcover valid mesh");
+                self.keep(best);
+                Ok(self.wants_next_variant(optimize, cap))
+            }
+            Err(e) => {
+                tracing::debug!(variant = self.variant, error = %e, "quadcover mesh failed its check");
+                self.fallback_reason = Some(format!("the quadcover mesh failed its check ({e})"));
+                self.partial = Some(run.report);
+                self.overlay = run.overlay;
+                Ok(true)
+            }
+        }
+    }
+
+    /// Records a failed run; at the deadline or on cancellation, the search's end (the best mesh so far at the
+    /// deadline, else the problem).
+    fn failed(&mut self, f: Failed, p: &Prepared) -> Option<Result<Ending>> {
+        if let quadcover::Failure::Stopped(e) = &f.failure {
+            if f.failure.ends_the_job() {
+                return Some(match self.best.take() {
+                    Some(b) if e.kind == ProblemKind::DeadlineExceeded => {
+                        Ok(Ending::Answer(Box::new(b.answer)))
+                    }
+                    _ => Err(e.clone()),
+                });
+            }
+        }
+        let after = if self.retries > 0 {
+            format!(" after {} local refinements", self.retries)
+        } else {
+            String::new()
+        };
+        let reason = f.failure.describe(|x| p.transform.to_user(x));
+        self.fallback_reason = Some(format!("quadcover failed{after}: {reason}"));
+        self.partial = Some(f.report);
+        self.overlay = f.overlay;
+        None
+    }
 }
 
 /// A validated run as a candidate answer.
