@@ -149,14 +149,112 @@ pub fn polygon_point_count(outer: &[Pt], holes: &[Vec<Pt>], features: &[Vec<Pt>]
         + features.iter().map(|f| f.len()).sum::<usize>()
 }
 
+/// Loops and features as read from the request: every point in request order (outer, holes, features) and the
+/// indices of each loop's and each feature's points.
+struct Parsed {
+    raw: Vec<Pt>,
+    loops: Vec<LoopInfo>,
+    feats: Vec<FeatureInfo>,
+}
+
+/// Where the feature ends stand after they are attached to the boundary.
+struct Attachment {
+    /// For each loop, the ring with the domain on the left, feature ends on its segments inserted.
+    rings: Vec<Vec<usize>>,
+    /// A feature end that coincides with an earlier point names it here.
+    same_as: Vec<Option<usize>>,
+    /// Per point: is it a feature end snapped onto the boundary?
+    on_boundary: Vec<bool>,
+}
+
+/// A feature end to insert into a ring: (ring, position in ring after which the point is inserted, point).
+type Insert = (usize, usize, usize);
+
+/// A ring or feature segment between two point indices.
+#[derive(Clone, Copy)]
+struct Seg {
+    a: usize,
+    b: usize,
+    owner: usize, // ring index, or rings.len() + feature index
+}
+
+/// What the contact checks between segments read: the snapped points, the input's loops and features, and the
+/// attachment of the feature ends.
+struct Layout<'a> {
+    points: &'a [P2],
+    loops: &'a [LoopInfo],
+    feats: &'a [FeatureInfo],
+    att: &'a Attachment,
+}
+
+/// Validates a polygon request (outer loop, holes, feature polylines) into a `PolygonDomain`; every failure names
+/// the offending field.
 pub fn validate_polygon(
     outer: &[Pt],
     holes: &[Vec<Pt>],
     features: &[Vec<Pt>],
     corner_angle_deg: f64,
 ) -> Result<PolygonDomain> {
-    // 1. finite numbers, counts
+    let Parsed {
+        raw,
+        mut loops,
+        feats,
+    } = read_input(outer, holes, features)?;
+    let transform = Transform::fit(&raw).map_err(|r| geo("/geometry/outer", r))?;
+    let mut points: Vec<P2> = raw.iter().map(|&p| transform.to_internal(p)).collect();
+    check_repeats(&points, &loops, &feats)?;
+    let (area, reversed) = orient_loops(&points, &loops)?;
+    let att = attach_feature_ends(&mut points, &loops, &reversed, &feats);
+    check_contacts(&Layout {
+        points: &points,
+        loops: &loops,
+        feats: &feats,
+        att: &att,
+    })?;
+    check_nesting(&points, &loops, &feats, &att.rings)?;
+    let (corner, angle) = corners_and_angles(&points, &feats, &att, corner_angle_deg);
+
+    for (l, r) in loops.iter_mut().zip(reversed) {
+        l.reversed = r;
+    }
+    let Attachment { rings, same_as, .. } = att;
+    Ok(PolygonDomain {
+        transform,
+        points,
+        loops,
+        features: feats,
+        rings,
+        same_as,
+        corner,
+        angle,
+        area,
+    })
+}
+
+/// Step 1: finite numbers and counts; collects the loops' points, then the features' points.
+fn read_input(outer: &[Pt], holes: &[Vec<Pt>], features: &[Vec<Pt>]) -> Result<Parsed> {
     let mut raw: Vec<Pt> = Vec::new();
+    let loops = read_loops(outer, holes, &mut raw)?;
+    let feats = read_features(features, &mut raw)?;
+    Ok(Parsed { raw, loops, feats })
+}
+
+/// Refuses a non-finite coordinate, naming the point under `ptr`.
+fn check_finite(ptr: &str, pts: &[Pt]) -> Result<()> {
+    for (i, p) in pts.iter().enumerate() {
+        if !p[0].is_finite() || !p[1].is_finite() {
+            return Err(geo(
+                &format!("{ptr}/{i}"),
+                "coordinates must be finite numbers".into(),
+            ));
+        }
+    }
+    Ok(())
+}
+
+/// The outer loop and the holes (closing points dropped), each with at least 3 distinct finite points, appended
+/// to `raw`.
+fn read_loops(outer: &[Pt], holes: &[Vec<Pt>], raw: &mut Vec<Pt>) -> Result<Vec<LoopInfo>> {
     let mut loops = Vec::new();
     let mut loop_src: Vec<(String, &[Pt])> =
         vec![("/geometry/outer".to_string(), strip_closing(outer))];
@@ -164,14 +262,7 @@ pub fn validate_polygon(
         loop_src.push((format!("/geometry/holes/{k}"), strip_closing(h)));
     }
     for (ptr, pts) in &loop_src {
-        for (i, p) in pts.iter().enumerate() {
-            if !p[0].is_finite() || !p[1].is_finite() {
-                return Err(geo(
-                    &format!("{ptr}/{i}"),
-                    "coordinates must be finite numbers".into(),
-                ));
-            }
-        }
+        check_finite(ptr, pts)?;
         let mut distinct: Vec<Pt> = pts.to_vec();
         distinct.sort_by(|a, b| a.partial_cmp(b).unwrap_or(std::cmp::Ordering::Equal));
         distinct.dedup();
@@ -192,17 +283,15 @@ pub fn validate_polygon(
             reversed: false,
         });
     }
+    Ok(loops)
+}
+
+/// The feature polylines, each with at least 2 finite points, appended to `raw`.
+fn read_features(features: &[Vec<Pt>], raw: &mut Vec<Pt>) -> Result<Vec<FeatureInfo>> {
     let mut feats = Vec::new();
     for (k, f) in features.iter().enumerate() {
         let ptr = format!("/geometry/features/{k}");
-        for (i, p) in f.iter().enumerate() {
-            if !p[0].is_finite() || !p[1].is_finite() {
-                return Err(geo(
-                    &format!("{ptr}/{i}"),
-                    "coordinates must be finite numbers".into(),
-                ));
-            }
-        }
+        check_finite(&ptr, f)?;
         if f.len() < 2 {
             return Err(geo(
                 &ptr,
@@ -219,14 +308,12 @@ pub fn validate_polygon(
             points: (start..raw.len()).collect(),
         });
     }
-    let transform = Transform::fit(&raw).map_err(|r| geo("/geometry/outer", r))?;
-    let points: Vec<P2> = raw.iter().map(|&p| transform.to_internal(p)).collect();
-    let n = points.len();
+    Ok(feats)
+}
 
-    let pointer_of = |i: usize| -> String { pointer_of_point(&loops, &feats, i) };
-
-    // 2. repeated points in a loop or feature, zero-length segments
-    for l in &loops {
+/// Step 2: refuses a point repeated within a loop, and a zero-length feature segment.
+fn check_repeats(points: &[P2], loops: &[LoopInfo], feats: &[FeatureInfo]) -> Result<()> {
+    for l in loops {
         let mut idx: Vec<usize> = l.user_order.clone();
         idx.sort_by(|&a, &b| {
             points[a]
@@ -237,31 +324,39 @@ pub fn validate_polygon(
             if points[w[0]] == points[w[1]] {
                 let (a, b) = (w[0].min(w[1]), w[0].max(w[1]));
                 return Err(geo(
-                    &pointer_of(b),
-                    format!("repeats the point {} of the same loop", pointer_of(a)),
+                    &pointer_of_point(loops, feats, b),
+                    format!(
+                        "repeats the point {} of the same loop",
+                        pointer_of_point(loops, feats, a)
+                    ),
                 ));
             }
         }
     }
-    for f in &feats {
+    for f in feats {
         for w in f.points.windows(2) {
             if points[w[0]] == points[w[1]] {
                 return Err(geo(
-                    &pointer_of(w[1]),
+                    &pointer_of_point(loops, feats, w[1]),
                     "repeats the previous point (zero-length segment)".into(),
                 ));
             }
         }
     }
+    Ok(())
+}
 
-    // 3. areas and orientation
+/// Step 3: refuses a loop of zero area; returns the domain's area and, per loop, whether its order must be
+/// reversed to put the domain on its left (outer counter-clockwise, holes clockwise).
+fn orient_loops(points: &[P2], loops: &[LoopInfo]) -> Result<(f64, Vec<bool>)> {
     let loop_pts = |l: &LoopInfo| -> Vec<P2> { l.user_order.iter().map(|&i| points[i]).collect() };
     let mut area = 0.0;
     let mut reversed = vec![false; loops.len()];
     for (k, l) in loops.iter().enumerate() {
         let lp = loop_pts(l);
         let a = geom::loop_area(&lp);
-        // zero area: every fan triangle is flat (a bow tie has zero signed area but crosses itself: step 5)
+        // zero area: every fan triangle is flat (a bow tie has zero signed area but crosses itself:
+        // check_contacts)
         let fan: f64 = (1..lp.len() - 1)
             .map(|i| geom::orient(lp[0], lp[i], lp[i + 1]).abs())
             .sum();
@@ -272,9 +367,32 @@ pub fn validate_polygon(
         reversed[k] = if k == 0 { a < 0.0 } else { a > 0.0 };
         area += if k == 0 { a.abs() } else { -a.abs() };
     }
+    Ok((area, reversed))
+}
 
-    // 4. feature ends on the boundary (snap within a small tolerance)
-    let mut rings: Vec<Vec<usize>> = loops
+/// Step 4: feature ends on the boundary snapped onto it (within a small tolerance) and inserted into the rings;
+/// feature ends that coincide with a boundary vertex or another feature end are merged into it.
+fn attach_feature_ends(
+    points: &mut [P2],
+    loops: &[LoopInfo],
+    reversed: &[bool],
+    feats: &[FeatureInfo],
+) -> Attachment {
+    let n = points.len();
+    let mut att = Attachment {
+        rings: oriented_rings(loops, reversed),
+        same_as: vec![None; n],
+        on_boundary: vec![false; n],
+    };
+    let inserts = snap_feature_ends(points, feats, &mut att);
+    merge_feature_ends(points, feats, &mut att.same_as);
+    insert_into_rings(points, &mut att.rings, inserts);
+    att
+}
+
+/// Each loop's points in the order that puts the domain on the left.
+fn oriented_rings(loops: &[LoopInfo], reversed: &[bool]) -> Vec<Vec<usize>> {
+    loops
         .iter()
         .enumerate()
         .map(|(k, l)| {
@@ -284,34 +402,45 @@ pub fn validate_polygon(
             }
             r
         })
-        .collect();
-    let mut same_as: Vec<Option<usize>> = vec![None; n];
-    let mut points = points;
-    let tol = 1e-9;
-    // (ring, position in ring after which the point is inserted, point)
-    let mut inserts: Vec<(usize, usize, usize)> = Vec::new();
-    let mut on_boundary = vec![false; n];
-    for f in &feats {
-        for &e in [f.points[0], f.points[f.points.len() - 1]].iter() {
-            let mut best: Option<(f64, usize, usize)> = None;
-            for (r, ring) in rings.iter().enumerate() {
-                for s in 0..ring.len() {
-                    let (a, b) = (points[ring[s]], points[ring[(s + 1) % ring.len()]]);
-                    let d = geom::point_segment_distance(points[e], a, b);
-                    if best.is_none_or(|bst| d < bst.0) {
-                        best = Some((d, r, s));
-                    }
-                }
+        .collect()
+}
+
+/// The ring segment nearest to p: (distance, ring, segment's position in the ring).
+fn nearest_ring_segment(points: &[P2], rings: &[Vec<usize>], p: P2) -> Option<(f64, usize, usize)> {
+    let mut best: Option<(f64, usize, usize)> = None;
+    for (r, ring) in rings.iter().enumerate() {
+        for s in 0..ring.len() {
+            let (a, b) = (points[ring[s]], points[ring[(s + 1) % ring.len()]]);
+            let d = geom::point_segment_distance(p, a, b);
+            if best.is_none_or(|bst| d < bst.0) {
+                best = Some((d, r, s));
             }
+        }
+    }
+    best
+}
+
+/// Moves each feature end within the tolerance of the boundary onto it: onto a ring vertex (merged with it) or
+/// exactly onto a segment (returned as an insertion into that ring).
+fn snap_feature_ends(
+    points: &mut [P2],
+    feats: &[FeatureInfo],
+    att: &mut Attachment,
+) -> Vec<Insert> {
+    let tol = 1e-9;
+    let mut inserts: Vec<Insert> = Vec::new();
+    for f in feats {
+        for &e in [f.points[0], f.points[f.points.len() - 1]].iter() {
+            let best = nearest_ring_segment(points, &att.rings, points[e]);
             if let Some((d, r, s)) = best {
                 if d <= tol {
-                    let ring = &rings[r];
+                    let ring = &att.rings[r];
                     let (ia, ib) = (ring[s], ring[(s + 1) % ring.len()]);
                     if geom::dist(points[e], points[ia]) <= tol {
-                        same_as[e] = Some(ia);
+                        att.same_as[e] = Some(ia);
                         points[e] = points[ia];
                     } else if geom::dist(points[e], points[ib]) <= tol {
-                        same_as[e] = Some(ib);
+                        att.same_as[e] = Some(ib);
                         points[e] = points[ib];
                     } else {
                         // project exactly onto the segment
@@ -321,18 +450,22 @@ pub fn validate_polygon(
                         points[e] = geom::lerp(a, b, t);
                         inserts.push((r, s, e));
                     }
-                    on_boundary[e] = true;
+                    att.on_boundary[e] = true;
                 }
             }
         }
     }
-    // feature ends that share a point with another feature end
-    for f in &feats {
+    inserts
+}
+
+/// Merges feature ends that share a point with an earlier feature end.
+fn merge_feature_ends(points: &[P2], feats: &[FeatureInfo], same_as: &mut [Option<usize>]) {
+    for f in feats {
         for &e in [f.points[0], f.points[f.points.len() - 1]].iter() {
             if same_as[e].is_some() {
                 continue;
             }
-            for g in &feats {
+            for g in feats {
                 for &o in [g.points[0], g.points[g.points.len() - 1]].iter() {
                     if o < e && points[o] == points[e] {
                         same_as[e] = Some(same_as[o].unwrap_or(o));
@@ -341,7 +474,10 @@ pub fn validate_polygon(
             }
         }
     }
-    // insert feature ends into rings, several on one segment sorted along it
+}
+
+/// Inserts feature ends into the rings, several on one segment sorted along it.
+fn insert_into_rings(points: &[P2], rings: &mut [Vec<usize>], mut inserts: Vec<Insert>) {
     inserts.sort_by(|x, y| {
         (x.0, x.1).cmp(&(y.0, y.1)).then_with(|| {
             let a = points[rings[x.0][x.1]];
@@ -351,7 +487,7 @@ pub fn validate_polygon(
         })
     });
     for r in 0..rings.len() {
-        let mine: Vec<&(usize, usize, usize)> = inserts.iter().filter(|x| x.0 == r).collect();
+        let mine: Vec<&Insert> = inserts.iter().filter(|x| x.0 == r).collect();
         if mine.is_empty() {
             continue;
         }
@@ -367,14 +503,10 @@ pub fn validate_polygon(
         }
         rings[r] = ring;
     }
+}
 
-    // 5. segments: every ring segment and every feature segment; check all contacts
-    #[derive(Clone, Copy)]
-    struct Seg {
-        a: usize,
-        b: usize,
-        owner: usize, // ring index, or rings.len() + feature index
-    }
+/// Every ring segment, then every feature segment.
+fn segments(rings: &[Vec<usize>], feats: &[FeatureInfo]) -> Vec<Seg> {
     let nr = rings.len();
     let mut segs: Vec<Seg> = Vec::new();
     for (r, ring) in rings.iter().enumerate() {
@@ -395,12 +527,50 @@ pub fn validate_polygon(
             });
         }
     }
-    let rep = |i: usize| same_as[i].unwrap_or(i);
-    let seg_pointer = |s: &Seg| -> String {
-        // name the segment by its first user point in the user's order
+    segs
+}
+
+/// Step 5: checks every contact between ring and feature segments; the first forbidden one is refused.
+fn check_contacts(layout: &Layout) -> Result<()> {
+    let segs = segments(&layout.att.rings, layout.feats);
+    let points = layout.points;
+    let seg_pts: Vec<(P2, P2)> = segs.iter().map(|s| (points[s.a], points[s.b])).collect();
+    let mut err: Option<Problem> = None;
+    geom::candidate_pairs(&seg_pts, |i, j| {
+        match layout.contact_problem(segs[i], segs[j]) {
+            Some(p) => {
+                err = Some(p);
+                false
+            }
+            None => true,
+        }
+    });
+    if let Some(e) = err {
+        return Err(e);
+    }
+    Ok(())
+}
+
+/// How a contact reads in a message.
+fn contact_verb(c: Contact) -> &'static str {
+    match c {
+        Contact::Proper => "crosses",
+        Contact::Overlap => "overlaps",
+        _ => "touches",
+    }
+}
+
+impl Layout<'_> {
+    /// The representative point of a point index.
+    fn rep(&self, i: usize) -> usize {
+        self.att.same_as[i].unwrap_or(i)
+    }
+
+    /// Names the segment by its first user point in the user's order.
+    fn seg_pointer(&self, s: &Seg) -> String {
         let (a, b) = (s.a, s.b);
-        if s.owner < nr {
-            let l = &loops[s.owner];
+        if s.owner < self.att.rings.len() {
+            let l = &self.loops[s.owner];
             let ia = l.user_order.iter().position(|&x| x == a);
             let ib = l.user_order.iter().position(|&x| x == b);
             match (ia, ib) {
@@ -413,44 +583,38 @@ pub fn validate_polygon(
                 _ => l.pointer.clone(),
             }
         } else {
-            pointer_of(a.min(b))
+            pointer_of_point(self.loops, self.feats, a.min(b))
         }
-    };
-    let seg_pts: Vec<(P2, P2)> = segs.iter().map(|s| (points[s.a], points[s.b])).collect();
-    let mut err: Option<Problem> = None;
-    geom::candidate_pairs(&seg_pts, |i, j| {
-        let (s, t) = (segs[i], segs[j]);
+    }
+
+    /// The problem with the contact of segments s and t, None when they do not meet or meet as allowed.
+    fn contact_problem(&self, s: Seg, t: Seg) -> Option<Problem> {
+        let (points, nr, on_boundary) = (self.points, self.att.rings.len(), &self.att.on_boundary);
         let c = geom::segment_contact(points[s.a], points[s.b], points[t.a], points[t.b]);
         if c == Contact::None {
-            return true;
+            return None;
         }
-        let shared: Vec<usize> = [rep(s.a), rep(s.b)]
+        let shared: Vec<usize> = [self.rep(s.a), self.rep(s.b)]
             .into_iter()
-            .filter(|&x| x == rep(t.a) || x == rep(t.b))
+            .filter(|&x| x == self.rep(t.a) || x == self.rep(t.b))
             .collect();
-        let (ps, pt) = (seg_pointer(&s), seg_pointer(&t));
-        let what = |c: Contact| match c {
-            Contact::Proper => "crosses",
-            Contact::Overlap => "overlaps",
-            _ => "touches",
-        };
+        let (ps, pt) = (self.seg_pointer(&s), self.seg_pointer(&t));
         if c == Contact::Touch && shared.len() == 1 {
             // contact at a shared vertex: adjacent segments of one polyline, or a feature end on the boundary
             // or on another feature's end; a contact at any other shared point is impossible for a touch
             let v = shared[0];
             let is_feature_end = |x: usize| {
-                feats
-                    .iter()
-                    .any(|f| rep(f.points[0]) == x || rep(f.points[f.points.len() - 1]) == x)
+                self.feats.iter().any(|f| {
+                    self.rep(f.points[0]) == x || self.rep(f.points[f.points.len() - 1]) == x
+                })
             };
             let same_owner = s.owner == t.owner;
             if same_owner || is_feature_end(v) || on_boundary[v] {
                 // two different loops may not share a vertex
                 if s.owner < nr && t.owner < nr && s.owner != t.owner {
-                    err = Some(geo(&ps, format!("loop touches {} at a shared point", pt)));
-                    return false;
+                    return Some(geo(&ps, format!("loop touches {} at a shared point", pt)));
                 }
-                return true;
+                return None;
             }
         }
         if c == Contact::Touch && shared.is_empty() {
@@ -462,7 +626,7 @@ pub fn validate_polygon(
                 }
             };
             if attached(&s, &t) || attached(&t, &s) {
-                return true;
+                return None;
             }
         }
         let kind = if s.owner < nr && t.owner < nr {
@@ -476,17 +640,21 @@ pub fn validate_polygon(
         } else {
             "a feature may meet the boundary only at its end points"
         };
-        err = Some(
-            geo(&ps, format!("{kind}: segment {} {}", what(c), pt))
-                .with_error(pt.clone(), format!("{} segment {ps}", what(c))),
-        );
-        false
-    });
-    if let Some(e) = err {
-        return Err(e);
+        Some(
+            geo(&ps, format!("{kind}: segment {} {}", contact_verb(c), pt))
+                .with_error(pt.clone(), format!("{} segment {ps}", contact_verb(c))),
+        )
     }
+}
 
-    // 6. nesting: holes inside the outer loop and outside each other; features inside the domain
+/// Step 6: nesting: holes inside the outer loop and outside each other; features inside the domain.
+fn check_nesting(
+    points: &[P2],
+    loops: &[LoopInfo],
+    feats: &[FeatureInfo],
+    rings: &[Vec<usize>],
+) -> Result<()> {
+    let nr = rings.len();
     let ring_pts: Vec<Vec<P2>> = rings
         .iter()
         .map(|r| r.iter().map(|&i| points[i]).collect())
@@ -512,24 +680,34 @@ pub fn validate_polygon(
         geom::point_in_loop(p, &ring_pts[0])
             && !(1..nr).any(|m| geom::point_in_loop(p, &ring_pts[m]))
     };
-    for f in &feats {
+    for f in feats {
         for w in f.points.windows(2) {
             let mid = geom::lerp(points[w[0]], points[w[1]], 0.5);
             if !inside_domain(mid) {
                 return Err(geo(
-                    &pointer_of(w[0]),
+                    &pointer_of_point(loops, feats, w[0]),
                     "the feature leaves the domain (outside the outer loop or inside a hole)"
                         .into(),
                 ));
             }
         }
     }
+    Ok(())
+}
 
-    // 7. corners and angles
+/// Step 7: per point, whether it is a corner (turning over the threshold, feature end, feature end on the
+/// boundary) and its domain-side angle on the boundary (NaN elsewhere).
+fn corners_and_angles(
+    points: &[P2],
+    feats: &[FeatureInfo],
+    att: &Attachment,
+    corner_angle_deg: f64,
+) -> (Vec<bool>, Vec<f64>) {
+    let n = points.len();
     let thr = (corner_angle_deg + 1e-3).to_radians();
     let mut corner = vec![false; n];
     let mut angle = vec![f64::NAN; n];
-    for ring in &rings {
+    for ring in &att.rings {
         let m = ring.len();
         for s in 0..m {
             let (a, b, c) = (
@@ -544,7 +722,7 @@ pub fn validate_polygon(
             }
         }
     }
-    for f in &feats {
+    for f in feats {
         let m = f.points.len();
         corner[f.points[0]] = true;
         corner[f.points[m - 1]] = true;
@@ -560,34 +738,20 @@ pub fn validate_polygon(
         }
     }
     for i in 0..n {
-        if let Some(r) = same_as[i] {
+        if let Some(r) = att.same_as[i] {
             if corner[i] {
                 corner[r] = true;
             }
         }
     }
-    for ring in &rings {
+    for ring in &att.rings {
         for &i in ring {
-            if on_boundary[i] {
+            if att.on_boundary[i] {
                 corner[i] = true;
             }
         }
     }
-
-    for (l, r) in loops.iter_mut().zip(reversed) {
-        l.reversed = r;
-    }
-    Ok(PolygonDomain {
-        transform,
-        points,
-        loops,
-        features: feats,
-        rings,
-        same_as,
-        corner,
-        angle,
-        area,
-    })
+    (corner, angle)
 }
 
 #[cfg(test)]

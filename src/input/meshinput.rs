@@ -47,14 +47,33 @@ fn check_index(i: i64, n: usize, ptr: String) -> Result<u32> {
     Ok(i as u32)
 }
 
-/// Validates a triangle mesh (indices into `vertices`) and builds the TriMesh. `elem` names the element list in
-/// pointers ("triangles"); `elem_of_tri` maps each triangle back to its input element for messages.
-#[allow(clippy::too_many_arguments)]
+/// How the input elements are named in messages: the element list ("triangles" or "quads") and, per triangle,
+/// its input element.
+struct ElemNames<'a> {
+    elem: &'a str,
+    elem_of_tri: &'a [usize],
+}
+
+impl ElemNames<'_> {
+    /// JSON pointer of input element e.
+    fn pointer(&self, e: usize) -> String {
+        format!("/geometry/{}/{e}", self.elem)
+    }
+}
+
+/// The feature edges of the mesh: constrained half-edges (boundary and features) and each feature vertex's
+/// feature neighbours.
+struct FeatureEdges {
+    constrained: Vec<bool>,
+    fadj: HashMap<u32, Vec<u32>>,
+}
+
+/// Validates a triangle mesh (indices into `vertices`) and builds the TriMesh. `names.elem` names the element
+/// list in pointers ("triangles"); `names.elem_of_tri` maps each triangle back to its input element for messages.
 fn build(
     vertices: &[Pt],
     tris_in: Vec<[u32; 3]>,
-    elem: &str,
-    elem_of_tri: &[usize],
+    names: ElemNames,
     features: &[[i64; 2]],
     corner_angle_deg: f64,
     transform: Transform,
@@ -62,14 +81,54 @@ fn build(
 ) -> Result<TriMesh> {
     let n = vertices.len();
     let pts: Vec<P2> = vertices.iter().map(|&p| transform.to_internal(p)).collect();
-    // degenerate, duplicate, orientation
+    let mut tris = tris_in;
+    check_elements(&pts, &mut tris, &names)?;
+    check_inverted_at_steps(&tris, &names, steps)?;
+    let (remap, verts) = compact_vertices(&pts, &tris);
+    let tris: Vec<[u32; 3]> = tris.iter().map(|t| t.map(|v| remap[v as usize])).collect();
+    let opp = TriMesh::build_opp(&tris).map_err(|(t, _, why)| {
+        bad(
+            format!("/geometry/{}/{}", names.elem, names.elem_of_tri[t]),
+            why.to_string(),
+        )
+    })?;
+    let nv = verts.len();
+    let out_b = boundary_fans(&tris, &opp, &remap, nv)?;
+    let FeatureEdges { constrained, fadj } = feature_edges(features, n, &remap, &tris, &opp)?;
+    let loops = boundary_loops(&tris, &opp, &out_b, &verts)?;
+    let corner = corner_flags(&loops, &verts, &out_b, &fadj, corner_angle_deg);
+    let fchains = feature_chains(&fadj, &corner);
+    let mut corners: Vec<u32> = (0..nv as u32).filter(|&v| corner[v as usize]).collect();
+    corners.sort_by_key(|&v| remap.iter().position(|&r| r == v).unwrap_or(usize::MAX));
+    let m = TriMesh {
+        verts,
+        tris,
+        opp,
+        constrained,
+        point_vertex: remap,
+        loop_reversed: vec![false; loops.len()],
+        loops,
+        features: fchains,
+        corner,
+        corners,
+        h: 0.0,
+        size: Vec::new(),
+        boundary_weight: 1.0,
+    };
+    m.check()
+        .map_err(|e| Problem::new(ProblemKind::Internal, format!("mesh invariant: {e}")))?;
+    Ok(m)
+}
+
+/// Refuses degenerate, duplicate and mixed-orientation elements; turns a clockwise mesh counter-clockwise.
+fn check_elements(pts: &[P2], tris: &mut [[u32; 3]], names: &ElemNames) -> Result<()> {
+    let elem_of_tri = names.elem_of_tri;
     let mut seen: HashMap<[u32; 3], usize> = HashMap::new();
     let mut sign = 0.0f64;
-    let mut tris = tris_in;
     for (t, tri) in tris.iter().enumerate() {
         let e = elem_of_tri[t];
         if tri[0] == tri[1] || tri[1] == tri[2] || tri[0] == tri[2] {
-            return Err(bad(format!("/geometry/{elem}/{e}"), "repeats a vertex"));
+            return Err(bad(names.pointer(e), "repeats a vertex"));
         }
         let o = geom::orient(
             pts[tri[0] as usize],
@@ -77,13 +136,13 @@ fn build(
             pts[tri[2] as usize],
         );
         if o == 0.0 {
-            return Err(bad(format!("/geometry/{elem}/{e}"), "has zero area"));
+            return Err(bad(names.pointer(e), "has zero area"));
         }
         if sign == 0.0 {
             sign = o.signum();
         } else if o.signum() != sign {
             return Err(bad(
-                format!("/geometry/{elem}/{e}"),
+                names.pointer(e),
                 "is oriented against the others (mixed orientation)",
             ));
         }
@@ -92,12 +151,12 @@ fn build(
         if let Some(&first) = seen.get(&key) {
             if elem_of_tri[first] != e {
                 return Err(bad(
-                    format!("/geometry/{elem}/{e}"),
+                    names.pointer(e),
                     format!("duplicates element {}", elem_of_tri[first]),
                 ));
             }
             return Err(bad(
-                format!("/geometry/{elem}/{e}"),
+                names.pointer(e),
                 "is degenerate (its split triangles coincide)",
             ));
         }
@@ -108,7 +167,11 @@ fn build(
             t.swap(1, 2);
         }
     }
-    // steps: an inverted triangle at a step
+    Ok(())
+}
+
+/// Refuses a triangle that is inverted or flat at a step.
+fn check_inverted_at_steps(tris: &[[u32; 3]], names: &ElemNames, steps: &[Vec<P2>]) -> Result<()> {
     for (k, s) in steps.iter().enumerate() {
         for (t, tri) in tris.iter().enumerate() {
             if geom::orient(s[tri[0] as usize], s[tri[1] as usize], s[tri[2] as usize]) <= 0.0 {
@@ -117,18 +180,23 @@ fn build(
                     format!("/steps/{k}"),
                     format!(
                         "{} {} is inverted or flat at step {}",
-                        elem.trim_end_matches('s'),
-                        elem_of_tri[t],
+                        names.elem.trim_end_matches('s'),
+                        names.elem_of_tri[t],
                         k + 1
                     ),
                 ));
             }
         }
     }
-    // compact unreferenced vertices
-    let mut remap = vec![u32::MAX; n];
+    Ok(())
+}
+
+/// Drops vertices no triangle references: (new index per input vertex or u32::MAX, kept positions in input
+/// order).
+fn compact_vertices(pts: &[P2], tris: &[[u32; 3]]) -> (Vec<u32>, Vec<P2>) {
+    let mut remap = vec![u32::MAX; pts.len()];
     let mut verts = Vec::new();
-    for tri in &tris {
+    for tri in tris {
         for &v in tri {
             if remap[v as usize] == u32::MAX {
                 remap[v as usize] = 0;
@@ -141,15 +209,11 @@ fn build(
             verts.push(pts[v]);
         }
     }
-    let tris: Vec<[u32; 3]> = tris.iter().map(|t| t.map(|v| remap[v as usize])).collect();
-    let opp = TriMesh::build_opp(&tris).map_err(|(t, _, why)| {
-        bad(
-            format!("/geometry/{elem}/{}", elem_of_tri[t]),
-            why.to_string(),
-        )
-    })?;
-    // one boundary fan per vertex
-    let nv = verts.len();
+    (remap, verts)
+}
+
+/// Per vertex, its outgoing boundary half-edge (NONE inside); refuses a vertex where two boundary fans meet.
+fn boundary_fans(tris: &[[u32; 3]], opp: &[u32], remap: &[u32], nv: usize) -> Result<Vec<u32>> {
     let mut out_b = vec![NONE; nv];
     for h in 0..opp.len() {
         if opp[h] == NONE {
@@ -165,7 +229,17 @@ fn build(
             out_b[a] = h as u32;
         }
     }
-    // features: existing edges
+    Ok(out_b)
+}
+
+/// Features as existing edges of the mesh: their half-edges constrained, their vertices' feature neighbours.
+fn feature_edges(
+    features: &[[i64; 2]],
+    n: usize,
+    remap: &[u32],
+    tris: &[[u32; 3]],
+    opp: &[u32],
+) -> Result<FeatureEdges> {
     let mut edge_he: HashMap<(u32, u32), u32> = HashMap::new();
     for (h, _) in opp.iter().enumerate() {
         let t = tris[h / 3];
@@ -201,7 +275,16 @@ fn build(
             fadj.entry(rb).or_default().push(ra);
         }
     }
-    // boundary loops
+    Ok(FeatureEdges { constrained, fadj })
+}
+
+/// The closed boundary loops (each from its smallest vertex), largest signed area first.
+fn boundary_loops(
+    tris: &[[u32; 3]],
+    opp: &[u32],
+    out_b: &[u32],
+    verts: &[P2],
+) -> Result<Vec<Vec<u32>>> {
     let mut visited = vec![false; opp.len()];
     let mut loops: Vec<Vec<u32>> = Vec::new();
     for h0 in 0..opp.len() {
@@ -233,10 +316,27 @@ fn build(
     let area_of =
         |c: &Vec<u32>| geom::loop_area(&c.iter().map(|&v| verts[v as usize]).collect::<Vec<_>>());
     loops.sort_by(|a, b| area_of(b).total_cmp(&area_of(a)).then(a[0].cmp(&b[0])));
-    // corners: boundary turning angle, feature ends / kinks / junctions
+    Ok(loops)
+}
+
+/// Does the polyline a-b-c turn at b by more than thr (radians)?
+fn turns_over(a: P2, b: P2, c: P2, thr: f64) -> bool {
+    let (u, w) = (geom::sub(b, a), geom::sub(c, b));
+    geom::cross(u, w).atan2(geom::dot(u, w)).abs() > thr
+}
+
+/// Corners: boundary turning angle over the threshold, feature ends / kinks / junctions.
+fn corner_flags(
+    loops: &[Vec<u32>],
+    verts: &[P2],
+    out_b: &[u32],
+    fadj: &HashMap<u32, Vec<u32>>,
+    corner_angle_deg: f64,
+) -> Vec<bool> {
+    let nv = verts.len();
     let thr = (corner_angle_deg + 1e-3).to_radians();
     let mut corner = vec![false; nv];
-    for l in &loops {
+    for l in loops {
         let m = l.len();
         for i in 0..m {
             let (a, b, c) = (
@@ -244,14 +344,13 @@ fn build(
                 verts[l[i] as usize],
                 verts[l[(i + 1) % m] as usize],
             );
-            let (u, w) = (geom::sub(b, a), geom::sub(c, b));
-            if geom::cross(u, w).atan2(geom::dot(u, w)).abs() > thr {
+            if turns_over(a, b, c, thr) {
                 corner[l[i] as usize] = true;
             }
         }
     }
     let is_bv: Vec<bool> = (0..nv).map(|v| out_b[v] != NONE).collect();
-    for (&v, adj) in &fadj {
+    for (&v, adj) in fadj {
         if adj.len() != 2 || is_bv[v as usize] {
             corner[v as usize] = true;
         } else {
@@ -260,13 +359,16 @@ fn build(
                 verts[v as usize],
                 verts[adj[1] as usize],
             );
-            let (u, w) = (geom::sub(b, a), geom::sub(c, b));
-            if geom::cross(u, w).atan2(geom::dot(u, w)).abs() > thr {
+            if turns_over(a, b, c, thr) {
                 corner[v as usize] = true;
             }
         }
     }
-    // feature chains between corners
+    corner
+}
+
+/// Feature chains between corners, walked from the corners first, then from the other feature vertices.
+fn feature_chains(fadj: &HashMap<u32, Vec<u32>>, corner: &[bool]) -> Vec<Vec<u32>> {
     let mut used: HashSet<(u32, u32)> = HashSet::new();
     let mut fchains: Vec<Vec<u32>> = Vec::new();
     let mut starts: Vec<u32> = fadj
@@ -308,26 +410,7 @@ fn build(
             fchains.push(chain);
         }
     }
-    let mut corners: Vec<u32> = (0..nv as u32).filter(|&v| corner[v as usize]).collect();
-    corners.sort_by_key(|&v| remap.iter().position(|&r| r == v).unwrap_or(usize::MAX));
-    let m = TriMesh {
-        verts,
-        tris,
-        opp,
-        constrained,
-        point_vertex: remap,
-        loop_reversed: vec![false; loops.len()],
-        loops,
-        features: fchains,
-        corner,
-        corners,
-        h: 0.0,
-        size: Vec::new(),
-        boundary_weight: 1.0,
-    };
-    m.check()
-        .map_err(|e| Problem::new(ProblemKind::Internal, format!("mesh invariant: {e}")))?;
-    Ok(m)
+    fchains
 }
 
 /// Triangle-mesh input -> (TriMesh, transform, steps in internal coordinates).
@@ -353,16 +436,11 @@ pub fn from_triangles(
     }
     let st = crate::input::steps::check_steps(steps, n, &t)?;
     let elem: Vec<usize> = (0..tris.len()).collect();
-    let m = build(
-        vertices,
-        tris,
-        "triangles",
-        &elem,
-        features,
-        corner_angle_deg,
-        t,
-        &st,
-    )?;
+    let names = ElemNames {
+        elem: "triangles",
+        elem_of_tri: &elem,
+    };
+    let m = build(vertices, tris, names, features, corner_angle_deg, t, &st)?;
     Ok((m, t, st))
 }
 
@@ -463,16 +541,11 @@ pub fn from_quads(
         }
     }
     // inverted-at-step triangles of the chosen split are reported in quality, not refused
-    let m = build(
-        vertices,
-        tris,
-        "quads",
-        &elem,
-        features,
-        corner_angle_deg,
-        t,
-        &[],
-    )?;
+    let names = ElemNames {
+        elem: "quads",
+        elem_of_tri: &elem,
+    };
+    let m = build(vertices, tris, names, features, corner_angle_deg, t, &[])?;
     Ok((m, t, st))
 }
 

@@ -3,7 +3,7 @@
 
 use crate::input::domain::{PolygonDomain, Transform};
 use crate::mesh::geom::{self, P2};
-use crate::mesh::trimesh::TriMesh;
+use crate::mesh::trimesh::{TriMesh, NONE};
 use crate::problem::{Problem, ProblemKind, Result};
 use crate::request::Pt;
 
@@ -39,70 +39,32 @@ pub fn check_steps(steps: &[Vec<Pt>], n: usize, t: &Transform) -> Result<Vec<Vec
 /// What `diagnostics.steps_motion` says for polygon input with steps.
 pub const HARMONIC_MOTION: &str = "harmonic: the steps move the polygon's points; boundary and feature vertices of the triangulation follow their input segment linearly, interior vertices by a P1 Laplace solve per step with those Dirichlet values (one factorisation)";
 
+/// Dirichlet vertices: (segment end a, end b, parameter s) or an input point; Free vertices are the unknowns.
+#[derive(Clone, Copy)]
+enum Fix {
+    Free,
+    Point(usize),
+    Seg(usize, usize, f64),
+}
+
+/// The P1 Laplace matrix on the interior unknowns: lower-triangle entries and their values, and each triangle's
+/// local stiffness matrix for the right-hand sides.
+struct Laplace {
+    entries: Vec<(usize, usize)>,
+    vals: Vec<f64>,
+    local: Vec<[[f64; 3]; 3]>,
+}
+
 /// Polygon input with steps: per step, the position of every vertex of the triangulation `tm` of `d`. `steps` per
 /// step, per input point (d.points order, internal coordinates). Vertices on a boundary or feature segment move
 /// with the segment's ends (linear interpolation); interior vertices by a harmonic (P1 Laplace) extension.
 pub fn harmonic_steps(d: &PolygonDomain, tm: &TriMesh, steps: &[Vec<P2>]) -> Result<Vec<Vec<P2>>> {
-    use crate::mesh::trimesh::NONE;
     if steps.is_empty() {
         return Ok(Vec::new());
     }
     let nv = tm.n_verts();
-    // input segments (point indices)
-    let mut segs: Vec<(usize, usize)> = Vec::new();
-    for ring in &d.rings {
-        for i in 0..ring.len() {
-            segs.push((ring[i], ring[(i + 1) % ring.len()]));
-        }
-    }
-    for f in &d.features {
-        for w in f.points.windows(2) {
-            segs.push((w[0], w[1]));
-        }
-    }
-    // Dirichlet vertices: (segment end a, end b, parameter s) or an input point
-    #[derive(Clone, Copy)]
-    enum Fix {
-        Free,
-        Point(usize),
-        Seg(usize, usize, f64),
-    }
-    let mut fix = vec![Fix::Free; nv];
-    for (i, &v) in tm.point_vertex.iter().enumerate() {
-        if v != NONE && (v as usize) < nv {
-            fix[v as usize] = Fix::Point(d.rep(i));
-        }
-    }
-    let mut on_constrained = vec![false; nv];
-    for h in 0..tm.opp.len() {
-        if tm.constrained[h] || tm.opp[h] == NONE {
-            on_constrained[tm.from(h as u32) as usize] = true;
-            on_constrained[tm.to(h as u32) as usize] = true;
-        }
-    }
-    for v in 0..nv {
-        if !on_constrained[v] || !matches!(fix[v], Fix::Free) {
-            continue;
-        }
-        let p = tm.verts[v];
-        let mut best = (f64::INFINITY, 0, 0, 0.0);
-        for &(a, b) in &segs {
-            let (pa, pb) = (d.points[a], d.points[b]);
-            let e = geom::sub(pb, pa);
-            let l2 = geom::dot(e, e);
-            if l2 <= 0.0 {
-                continue;
-            }
-            let s = (geom::dot(geom::sub(p, pa), e) / l2).clamp(0.0, 1.0);
-            let dist = geom::dist(p, geom::lerp(pa, pb, s));
-            if dist < best.0 {
-                best = (dist, a, b, s);
-            }
-        }
-        if best.0.is_finite() {
-            fix[v] = Fix::Seg(best.1, best.2, best.3);
-        }
-    }
+    let segs = input_segments(d);
+    let fix = dirichlet_vertices(d, tm, &segs);
     // interior unknowns
     let mut idx = vec![usize::MAX; nv];
     let mut n = 0;
@@ -126,6 +88,76 @@ pub fn harmonic_steps(d: &PolygonDomain, tm: &TriMesh, steps: &[Vec<P2>]) -> Res
     if n == 0 {
         return Ok(out);
     }
+    let lap = assemble_laplace(tm, &idx);
+    let mut solver = crate::mesh::linalg::SpdSolver::new(n, &lap.entries)?;
+    solver.factor(&lap.vals)?;
+    for o in out.iter_mut() {
+        solve_step(o, tm, &lap.local, &idx, n, &mut solver)?;
+    }
+    Ok(out)
+}
+
+/// The input segments (point indices): every ring segment, then every feature segment.
+fn input_segments(d: &PolygonDomain) -> Vec<(usize, usize)> {
+    let mut segs: Vec<(usize, usize)> = Vec::new();
+    for ring in &d.rings {
+        for i in 0..ring.len() {
+            segs.push((ring[i], ring[(i + 1) % ring.len()]));
+        }
+    }
+    for f in &d.features {
+        for w in f.points.windows(2) {
+            segs.push((w[0], w[1]));
+        }
+    }
+    segs
+}
+
+/// Per vertex of `tm`: an input point it is, the nearest input segment for other vertices on constrained edges,
+/// Free otherwise.
+fn dirichlet_vertices(d: &PolygonDomain, tm: &TriMesh, segs: &[(usize, usize)]) -> Vec<Fix> {
+    let nv = tm.n_verts();
+    let mut fix = vec![Fix::Free; nv];
+    for (i, &v) in tm.point_vertex.iter().enumerate() {
+        if v != NONE && (v as usize) < nv {
+            fix[v as usize] = Fix::Point(d.rep(i));
+        }
+    }
+    let mut on_constrained = vec![false; nv];
+    for h in 0..tm.opp.len() {
+        if tm.constrained[h] || tm.opp[h] == NONE {
+            on_constrained[tm.from(h as u32) as usize] = true;
+            on_constrained[tm.to(h as u32) as usize] = true;
+        }
+    }
+    for v in 0..nv {
+        if !on_constrained[v] || !matches!(fix[v], Fix::Free) {
+            continue;
+        }
+        let p = tm.verts[v];
+        let mut best = (f64::INFINITY, 0, 0, 0.0);
+        for &(a, b) in segs {
+            let (pa, pb) = (d.points[a], d.points[b]);
+            let e = geom::sub(pb, pa);
+            let l2 = geom::dot(e, e);
+            if l2 <= 0.0 {
+                continue;
+            }
+            let s = (geom::dot(geom::sub(p, pa), e) / l2).clamp(0.0, 1.0);
+            let dist = geom::dist(p, geom::lerp(pa, pb, s));
+            if dist < best.0 {
+                best = (dist, a, b, s);
+            }
+        }
+        if best.0.is_finite() {
+            fix[v] = Fix::Seg(best.1, best.2, best.3);
+        }
+    }
+    fix
+}
+
+/// Assembles the P1 Laplace matrix over the unknowns (`idx`: unknown per vertex, usize::MAX when fixed).
+fn assemble_laplace(tm: &TriMesh, idx: &[usize]) -> Laplace {
     let mut entries = Vec::new();
     let mut vals = Vec::new();
     let mut local = Vec::with_capacity(tm.n_tris());
@@ -149,32 +181,44 @@ pub fn harmonic_steps(d: &PolygonDomain, tm: &TriMesh, steps: &[Vec<P2>]) -> Res
         }
         local.push(k);
     }
-    let mut solver = crate::mesh::linalg::SpdSolver::new(n, &entries)?;
-    solver.factor(&vals)?;
-    for o in out.iter_mut() {
-        let mut rhs = vec![0.0; 2 * n];
-        for (t, k) in local.iter().enumerate() {
-            let tri = tm.tris[t];
-            for i in 0..3 {
-                let a = idx[tri[i] as usize];
-                if a == usize::MAX {
-                    continue;
-                }
-                for j in 0..3 {
-                    let vj = tri[j] as usize;
-                    if idx[vj] == usize::MAX {
-                        rhs[a] -= k[i][j] * o[vj][0];
-                        rhs[n + a] -= k[i][j] * o[vj][1];
-                    }
-                }
+    Laplace {
+        entries,
+        vals,
+        local,
+    }
+}
+
+/// Solves one step: the interior positions of `o` from its Dirichlet values (x and y as two columns).
+fn solve_step(
+    o: &mut [P2],
+    tm: &TriMesh,
+    local: &[[[f64; 3]; 3]],
+    idx: &[usize],
+    n: usize,
+    solver: &mut crate::mesh::linalg::SpdSolver,
+) -> Result<()> {
+    let mut rhs = vec![0.0; 2 * n];
+    for (t, k) in local.iter().enumerate() {
+        let tri = tm.tris[t];
+        for i in 0..3 {
+            let a = idx[tri[i] as usize];
+            if a == usize::MAX {
+                continue;
             }
-        }
-        solver.solve_cols(&mut rhs, 2)?;
-        for v in 0..nv {
-            if idx[v] != usize::MAX {
-                o[v] = [rhs[idx[v]], rhs[n + idx[v]]];
+            for j in 0..3 {
+                let vj = tri[j] as usize;
+                if idx[vj] == usize::MAX {
+                    rhs[a] -= k[i][j] * o[vj][0];
+                    rhs[n + a] -= k[i][j] * o[vj][1];
+                }
             }
         }
     }
-    Ok(out)
+    solver.solve_cols(&mut rhs, 2)?;
+    for v in 0..o.len() {
+        if idx[v] != usize::MAX {
+            o[v] = [rhs[idx[v]], rhs[n + idx[v]]];
+        }
+    }
+    Ok(())
 }

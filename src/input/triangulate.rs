@@ -23,6 +23,50 @@ pub fn triangulate_uniform(
     triangulate(d, h_tri, h, &SizeField::uniform(h), budget)
 }
 
+/// Boundary and feature segments split to the local triangle size: the vertices so far and the constraint edges
+/// between them.
+struct Splitter<'a> {
+    size: &'a SizeField,
+    h_tri: f64,
+    h: f64,
+    verts: Vec<P2>,
+    constraints: Vec<[usize; 2]>,
+}
+
+impl Splitter<'_> {
+    /// Splits segment a-b into pieces of length <= the local triangle size; returns the vertex chain a..b.
+    fn split(&mut self, a: u32, b: u32) -> Vec<u32> {
+        let (size, h_tri, h) = (self.size, self.h_tri, self.h);
+        let (pa, pb) = (self.verts[a as usize], self.verts[b as usize]);
+        let local = if size.is_uniform() {
+            h_tri
+        } else {
+            let l = size
+                .at(pa)
+                .min(size.at(pb))
+                .min(size.at(geom::lerp(pa, pb, 0.5)));
+            h_tri * l / h
+        };
+        let k = ((geom::dist(pa, pb) / local).ceil() as usize).max(1);
+        let mut chain = vec![a];
+        for j in 1..k {
+            chain.push(self.verts.len() as u32);
+            self.verts.push(geom::lerp(pa, pb, j as f64 / k as f64));
+        }
+        chain.push(b);
+        for w in chain.windows(2) {
+            self.constraints.push([w[0] as usize, w[1] as usize]);
+        }
+        chain
+    }
+}
+
+/// Vertex chains of the split rings (domain on the left, closing vertex not repeated) and features.
+struct Chains {
+    rings: Vec<Vec<u32>>,
+    features: Vec<Vec<u32>>,
+}
+
 /// Triangulates the domain with triangles of edge length about `h_tri` (internal units); `h` is recorded as the
 /// quad size of the result.
 ///
@@ -36,8 +80,87 @@ pub fn triangulate(
     budget: &Budget,
 ) -> Result<TriMesh> {
     budget.check(crate::budget::Stage::Triangulate)?;
+    let (verts, vert_of_point) = unified_vertices(d);
+    let mut splitter = Splitter {
+        size,
+        h_tri,
+        h,
+        verts,
+        constraints: Vec::new(),
+    };
+    let chains = split_chains(d, &vert_of_point, &mut splitter);
+    let Splitter {
+        verts, constraints, ..
+    } = splitter;
+    let n_fixed = verts.len();
+    budget.check(crate::budget::Stage::Triangulate)?;
+
+    let (cdt, excluded) = refined_cdt(d, &verts, &constraints, h_tri, budget)?;
+    let ring_pts: Vec<Vec<P2>> = chains
+        .rings
+        .iter()
+        .map(|c| c.iter().map(|&v| verts[v as usize]).collect())
+        .collect();
+    let all_verts: Vec<P2> = cdt
+        .vertices()
+        .map(|v| [v.position().x, v.position().y])
+        .collect();
+    let tris = kept_triangles(
+        &cdt,
+        &excluded,
+        &ring_pts,
+        !d.features.is_empty(),
+        &all_verts,
+    )?;
+    let (remap, new_verts) = compact_vertices(d, &tris, &all_verts, n_fixed)?;
+    let tris: Vec<[u32; 3]> = tris.iter().map(|t| t.map(|v| remap[v as usize])).collect();
+    let opp = TriMesh::build_opp(&tris).map_err(|(t, _, why)| {
+        Problem::new(
+            ProblemKind::Internal,
+            format!("triangulation triangle {t}: {why}"),
+        )
+    })?;
+    let constrained = constrained_halfedges(&tris, &opp, &constraints, &remap);
+    let (loops, loop_reversed) = user_loops(d, &chains.rings, &vert_of_point, &remap);
+    let features: Vec<Vec<u32>> = chains
+        .features
+        .iter()
+        .map(|c| c.iter().map(|&v| remap[v as usize]).collect())
+        .collect();
+    let point_vertex: Vec<u32> = vert_of_point.iter().map(|&v| remap[v as usize]).collect();
+    let new_verts_size: Vec<f64> = if size.is_uniform() {
+        Vec::new()
+    } else {
+        new_verts.iter().map(|&p| size.at(p)).collect()
+    };
+    let (corner, corners) = corner_vertices(d, &point_vertex, new_verts.len());
+    let m = TriMesh {
+        verts: new_verts,
+        tris,
+        opp,
+        constrained,
+        point_vertex,
+        loops,
+        loop_reversed,
+        features,
+        corner,
+        corners,
+        h,
+        size: new_verts_size,
+        boundary_weight: 1.0,
+    };
+    m.check().map_err(|e| {
+        Problem::new(
+            ProblemKind::Internal,
+            format!("triangulation invariant: {e}"),
+        )
+    })?;
+    Ok(m)
+}
+
+/// Unified vertices, one per representative point: (positions, vertex of each point).
+fn unified_vertices(d: &PolygonDomain) -> (Vec<P2>, Vec<u32>) {
     let n_pts = d.points.len();
-    // unified vertices: one per representative point
     let mut verts: Vec<P2> = Vec::new();
     let mut vert_of_point = vec![u32::MAX; n_pts];
     for i in 0..n_pts {
@@ -51,32 +174,11 @@ pub fn triangulate(
             vert_of_point[i] = vert_of_point[r];
         }
     }
-    // split a segment into pieces of length <= h_tri; returns the vertex chain a..b
-    let mut constraints: Vec<[usize; 2]> = Vec::new();
-    let mut split = |verts: &mut Vec<P2>, a: u32, b: u32| -> Vec<u32> {
-        let (pa, pb) = (verts[a as usize], verts[b as usize]);
-        let local = if size.is_uniform() {
-            h_tri
-        } else {
-            let l = size
-                .at(pa)
-                .min(size.at(pb))
-                .min(size.at(geom::lerp(pa, pb, 0.5)));
-            h_tri * l / h
-        };
-        let k = ((geom::dist(pa, pb) / local).ceil() as usize).max(1);
-        let mut chain = vec![a];
-        for j in 1..k {
-            chain.push(verts.len() as u32);
-            verts.push(geom::lerp(pa, pb, j as f64 / k as f64));
-        }
-        chain.push(b);
-        for w in chain.windows(2) {
-            constraints.push([w[0] as usize, w[1] as usize]);
-        }
-        chain
-    };
-    // rings (domain on the left) as vertex chains
+    (verts, vert_of_point)
+}
+
+/// Splits every ring segment, then every feature segment, and chains the pieces.
+fn split_chains(d: &PolygonDomain, vert_of_point: &[u32], splitter: &mut Splitter) -> Chains {
     let mut ring_chains: Vec<Vec<u32>> = Vec::new();
     for ring in &d.rings {
         let mut chain = Vec::new();
@@ -85,7 +187,7 @@ pub fn triangulate(
                 vert_of_point[ring[s]],
                 vert_of_point[ring[(s + 1) % ring.len()]],
             );
-            let c = split(&mut verts, a, b);
+            let c = splitter.split(a, b);
             chain.extend_from_slice(&c[..c.len() - 1]);
         }
         ring_chains.push(chain);
@@ -94,19 +196,35 @@ pub fn triangulate(
     for f in &d.features {
         let mut chain = vec![vert_of_point[f.points[0]]];
         for w in f.points.windows(2) {
-            let c = split(&mut verts, vert_of_point[w[0]], vert_of_point[w[1]]);
+            let c = splitter.split(vert_of_point[w[0]], vert_of_point[w[1]]);
             chain.extend_from_slice(&c[1..]);
         }
         feature_chains.push(chain);
     }
-    let n_fixed = verts.len();
-    budget.check(crate::budget::Stage::Triangulate)?;
+    Chains {
+        rings: ring_chains,
+        features: feature_chains,
+    }
+}
 
+/// The constrained Delaunay triangulation of the split segments, refined to the area bound and the angle limit,
+/// with the faces spade excluded (outside the domain when there are no features).
+fn refined_cdt(
+    d: &PolygonDomain,
+    verts: &[P2],
+    constraints: &[[usize; 2]],
+    h_tri: f64,
+    budget: &Budget,
+) -> Result<(
+    ConstrainedDelaunayTriangulation<Point2<f64>>,
+    HashSet<usize>,
+)> {
+    let n_fixed = verts.len();
     let pts: Vec<Point2<f64>> = verts.iter().map(|p| Point2::new(p[0], p[1])).collect();
     let mut conflict = false;
     let mut cdt = ConstrainedDelaunayTriangulation::<Point2<f64>>::try_bulk_load_cdt(
         pts,
-        constraints.clone(),
+        constraints.to_vec(),
         |_| conflict = true,
     )
     .map_err(|e| {
@@ -135,15 +253,17 @@ pub fn triangulate(
     let result = cdt.refine(params);
     budget.check(crate::budget::Stage::Triangulate)?;
     let excluded: HashSet<usize> = result.excluded_faces.iter().map(|f| f.index()).collect();
+    Ok((cdt, excluded))
+}
 
-    let ring_pts: Vec<Vec<P2>> = ring_chains
-        .iter()
-        .map(|c| c.iter().map(|&v| verts[v as usize]).collect())
-        .collect();
-    let all_verts: Vec<P2> = cdt
-        .vertices()
-        .map(|v| [v.position().x, v.position().y])
-        .collect();
+/// The triangles kept, counter-clockwise: not excluded, not flat and, with features, centroid inside the rings.
+fn kept_triangles(
+    cdt: &ConstrainedDelaunayTriangulation<Point2<f64>>,
+    excluded: &HashSet<usize>,
+    ring_pts: &[Vec<P2>],
+    has_features: bool,
+    all_verts: &[P2],
+) -> Result<Vec<[u32; 3]>> {
     let mut tris: Vec<[u32; 3]> = Vec::new();
     for f in cdt.inner_faces() {
         if excluded.contains(&f.fix().index()) {
@@ -178,9 +298,19 @@ pub fn triangulate(
             "the triangulation of the domain is empty",
         ));
     }
-    // compact: drop vertices used by no kept triangle (Steiner points in holes or the hull), keep input order
+    Ok(tris)
+}
+
+/// Compacts the vertices: drops those used by no kept triangle (Steiner points in holes or the hull), keeps input
+/// order; refuses a lost boundary or feature vertex. Returns (new index per vertex or u32::MAX, kept positions).
+fn compact_vertices(
+    d: &PolygonDomain,
+    tris: &[[u32; 3]],
+    all_verts: &[P2],
+    n_fixed: usize,
+) -> Result<(Vec<u32>, Vec<P2>)> {
     let mut used = vec![false; all_verts.len()];
-    for t in &tris {
+    for t in tris {
         for &v in t {
             used[v as usize] = true;
         }
@@ -207,24 +337,37 @@ pub fn triangulate(
             new_verts.push(all_verts[v]);
         }
     }
-    let tris: Vec<[u32; 3]> = tris.iter().map(|t| t.map(|v| remap[v as usize])).collect();
+    Ok((remap, new_verts))
+}
+
+/// Per half-edge: on the boundary or on a constraint (boundary or feature) segment?
+fn constrained_halfedges(
+    tris: &[[u32; 3]],
+    opp: &[u32],
+    constraints: &[[usize; 2]],
+    remap: &[u32],
+) -> Vec<bool> {
     let constraint_set: HashSet<(u32, u32)> = constraints
         .iter()
         .map(|c| (remap[c[0]].min(remap[c[1]]), remap[c[0]].max(remap[c[1]])))
         .collect();
-    let opp = TriMesh::build_opp(&tris).map_err(|(t, _, why)| {
-        Problem::new(
-            ProblemKind::Internal,
-            format!("triangulation triangle {t}: {why}"),
-        )
-    })?;
     let mut constrained = vec![false; opp.len()];
     for (h, c) in constrained.iter_mut().enumerate() {
         let t = tris[h / 3];
         let (a, b) = (t[h % 3], t[(h % 3 + 1) % 3]);
         *c = opp[h] == NONE || constraint_set.contains(&(a.min(b), a.max(b)));
     }
-    // loops in the user's order: start at the user's first point, run in the user's direction
+    constrained
+}
+
+/// Loops in the user's order: start at the user's first point, run in the user's direction; with, per loop,
+/// whether that is against the ring's direction.
+fn user_loops(
+    d: &PolygonDomain,
+    ring_chains: &[Vec<u32>],
+    vert_of_point: &[u32],
+    remap: &[u32],
+) -> (Vec<Vec<u32>>, Vec<bool>) {
     let mut loops = Vec::new();
     let mut loop_reversed = Vec::new();
     for (k, l) in d.loops.iter().enumerate() {
@@ -239,17 +382,12 @@ pub fn triangulate(
         loops.push(chain);
         loop_reversed.push(l.reversed);
     }
-    let features: Vec<Vec<u32>> = feature_chains
-        .iter()
-        .map(|c| c.iter().map(|&v| remap[v as usize]).collect())
-        .collect();
-    let point_vertex: Vec<u32> = vert_of_point.iter().map(|&v| remap[v as usize]).collect();
-    let new_verts_size: Vec<f64> = if size.is_uniform() {
-        Vec::new()
-    } else {
-        new_verts.iter().map(|&p| size.at(p)).collect()
-    };
-    let mut corner = vec![false; new_verts.len()];
+    (loops, loop_reversed)
+}
+
+/// The domain's corners as mesh vertices: (flag per vertex, each corner vertex once in input order).
+fn corner_vertices(d: &PolygonDomain, point_vertex: &[u32], nv: usize) -> (Vec<bool>, Vec<u32>) {
+    let mut corner = vec![false; nv];
     let mut corners = Vec::new();
     for p in d.corner_points() {
         let v = point_vertex[p];
@@ -258,32 +396,7 @@ pub fn triangulate(
             corners.push(v);
         }
     }
-    let m = TriMesh {
-        verts: new_verts,
-        tris,
-        opp,
-        constrained,
-        point_vertex,
-        loops,
-        loop_reversed,
-        features,
-        corner,
-        corners,
-        h,
-        size: if size.is_uniform() {
-            Vec::new()
-        } else {
-            new_verts_size
-        },
-        boundary_weight: 1.0,
-    };
-    m.check().map_err(|e| {
-        Problem::new(
-            ProblemKind::Internal,
-            format!("triangulation invariant: {e}"),
-        )
-    })?;
-    Ok(m)
+    (corner, corners)
 }
 
 #[cfg(test)]
