@@ -35,18 +35,18 @@ impl QuadMesh {
         geom::loop_area(&p)
     }
     /// `check_with(0.0)`.
-    pub fn check(&self) -> Result<(), String> {
+    pub fn check(&self) -> Result<(), Defect> {
         self.check_with(0.0)
     }
     /// Checks that the mesh is an all-quad, manifold mesh with every quad strictly convex-cornered and CCW (every
     /// corner's scaled Jacobian above `min_sj`; MIN_CORNER_SJ refuses every quad the quality report calls flat), and
     /// that every quad edge is used at most twice with opposite orientation.
-    pub fn check_with(&self, min_sj: f64) -> Result<(), String> {
+    pub fn check_with(&self, min_sj: f64) -> Result<(), Defect> {
         let mut seen = std::collections::HashSet::with_capacity(self.quads.len() * 4);
         for (q, quad) in self.quads.iter().enumerate() {
             for i in 0..4 {
                 if quad[i] as usize >= self.verts.len() {
-                    return Err(format!("quad {q} has a vertex out of range"));
+                    return Err(format!("quad {q} has a vertex out of range").into());
                 }
                 let (a, b, c) = (quad[(i + 3) % 4], quad[i], quad[(i + 1) % 4]);
                 let (pa, pb, pc) = (
@@ -57,20 +57,53 @@ impl QuadMesh {
                 // the corner's scaled Jacobian: above the flat threshold of the quality report (src/quality.rs)
                 let cr = geom::orient(pa, pb, pc) / (geom::dist(pa, pb) * geom::dist(pb, pc));
                 if cr.is_nan() || cr <= min_sj {
-                    let p = self.verts[b as usize];
-                    return Err(format!(
-                        "quad {q} has a corner at internal ({:.4}, {:.4}) that is not strictly convex (scaled Jacobian {cr:.2e})",
-                        p[0], p[1]
-                    ));
+                    return Err(Defect {
+                        reason: format!(
+                            "quad {q} has a corner that is not strictly convex (scaled Jacobian {cr:.2e})"
+                        ),
+                        at: Some(self.verts[b as usize]),
+                    });
                 }
                 if !seen.insert((quad[i], quad[(i + 1) % 4])) {
-                    return Err(format!(
-                        "directed edge of quad {q} appears twice (non-manifold)"
-                    ));
+                    return Err(
+                        format!("directed edge of quad {q} appears twice (non-manifold)").into(),
+                    );
                 }
             }
         }
         Ok(())
+    }
+}
+
+/// Why a quad mesh may not be returned, and where (internal coordinates) when it is a place.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Defect {
+    pub reason: String,
+    pub at: Option<P2>,
+}
+
+impl From<String> for Defect {
+    fn from(reason: String) -> Self {
+        Defect { reason, at: None }
+    }
+}
+
+impl Defect {
+    /// The reason with its place, positions through `to_user`.
+    pub fn describe(&self, to_user: impl Fn(P2) -> P2) -> String {
+        match self.at {
+            Some(p) => {
+                let u = to_user(p);
+                format!("{} at ({:.4}, {:.4})", self.reason, u[0], u[1])
+            }
+            None => self.reason.clone(),
+        }
+    }
+}
+
+impl std::fmt::Display for Defect {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(&self.describe(|p| p))
     }
 }
 
@@ -96,7 +129,7 @@ mod tests {
         let q = one_quad(1e-9);
         assert!(q.check().is_ok());
         let e = q.check_with(MIN_CORNER_SJ).expect_err("flat corner");
-        assert!(e.contains("(1.0000, 0.0000)"), "{e}");
+        assert_eq!(e.at, Some([1.0, 0.0]), "{e}");
         assert!(one_quad(0.2).check_with(MIN_CORNER_SJ).is_ok());
         assert!(one_quad(-1e-9).check().is_err());
     }

@@ -8,12 +8,12 @@ use crate::budget::{Budget, Stage};
 use crate::input::domain::Transform;
 use crate::io::NamedChain;
 use crate::mesh::geom::P2;
-use crate::mesh::quadmesh::QuadMesh;
+use crate::mesh::quadmesh::{Defect, QuadMesh};
 use crate::mesh::trimesh::TriMesh;
 use crate::problem::Result;
 use crate::quadcover::{Overlay, Report};
 use crate::quality;
-use crate::request::diagnostics::AttemptDiagnostics;
+use crate::request::diagnostics::{AttemptDiagnostics, FailureDiagnostics};
 use crate::request::{Algorithm, Diagnostics, MeshAnswer};
 
 /// Checks a quad mesh before it may be returned: Ok(Err(reason)) when it fails, Err(problem) when the budget ran
@@ -25,7 +25,7 @@ pub fn validate_quads(
     hausdorff_rel_max: f64,
     min_sj: f64,
     budget: &Budget,
-) -> Result<std::result::Result<f64, String>> {
+) -> Result<std::result::Result<f64, Defect>> {
     if let Err(e) = q.check_with(min_sj) {
         return Ok(Err(e));
     }
@@ -36,18 +36,18 @@ pub fn validate_quads(
             "{} of {} input corners are quad vertices",
             q.corners.len(),
             tm.corners.len()
-        )));
+        )
+        .into()));
     }
     for (&qc, &tc) in q.corners.iter().zip(&tm.corners) {
         let ok = (qc as usize) < q.verts.len()
             && topo.incident[qc as usize] > 0
             && crate::mesh::geom::dist(q.verts[qc as usize], tm.verts[tc as usize]) <= 1e-12;
         if !ok {
-            let u = tm.verts[tc as usize];
-            return Ok(Err(format!(
-                "the input corner at internal ({:.4}, {:.4}) is not a quad vertex",
-                u[0], u[1]
-            )));
+            return Ok(Err(Defect {
+                reason: "an input corner is not a quad vertex".into(),
+                at: Some(tm.verts[tc as usize]),
+            }));
         }
     }
     let mesh_b: Vec<(P2, P2)> = topo
@@ -59,7 +59,8 @@ pub fn validate_quads(
     if hd > hausdorff_rel_max {
         return Ok(Err(format!(
             "the quad boundary is {hd:.3} h from the input boundary"
-        )));
+        )
+        .into()));
     }
     Ok(Ok(hd))
 }
@@ -74,6 +75,7 @@ pub struct Provenance<'a> {
     /// The quadcover stages' report (complete, or partial for a fallback).
     pub report: Option<&'a Report>,
     pub attempts: Option<AttemptDiagnostics>,
+    pub failure: Option<FailureDiagnostics>,
 }
 
 /// The answer's diagnostics, positions in user units.
@@ -97,6 +99,7 @@ pub fn diagnostics(p: &Prepared, prov: Provenance<'_>) -> Diagnostics {
         extraction: r.and_then(|r| r.extraction.clone()),
         post_processing: r.and_then(|r| r.post_processing.clone()),
         attempts: prov.attempts,
+        quadcover_failure: prov.failure,
     }
 }
 

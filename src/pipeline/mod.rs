@@ -131,6 +131,7 @@ fn baseline(
             fallback_reason: fallback.reason,
             report: fallback.report.as_ref(),
             attempts: None,
+            failure: fallback.failure,
         },
     );
     let q = tri_split(&p.tm);
@@ -139,7 +140,10 @@ fn baseline(
     finish::validate_quads(&q, &p.tm, &p.input_boundary, 1e-9, 0.0, budget)?.map_err(|e| {
         Problem::new(
             ProblemKind::Internal,
-            format!("the tri-split mesh failed its check: {e}"),
+            format!(
+                "the tri-split mesh failed its check: {}",
+                e.describe(|x| p.transform.to_user(x))
+            ),
         )
     })?;
     timer.lap(Stage::Validate);

@@ -18,7 +18,7 @@ use crate::mesh::quadmesh::QuadMesh;
 use crate::mesh::trimesh::TriMesh;
 use crate::problem::{ProblemKind, Result};
 use crate::quadcover::{self, Failed, Overlay, Report};
-use crate::request::diagnostics::AttemptDiagnostics;
+use crate::request::diagnostics::{AttemptDiagnostics, FailureCause, FailureDiagnostics};
 use crate::request::{Algorithm, StepsMode};
 use std::time::Instant;
 
@@ -130,6 +130,8 @@ pub struct Fallback {
     pub reason: Option<String>,
     pub report: Option<Report>,
     pub overlay: Option<Overlay>,
+    /// The last run's trouble (positions in input units).
+    pub failure: Option<FailureDiagnostics>,
 }
 
 /// The search's state between runs.
@@ -146,6 +148,7 @@ struct Search {
     fallback_reason: Option<String>,
     partial: Option<Report>,
     overlay: Option<Overlay>,
+    failure: Option<FailureDiagnostics>,
 }
 
 impl Search {
@@ -161,6 +164,7 @@ impl Search {
             fallback_reason: None,
             partial: None,
             overlay: None,
+            failure: None,
         }
     }
 
@@ -269,6 +273,7 @@ pub fn run(job: &Job<'_>, budget: &Budget, timer: &mut Timer) -> Result<Ending> 
         reason: s.fallback_reason,
         report: s.partial,
         overlay: s.overlay,
+        failure: s.failure,
     })))
 }
 
@@ -365,7 +370,16 @@ impl Search {
             }
             Err(e) => {
                 tracing::debug!(variant = self.variant, error = %e, "quadcover mesh failed its check");
-                self.fallback_reason = Some(format!("the quadcover mesh failed its check ({e})"));
+                let to_user = |x| p.transform.to_user(x);
+                self.fallback_reason = Some(format!(
+                    "the quadcover mesh failed its check ({})",
+                    e.describe(to_user)
+                ));
+                self.failure = Some(FailureDiagnostics {
+                    stage: Stage::Validate.as_str().into(),
+                    cause: FailureCause::Check,
+                    at: e.at.map(to_user).into_iter().collect(),
+                });
                 self.partial = Some(run.report);
                 self.overlay = run.overlay;
                 Ok(true)
@@ -391,8 +405,15 @@ impl Search {
         } else {
             String::new()
         };
-        let reason = f.failure.describe(|x| p.transform.to_user(x));
+        let to_user = |x| p.transform.to_user(x);
+        let reason = f.failure.describe(to_user);
         self.fallback_reason = Some(format!("quadcover failed{after}: {reason}"));
+        let (stage, cause) = f.failure.cause();
+        self.failure = Some(FailureDiagnostics {
+            stage: stage.as_str().into(),
+            cause,
+            at: f.failure.places().iter().map(|&x| to_user(x)).collect(),
+        });
         self.partial = Some(f.report);
         self.overlay = f.overlay;
         None
@@ -421,6 +442,7 @@ fn valid_mesh(
                 variant: s.variant,
                 refinement_retries: s.retries,
             }),
+            failure: None,
         },
     );
     let steps = crate::multi::steps::extend_steps(&p.tm, &p.steps, &run.mesh);

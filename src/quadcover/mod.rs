@@ -25,7 +25,8 @@ use crate::mesh::trimesh::TriMesh;
 use crate::multi::Steps;
 use crate::problem::{Problem, ProblemKind};
 use crate::request::diagnostics::{
-    ExtractionDiagnostics, FieldDiagnostics, PostDiagnostics, QuantDiagnostics, SeamlessDiagnostics,
+    ExtractionDiagnostics, FailureCause, FieldDiagnostics, PostDiagnostics, QuantDiagnostics,
+    SeamlessDiagnostics,
 };
 use std::time::Instant;
 
@@ -89,8 +90,8 @@ pub struct Run {
 /// Why a run gave no quads.
 #[derive(Debug, Clone)]
 pub enum Failure {
-    /// The seamless map keeps this many flipped triangles.
-    SeamlessFlips(usize),
+    /// The seamless map keeps `count` flipped triangles; `near`: their centroids.
+    SeamlessFlips { count: usize, near: Vec<P2> },
     /// The integer grid map keeps `count` flipped triangles; `near`: their centroids.
     GridFlips { count: usize, near: Vec<P2> },
     /// Extraction found the integer grid map inconsistent.
@@ -107,6 +108,23 @@ impl Failure {
             _ => &[],
         }
     }
+    /// The stage that stopped the run and the kind of trouble.
+    pub fn cause(&self) -> (Stage, FailureCause) {
+        match self {
+            Failure::SeamlessFlips { .. } => (Stage::Integration, FailureCause::SeamlessFlips),
+            Failure::GridFlips { .. } => (Stage::Quantization, FailureCause::GridFlips),
+            Failure::Extraction(_) => (Stage::Extraction, FailureCause::Extraction),
+            Failure::Stopped(_) => (Stage::Integration, FailureCause::Error),
+        }
+    }
+    /// Where, internal coordinates.
+    pub fn places(&self) -> &[P2] {
+        match self {
+            Failure::SeamlessFlips { near, .. } | Failure::GridFlips { near, .. } => near,
+            Failure::Extraction(e) => &e.at,
+            Failure::Stopped(_) => &[],
+        }
+    }
     /// The deadline passed or the job was cancelled: no further run may start.
     pub fn ends_the_job(&self) -> bool {
         matches!(self, Failure::Stopped(p) if matches!(p.kind, ProblemKind::DeadlineExceeded | ProblemKind::Cancelled))
@@ -118,7 +136,9 @@ impl Failure {
             format!("({:.4}, {:.4})", u[0], u[1])
         };
         match self {
-            Failure::SeamlessFlips(n) => format!("the seamless map keeps {n} flipped triangles"),
+            Failure::SeamlessFlips { count, .. } => {
+                format!("the seamless map keeps {count} flipped triangles")
+            }
             Failure::GridFlips { count, near } => format!(
                 "the integer grid map keeps {count} flipped triangles (near {})",
                 near.iter()
@@ -177,11 +197,14 @@ pub fn run(input: &Input<'_>, budget: &Budget) -> Result<Run, Box<Failed>> {
     report.field = Some(so.field.clone());
     report.seamless = Some(so.seamless.clone());
     if so.seamless.flipped > 0 {
-        return Err(fail(
-            Failure::SeamlessFlips(so.seamless.flipped),
-            &report,
-            &overlay,
-        ));
+        let failure = Failure::SeamlessFlips {
+            count: so.seamless.flipped,
+            near: seamless::integrate::flipped(&so.uv)
+                .iter()
+                .map(|&t| so.mesh.centroid(t))
+                .collect(),
+        };
+        return Err(fail(failure, &report, &overlay));
     }
     let t = Instant::now();
     let qz = budget

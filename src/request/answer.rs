@@ -1,8 +1,8 @@
 //! What a client gets back: the mesh, its quality figures, what the pipeline did, and stage times.
 
 use super::diagnostics::{
-    AttemptDiagnostics, ExtractionDiagnostics, FieldDiagnostics, PostDiagnostics, QuantDiagnostics,
-    SeamlessDiagnostics,
+    AttemptDiagnostics, ExtractionDiagnostics, FailureDiagnostics, FieldDiagnostics,
+    PostDiagnostics, QuantDiagnostics, SeamlessDiagnostics,
 };
 use super::types::{Algorithm, Pt};
 use serde::{Deserialize, Serialize};
@@ -111,6 +111,9 @@ pub struct Diagnostics {
     /// Which quadcover run produced the mesh (quadcover).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub attempts: Option<AttemptDiagnostics>,
+    /// Why quadcover gave no mesh (a fallback answer).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub quadcover_failure: Option<FailureDiagnostics>,
 }
 
 /// The meshing answer (JSON format).

@@ -135,6 +135,36 @@ pub struct AttemptDiagnostics {
     pub refinement_retries: usize,
 }
 
+/// What went wrong in a quadcover run.
+#[derive(
+    Debug, Clone, Copy, Serialize, Deserialize, ToSchema, PartialEq, Eq, Hash, PartialOrd, Ord,
+)]
+#[serde(rename_all = "snake_case")]
+pub enum FailureCause {
+    /// The seamless map kept flipped triangles.
+    SeamlessFlips,
+    /// The integer grid map kept flipped triangles.
+    GridFlips,
+    /// Extraction found the integer grid map inconsistent.
+    Extraction,
+    /// The quads failed the checks every returned mesh passes (a flat corner, a corner missed, the boundary off).
+    Check,
+    /// A stage raised an error.
+    Error,
+}
+
+/// Why the last quadcover run gave no mesh, when the answer is the fallback.
+#[derive(Debug, Clone, Serialize, Deserialize, ToSchema, PartialEq)]
+pub struct FailureDiagnostics {
+    /// The stage that stopped it.
+    #[schema(example = "quantization")]
+    pub stage: String,
+    pub cause: FailureCause,
+    /// Where, in input units: flipped triangles' centroids, a grid face's corners, a defect's vertex.
+    #[schema(value_type = Vec<[f64; 2]>)]
+    pub at: Vec<Position>,
+}
+
 impl FieldDiagnostics {
     /// Every position in input units.
     pub fn to_user(&mut self, to_user: impl Fn(Position) -> Position) {
