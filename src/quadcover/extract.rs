@@ -199,14 +199,12 @@ impl std::fmt::Display for ExtractError {
     }
 }
 
-pub fn extract(igm: &IntegerGridMap) -> Result<Extracted, ExtractError> {
+/// Transitions from the uv (rotation by the edge vectors, integer translation) and the largest distance of a
+/// translation from its integer; refuses a map whose translations are not integers.
+fn transitions(igm: &IntegerGridMap) -> Result<(Vec<Tr>, f64), ExtractError> {
     let tm = igm.tm;
     let nt = tm.n_tris();
-    if igm.uv.len() != 3 * nt {
-        return Err("uv must have one entry per triangle corner".into());
-    }
-    let mut stats = ExtractStats::default();
-    // 1. transitions from the uv: rotation by the edge vectors, integer translation
+    let mut max_transition_error = 0.0f64;
     let mut tr = vec![Tr::default(); 3 * nt];
     for h in 0..3 * nt {
         let o = tm.opp[h];
@@ -231,8 +229,7 @@ pub fn extract(igm: &IntegerGridMap) -> Result<Extracted, ExtractError> {
         };
         let tf = [igm.uv[ca2][0] - ra[0], igm.uv[ca2][1] - ra[1]];
         let ti = [tf[0].round(), tf[1].round()];
-        stats.max_transition_error = stats
-            .max_transition_error
+        max_transition_error = max_transition_error
             .max((tf[0] - ti[0]).abs())
             .max((tf[1] - ti[1]).abs());
         let t_s = [ti[0] as i64 * S, ti[1] as i64 * S];
@@ -242,19 +239,22 @@ pub fn extract(igm: &IntegerGridMap) -> Result<Extracted, ExtractError> {
         let inv_t = rot(ri, [-t_s[0], -t_s[1]]);
         tr[o as usize] = Tr { r: ri, t: inv_t };
     }
-    if stats.max_transition_error > 1e-6 {
+    if max_transition_error > 1e-6 {
         return Err(format!(
-            "not an integer grid map: a transition translation is off an integer by {:.3e}",
-            stats.max_transition_error
+            "not an integer grid map: a transition translation is off an integer by {max_transition_error:.3e}"
         )
         .into());
     }
-    // 2. exact uv: one rounded value per vertex, propagated around its fan
-    let mut iuv = vec![[i64::MIN, i64::MIN]; 3 * nt];
+    Ok((tr, max_transition_error))
+}
+
+/// Per vertex, the corner that starts its CCW fan: the outgoing boundary halfedge on the boundary, else its first
+/// corner (u32::MAX for a vertex in no triangle).
+fn fan_starts(tm: &TriMesh) -> Vec<u32> {
     let nv = tm.n_verts();
     let mut first_corner = vec![u32::MAX; nv];
     let mut boundary_start = vec![u32::MAX; nv];
-    for t in 0..nt {
+    for t in 0..tm.n_tris() {
         for i in 0..3 {
             let h = 3 * t + i;
             let v = tm.tris[t][i] as usize;
@@ -266,13 +266,24 @@ pub fn extract(igm: &IntegerGridMap) -> Result<Extracted, ExtractError> {
             }
         }
     }
+    (0..nv)
+        .map(|v| {
+            if boundary_start[v] != u32::MAX {
+                boundary_start[v]
+            } else {
+                first_corner[v]
+            }
+        })
+        .collect()
+}
+
+/// Exact scaled uv per corner: one rounded value per vertex (snapped to the lattice when within 1e-7), carried
+/// around its fan through the transitions; refuses a map that does not close around a vertex.
+fn exact_uv(igm: &IntegerGridMap, tr: &[Tr], vstart: &[u32]) -> Result<Vec<V2>, ExtractError> {
+    let tm = igm.tm;
+    let mut iuv = vec![[i64::MIN, i64::MIN]; 3 * tm.n_tris()];
     let round_s = |x: f64| -> i64 { (x * S as f64).round() as i64 };
-    for v in 0..nv {
-        let start = if boundary_start[v] != u32::MAX {
-            boundary_start[v]
-        } else {
-            first_corner[v]
-        };
+    for (v, &start) in vstart.iter().enumerate() {
         if start == u32::MAX {
             continue;
         }
@@ -312,22 +323,21 @@ pub fn extract(igm: &IntegerGridMap) -> Result<Extracted, ExtractError> {
             }
         }
     }
-    let vstart: Vec<u32> = (0..nv)
-        .map(|v| {
-            if boundary_start[v] != u32::MAX {
-                boundary_start[v]
-            } else {
-                first_corner[v]
-            }
-        })
-        .collect();
+    Ok(iuv)
+}
+
+/// The exact charts: transitions, exact uv and fan starts; refuses a triangle that is not positively oriented.
+fn charts<'a>(igm: &IntegerGridMap<'a>, tr: Vec<Tr>) -> Result<Ctx<'a>, ExtractError> {
+    let tm = igm.tm;
+    let vstart = fan_starts(tm);
+    let iuv = exact_uv(igm, &tr, &vstart)?;
     let ctx = Ctx {
         tm,
         iuv,
         tr,
         vstart,
     };
-    for t in 0..nt {
+    for t in 0..tm.n_tris() {
         let [a, b, c] = ctx.tri(t as u32);
         if orient(a, b, c) <= 0 {
             return Err(
@@ -335,12 +345,30 @@ pub fn extract(igm: &IntegerGridMap) -> Result<Extracted, ExtractError> {
             );
         }
     }
+    Ok(ctx)
+}
 
-    // 3. grid points
+/// The grid points: their neighbourhoods by id, the id of each key, and per canonical halfedge the points on it.
+struct Grid {
+    ids: HashMap<Key, u32>,
+    points: Vec<GridPoint>,
+    /// canonical halfedge -> (param from its from-vertex, id)
+    edge_points: HashMap<u32, Vec<(f64, u32)>>,
+}
+
+impl Grid {
+    /// Position (internal coordinates) of grid point g.
+    fn pos(&self, tm: &TriMesh, g: u32) -> [f64; 2] {
+        interpolate(tm, self.points[g as usize].origin, &tm.verts)
+    }
+}
+
+/// The grid points (integer uv) of every triangle, each once: at vertices, on edges and inside triangles.
+fn grid_points(ctx: &Ctx) -> Result<Grid, ExtractError> {
     let mut ids: HashMap<Key, u32> = HashMap::new();
     let mut points: Vec<GridPoint> = Vec::new();
     let mut edge_points: HashMap<u32, Vec<(f64, u32)>> = HashMap::new(); // canonical halfedge -> (param from its from-vertex, id)
-    for t in 0..nt as u32 {
+    for t in 0..ctx.tm.n_tris() as u32 {
         let p = ctx.tri(t);
         let lo = [
             p.iter().map(|q| q[0]).min().unwrap_or(0),
@@ -372,14 +400,14 @@ pub fn extract(igm: &IntegerGridMap) -> Result<Extracted, ExtractError> {
                 if o.iter().any(|&v| v < 0) {
                     continue;
                 }
-                let key = classify(&ctx, t, x, &o);
+                let key = classify(ctx, t, x, &o);
                 if ids.contains_key(&key) {
                     continue;
                 }
-                let gp = build_point(&ctx, key, t, x, &o)?;
+                let gp = build_point(ctx, key, t, x, &o)?;
                 let id = points.len() as u32;
                 if let Key::E(hc, _) = key {
-                    let param = gp_param(&ctx, hc, &gp);
+                    let param = gp_param(ctx, hc, &gp);
                     edge_points.entry(hc).or_default().push((param, id));
                 }
                 ids.insert(key, id);
@@ -387,14 +415,28 @@ pub fn extract(igm: &IntegerGridMap) -> Result<Extracted, ExtractError> {
             }
         }
     }
-    stats.grid_points = points.len();
+    Ok(Grid {
+        ids,
+        points,
+        edge_points,
+    })
+}
 
-    // 4. out-edges and tracing
+/// The quad edges: every out-edge (point, sector index, direction in the sector's chart), the index of each, and
+/// its arrival (target point, triangle, direction in that triangle's chart).
+struct QuadEdges {
+    out_index: HashMap<(u32, u32, V2), u32>,
+    edges: Vec<(u32, u32, V2)>,
+    arrival: Vec<(u32, u32, V2)>,
+}
+
+/// The out-edges of every grid point in its ±u, ±v directions, each traced to the next grid point.
+fn quad_edges(ctx: &Ctx, grid: &Grid) -> Result<QuadEdges, ExtractError> {
     const DIRS: [V2; 4] = [[S, 0], [0, S], [-S, 0], [0, -S]];
     // out-edge: (point, sector index, direction in sector chart)
     let mut out_index: HashMap<(u32, u32, V2), u32> = HashMap::new();
     let mut edges: Vec<(u32, u32, V2)> = Vec::new();
-    for (g, gp) in points.iter().enumerate() {
+    for (g, gp) in grid.points.iter().enumerate() {
         for (k, (s, _)) in gp.sectors.iter().enumerate() {
             for d in DIRS {
                 if in_sector(s, d) {
@@ -407,15 +449,21 @@ pub fn extract(igm: &IntegerGridMap) -> Result<Extracted, ExtractError> {
     // arrival of each out-edge: (target point, triangle, direction in that triangle's chart)
     let mut arrival: Vec<(u32, u32, V2)> = Vec::with_capacity(edges.len());
     for &(g, k, d) in &edges {
-        let (s, x) = points[g as usize].sectors[k as usize];
-        arrival.push(trace(&ctx, &ids, s.t, x, d)?);
+        let (s, x) = grid.points[g as usize].sectors[k as usize];
+        arrival.push(trace(ctx, &grid.ids, s.t, x, d)?);
     }
-    stats.quad_edges = edges.len();
+    Ok(QuadEdges {
+        out_index,
+        edges,
+        arrival,
+    })
+}
 
-    // 5. faces: next edge = turn left at the target
-    let mut next = vec![u32::MAX; edges.len()];
-    for (e, &(g2, ta, da)) in arrival.iter().enumerate() {
-        let gp = &points[g2 as usize];
+/// Per out-edge, the next edge of its face: turn left at the target (u32::MAX when there is none).
+fn next_edges(ctx: &Ctx, grid: &Grid, qe: &QuadEdges) -> Result<Vec<u32>, ExtractError> {
+    let mut next = vec![u32::MAX; qe.edges.len()];
+    for (e, &(g2, ta, da)) in qe.arrival.iter().enumerate() {
+        let gp = &grid.points[g2 as usize];
         let Some(k0) = gp.sectors.iter().position(|(s, _)| s.t == ta) else {
             return Err("arrival triangle is not in the target's neighbourhood".into());
         };
@@ -436,12 +484,22 @@ pub fn extract(igm: &IntegerGridMap) -> Result<Extracted, ExtractError> {
             k = (k + gp.sectors.len() - 1) % gp.sectors.len();
         }
         if let Some((k, d)) = found {
-            if let Some(&n) = out_index.get(&(g2, k as u32, d)) {
+            if let Some(&n) = qe.out_index.get(&(g2, k as u32, d)) {
                 next[e] = n;
             }
         }
     }
-    let pos = |g: u32| interpolate(tm, points[g as usize].origin, &tm.verts);
+    Ok(next)
+}
+
+/// The quads: the closed cycles of `next`, each of 4 sides; refuses any other face and an interior edge with none.
+fn faces(
+    tm: &TriMesh,
+    grid: &Grid,
+    qe: &QuadEdges,
+    next: &[u32],
+) -> Result<Vec<[u32; 4]>, ExtractError> {
+    let edges = &qe.edges;
     let mut quads: Vec<[u32; 4]> = Vec::new();
     let mut seen = vec![false; edges.len()];
     for e0 in 0..edges.len() {
@@ -466,7 +524,7 @@ pub fn extract(igm: &IntegerGridMap) -> Result<Extracted, ExtractError> {
                 at: cyc
                     .iter()
                     .take(8)
-                    .map(|&c| pos(edges[c as usize].0))
+                    .map(|&c| grid.pos(tm, edges[c as usize].0))
                     .collect(),
             });
         }
@@ -481,75 +539,126 @@ pub fn extract(igm: &IntegerGridMap) -> Result<Extracted, ExtractError> {
     for (e, &n) in next.iter().enumerate() {
         if n == u32::MAX {
             let (g, _, _) = edges[e];
-            let (g2, _, _) = arrival[e];
-            if !(points[g as usize].on_boundary && points[g2 as usize].on_boundary) {
+            let (g2, _, _) = qe.arrival[e];
+            if !(grid.points[g as usize].on_boundary && grid.points[g2 as usize].on_boundary) {
                 return Err(ExtractError {
                     reason: "an interior quad edge has no face on its left".into(),
-                    at: vec![pos(g), pos(g2)],
+                    at: vec![grid.pos(tm, g), grid.pos(tm, g2)],
                 });
             }
         }
     }
+    Ok(quads)
+}
 
-    // 6. positions, chains, corners
+/// The grid points along a chain of mesh vertices (closed: back to its start), in order.
+fn chain(
+    tm: &TriMesh,
+    grid: &Grid,
+    he_of: &HashMap<(u32, u32), u32>,
+    c: &[u32],
+    closed: bool,
+) -> Vec<u32> {
+    let mut out = Vec::new();
+    let m = c.len();
+    for i in 0..m {
+        if let Some(&id) = grid.ids.get(&Key::V(c[i])) {
+            out.push(id);
+        }
+        if i + 1 == m && !closed {
+            break;
+        }
+        let (a, b) = (c[i], c[(i + 1) % m]);
+        let Some(&h) = he_of.get(&(a, b)).or_else(|| he_of.get(&(b, a))) else {
+            continue;
+        };
+        let o = tm.opp[h as usize];
+        let hc = if o != NONE && o < h { o } else { h };
+        if let Some(list) = grid.edge_points.get(&hc) {
+            let mut l = list.clone();
+            l.sort_by(|x, y| x.0.total_cmp(&y.0));
+            if tm.from(hc) != a {
+                l.reverse();
+            }
+            out.extend(l.iter().map(|p| p.1));
+        }
+    }
+    out
+}
+
+/// The quad mesh: positions of the grid points, boundary loops and feature chains through them, corners.
+fn quad_mesh(
+    tm: &TriMesh,
+    grid: &Grid,
+    quads: Vec<[u32; 4]>,
+) -> Result<crate::mesh::quadmesh::QuadMesh, ExtractError> {
+    let points = &grid.points;
     let verts: Vec<[f64; 2]> = points
         .iter()
         .map(|gp| interpolate(tm, gp.origin, &tm.verts))
         .collect();
-    let mut he_of: HashMap<(u32, u32), u32> = HashMap::with_capacity(3 * nt);
-    for h in 0..3 * nt as u32 {
+    let mut he_of: HashMap<(u32, u32), u32> = HashMap::with_capacity(3 * tm.n_tris());
+    for h in 0..3 * tm.n_tris() as u32 {
         he_of.insert((tm.from(h), tm.to(h)), h);
     }
-    let chain = |c: &[u32], closed: bool| -> Vec<u32> {
-        let mut out = Vec::new();
-        let m = c.len();
-        for i in 0..m {
-            if let Some(&id) = ids.get(&Key::V(c[i])) {
-                out.push(id);
-            }
-            if i + 1 == m && !closed {
-                break;
-            }
-            let (a, b) = (c[i], c[(i + 1) % m]);
-            let Some(&h) = he_of.get(&(a, b)).or_else(|| he_of.get(&(b, a))) else {
-                continue;
-            };
-            let o = tm.opp[h as usize];
-            let hc = if o != NONE && o < h { o } else { h };
-            if let Some(list) = edge_points.get(&hc) {
-                let mut l = list.clone();
-                l.sort_by(|x, y| x.0.total_cmp(&y.0));
-                if tm.from(hc) != a {
-                    l.reverse();
-                }
-                out.extend(l.iter().map(|p| p.1));
-            }
-        }
-        out
-    };
-    let loops: Vec<Vec<u32>> = tm.loops.iter().map(|c| chain(c, true)).collect();
-    let features: Vec<Vec<u32>> = tm.features.iter().map(|c| chain(c, false)).collect();
+    let loops: Vec<Vec<u32>> = tm
+        .loops
+        .iter()
+        .map(|c| chain(tm, grid, &he_of, c, true))
+        .collect();
+    let features: Vec<Vec<u32>> = tm
+        .features
+        .iter()
+        .map(|c| chain(tm, grid, &he_of, c, false))
+        .collect();
     let mut corners = Vec::new();
     for &c in &tm.corners {
-        match ids.get(&Key::V(c)) {
+        match grid.ids.get(&Key::V(c)) {
             Some(&id) => corners.push(id),
             None => return Err(format!("corner vertex {c} is not on the integer lattice").into()),
         }
     }
     let on_boundary = points.iter().map(|p| p.on_boundary).collect();
     let origin = points.iter().map(|p| p.origin).collect();
-    Ok(Extracted {
-        quads: crate::mesh::quadmesh::QuadMesh {
-            verts,
-            quads,
-            origin,
-            loops,
-            features,
-            corners,
-            on_boundary,
-        },
-        stats,
+    Ok(crate::mesh::quadmesh::QuadMesh {
+        verts,
+        quads,
+        origin,
+        loops,
+        features,
+        corners,
+        on_boundary,
     })
+}
+
+pub fn extract(igm: &IntegerGridMap) -> Result<Extracted, ExtractError> {
+    let tm = igm.tm;
+    let nt = tm.n_tris();
+    if igm.uv.len() != 3 * nt {
+        return Err("uv must have one entry per triangle corner".into());
+    }
+    let mut stats = ExtractStats::default();
+    // 1. transitions from the uv: rotation by the edge vectors, integer translation
+    let (tr, max_transition_error) = transitions(igm)?;
+    stats.max_transition_error = max_transition_error;
+    // 2. exact uv: one rounded value per vertex, propagated around its fan
+    let ctx = charts(igm, tr)?;
+
+    // 3. grid points
+    let grid = grid_points(&ctx)?;
+    stats.grid_points = grid.points.len();
+
+    // 4. out-edges and tracing
+    let qe = quad_edges(&ctx, &grid)?;
+    stats.quad_edges = qe.edges.len();
+
+    // 5. faces: next edge = turn left at the target
+    let next = next_edges(&ctx, &grid, &qe)?;
+    let quads = faces(tm, &grid, &qe, &next)?;
+
+    // 6. positions, chains, corners
+    let quads = quad_mesh(tm, &grid, quads)?;
+    Ok(Extracted { quads, stats })
 }
 
 /// The canonical key of an integer point x inside closed triangle t (orientations o against the three edges,

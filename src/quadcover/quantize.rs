@@ -8,24 +8,39 @@ use crate::mesh::trimesh::{TriMesh, NONE};
 use crate::problem::{Problem, ProblemKind, Result};
 use crate::quadcover::seamless::constraints::Relation;
 use crate::quadcover::seamless::integrate::{
-    corner_uv, flipped, integrate, rot_matrix, uv_det, Integrator, PenalizedIntegrator,
+    corner_uv, flipped, integrate, rot_matrix, uv_det, Integrator, Layout, PenalizedIntegrator,
 };
 use crate::quadcover::seamless::SeamlessOutcome;
 use crate::request::diagnostics::QuantDiagnostics;
 use std::collections::{BTreeMap, HashMap, HashSet};
 
+/// What an integer candidate stands for.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum FormKind {
+    /// A boundary or feature chain constant.
+    Chain,
+    /// A coordinate of a singular vertex.
+    Singular,
+    /// A coordinate of a corner.
+    Corner,
+    /// A component of a cut translation.
+    CutTranslation,
+    /// Kind of a soft candidate: the along-chain coordinate of a polyline vertex that turns (src: `soft_vertices`).
+    Soft,
+}
+
 /// A linear form Σ a_j x_j that must be an integer.
 #[derive(Debug, Clone)]
 struct Form {
     terms: Vec<(u32, f64)>,
-    /// 0 chain constant, 1 singular vertex, 2 corner, 3 cut translation, 4 soft boundary vertex.
-    kind: u8,
+    /// What the form stands for (chain constant, singular vertex, corner, cut translation, soft boundary vertex).
+    kind: FormKind,
 }
 
 impl Form {
     /// A soft candidate is rounded only where that adds no flip; the others are always held.
     fn soft(&self) -> bool {
-        self.kind == SOFT
+        self.kind == FormKind::Soft
     }
 }
 
@@ -42,9 +57,6 @@ pub struct Quantized {
     pub flipped_at: Vec<[f64; 2]>,
     pub diag: QuantDiagnostics,
 }
-
-/// Kind of a soft candidate: the along-chain coordinate of a polyline vertex that turns (src: `soft_vertices`).
-const SOFT: u8 = 4;
 
 /// A boundary or feature vertex turning by more than this (not a corner) is asked to be a quad vertex: a quad edge
 /// of length h that skips it with its ends h/2 either side passes h/4·sin φ from it, 0.05 h at 11.5°, and boundary
@@ -132,7 +144,7 @@ fn soft_vertices(tm: &TriMesh, so: &SeamlessOutcome, x: &[f64], soft: bool) -> S
                 plan.softs.push((
                     Form {
                         terms: vec![(it.var, 1.0)],
-                        kind: SOFT,
+                        kind: FormKind::Soft,
                     },
                     i,
                 ));
@@ -269,7 +281,7 @@ fn candidates(tm: &TriMesh, so: &SeamlessOutcome) -> Vec<Form> {
             if seen_var.insert(var) {
                 out.push(Form {
                     terms: vec![(var, 1.0)],
-                    kind: 0,
+                    kind: FormKind::Chain,
                 });
             }
         }
@@ -282,7 +294,7 @@ fn candidates(tm: &TriMesh, so: &SeamlessOutcome) -> Vec<Form> {
             first_corner[v] = c as u32;
         }
     }
-    for (kind, pick) in [(1u8, true), (2u8, false)] {
+    for (kind, pick) in [(FormKind::Singular, true), (FormKind::Corner, false)] {
         for v in 0..tm.n_verts() {
             let want = if pick { lay.singular[v] } else { tm.corner[v] };
             if !want || first_corner[v] == u32::MAX {
@@ -314,7 +326,10 @@ fn candidates(tm: &TriMesh, so: &SeamlessOutcome) -> Vec<Form> {
                     terms.push((lay.corner_var[h as usize][col], -r));
                 }
             }
-            out.push(Form { terms, kind: 3 });
+            out.push(Form {
+                terms,
+                kind: FormKind::CutTranslation,
+            });
         }
     }
     out
@@ -363,8 +378,8 @@ impl RankTest {
     }
 }
 
-/// `soft`: ask the polyline vertices that turn to be quad vertices (`soft_vertices`).
-pub fn quantize(so: &SeamlessOutcome, budget: &Budget, soft: bool) -> Result<Quantized> {
+/// Factor on the seamless map that makes its uv area the quad count aimed at.
+fn map_scale(so: &SeamlessOutcome) -> f64 {
     let tm = &so.mesh;
     let lay = &so.layout;
     // scale: least squares on a frame field that turns (curved boundaries, singularities) shrinks the map; every
@@ -380,16 +395,33 @@ pub fn quantize(so: &SeamlessOutcome, budget: &Budget, soft: bool) -> Result<Qua
             .sum::<f64>(),
         None => tm.area(),
     } / (tm.h * tm.h);
-    let scale = if uv_area > 0.0 {
+    if uv_area > 0.0 {
         (target / uv_area).sqrt()
     } else {
         1.0
-    };
-    let x0: Vec<f64> = so.x.iter().map(|v| v * scale).collect();
+    }
+}
+
+/// The integer candidates in priority order, the soft ones last, with the integer each was assigned.
+struct Candidates {
+    forms: Vec<Form>,
+    /// per candidate: the integer a soft one was assigned (the others take the nearest)
+    assigned: Vec<Option<f64>>,
+}
+
+impl Candidates {
+    /// The integer candidate i is to take when its form has the value v.
+    fn round_to(&self, i: usize, v: f64) -> f64 {
+        self.assigned[i].unwrap_or(v.round())
+    }
+}
+
+/// The candidates of `candidates`, then the soft ones of `soft_vertices` for the scaled map x0.
+fn all_candidates(tm: &TriMesh, so: &SeamlessOutcome, x0: &[f64], soft: bool) -> Candidates {
     // the soft candidates come last, so the rank test keeps exactly the same held set before them
     let mut cands = candidates(tm, so);
     // per candidate: the integer a soft one was assigned (the others take the nearest)
-    let plan = soft_vertices(tm, so, &x0, soft);
+    let plan = soft_vertices(tm, so, x0, soft);
     let mut assigned: Vec<Option<f64>> = cands
         .iter()
         .map(|f| match f.terms[..] {
@@ -401,13 +433,14 @@ pub fn quantize(so: &SeamlessOutcome, budget: &Budget, soft: bool) -> Result<Qua
         cands.push(f);
         assigned.push(Some(i));
     }
-    let round_to = |i: usize, v: f64| assigned[i].unwrap_or(v.round());
-    let mut diag = QuantDiagnostics {
-        candidates: cands.len(),
-        scale,
-        ..Default::default()
-    };
-    // independent subset, in priority order
+    Candidates {
+        forms: cands,
+        assigned,
+    }
+}
+
+/// The independent subset of the candidates, in priority order, by the rank test in the reduced variables.
+fn independent(cands: &[Form], lay: &Layout, budget: &Budget) -> Result<Vec<usize>> {
     // the rank test needs only the elimination, not a factorisation
     let base = crate::quadcover::seamless::constraints::eliminate(
         lay.n_vars,
@@ -425,67 +458,117 @@ pub fn quantize(so: &SeamlessOutcome, budget: &Budget, soft: bool) -> Result<Qua
             free.push(i);
         }
     }
-    drop(base);
-    diag.integer_variables = free.iter().filter(|&&i| !cands[i].soft()).count();
-    // the integration target follows the scale: gradients a·scale/h
-    let mut scaled = tm.clone();
-    scaled.h = tm.h / scale;
-    let tm = &scaled;
-    // greedy rounding in batches
-    let mut x = x0;
-    let mut todo: Vec<usize> = free.clone();
-    // the seamless stage's weights already keep the unrounded map positive; intermediate solves hold the rounded
-    // integers by stiff penalties in one fixed pattern (numeric refactorisation only)
-    let w = &so.weights;
-    let slot: HashMap<usize, usize> = free.iter().enumerate().map(|(k, &i)| (i, k)).collect();
-    let free_forms: Vec<Vec<(u32, f64)>> = free.iter().map(|&i| cands[i].terms.clone()).collect();
-    let mut pint = PenalizedIntegrator::new(tm, lay, &free_forms)?;
-    let mut mu = vec![0.0; free.len()];
-    let mut target = vec![0.0; free.len()];
-    let mut solve = |mu: &[f64], target: &[f64]| -> Result<(usize, Vec<f64>)> {
-        let x = pint.solve(w, mu, target)?;
-        Ok((flipped(&corner_uv(lay, &x)).len(), x))
-    };
-    let mut flips_now = flipped(&corner_uv(lay, &x)).len();
-    let is_soft: Vec<bool> = free.iter().map(|&i| cands[i].soft()).collect();
-    let softs: Vec<usize> = free
-        .iter()
-        .zip(&is_soft)
-        .filter(|(_, &s)| s)
-        .map(|(&i, _)| i)
-        .collect();
-    let t_all: Vec<f64> = free
-        .iter()
-        .map(|&i| round_to(i, cands[i].eval(&x)))
-        .collect();
-    // first everything at once (soft vertices included, then without them); if that flips triangles, free the
-    // held integers near the flips and round only those greedily (the trouble is local: a thin part, a tight
-    // corner), the soft vertices after them
-    let mut last_try: Option<Vec<f64>> = None;
-    for with_soft in [true, false] {
-        if !with_soft && softs.is_empty() {
-            break;
-        }
-        let m: Vec<f64> = is_soft
-            .iter()
-            .map(|&s| if s && !with_soft { 0.0 } else { PENALTY })
-            .collect();
-        let (f, xa) = solve(&m, &t_all)?;
-        diag.rounding_batches += 1;
-        if f <= flips_now {
-            flips_now = f;
-            x = xa;
-            mu = m;
-            target = t_all.clone();
-            todo = if with_soft { Vec::new() } else { softs.clone() };
-            last_try = None;
-            break;
-        }
-        diag.undone_batches += 1;
-        last_try = Some(xa);
+    Ok(free)
+}
+
+/// State of the greedy rounding: per free candidate the stiffness μ and target holding it, the map they give
+/// and its flips, and the candidates still to round.
+struct Rounding<'a> {
+    tm: &'a TriMesh,
+    lay: &'a Layout,
+    cands: &'a Candidates,
+    /// the independent candidates; slot: the position of each in μ and the targets
+    free: &'a [usize],
+    slot: HashMap<usize, usize>,
+    w: &'a [f64],
+    pint: PenalizedIntegrator,
+    x: Vec<f64>,
+    mu: Vec<f64>,
+    target: Vec<f64>,
+    flips_now: usize,
+    todo: Vec<usize>,
+    diag: &'a mut QuantDiagnostics,
+}
+
+impl<'a> Rounding<'a> {
+    /// Nothing held yet, the map at x0, every free candidate to round.
+    fn new(
+        tm: &'a TriMesh,
+        so: &'a SeamlessOutcome,
+        cands: &'a Candidates,
+        free: &'a [usize],
+        x0: Vec<f64>,
+        diag: &'a mut QuantDiagnostics,
+    ) -> Result<Rounding<'a>> {
+        let lay = &so.layout;
+        let x = x0;
+        let todo: Vec<usize> = free.to_vec();
+        // the seamless stage's weights already keep the unrounded map positive; intermediate solves hold the rounded
+        // integers by stiff penalties in one fixed pattern (numeric refactorisation only)
+        let w = &so.weights;
+        let slot: HashMap<usize, usize> = free.iter().enumerate().map(|(k, &i)| (i, k)).collect();
+        let free_forms: Vec<Vec<(u32, f64)>> =
+            free.iter().map(|&i| cands.forms[i].terms.clone()).collect();
+        let pint = PenalizedIntegrator::new(tm, lay, &free_forms)?;
+        let mu = vec![0.0; free.len()];
+        let target = vec![0.0; free.len()];
+        let flips_now = flipped(&corner_uv(lay, &x)).len();
+        Ok(Rounding {
+            tm,
+            lay,
+            cands,
+            free,
+            slot,
+            w,
+            pint,
+            x,
+            mu,
+            target,
+            flips_now,
+            todo,
+            diag,
+        })
     }
-    if let Some(xa) = last_try {
-        let uv = corner_uv(lay, &xa);
+
+    /// The map with stiffnesses mu and targets, and how many triangles it flips.
+    fn solve(&mut self, mu: &[f64], target: &[f64]) -> Result<(usize, Vec<f64>)> {
+        let x = self.pint.solve(self.w, mu, target)?;
+        Ok((flipped(&corner_uv(self.lay, &x)).len(), x))
+    }
+
+    /// Every integer at once at t_all, with the soft vertices and then without them; returns the last map tried
+    /// when neither adds no flips.
+    fn all_at_once(
+        &mut self,
+        is_soft: &[bool],
+        softs: &[usize],
+        t_all: &[f64],
+    ) -> Result<Option<Vec<f64>>> {
+        let mut last_try: Option<Vec<f64>> = None;
+        for with_soft in [true, false] {
+            if !with_soft && softs.is_empty() {
+                break;
+            }
+            let m: Vec<f64> = is_soft
+                .iter()
+                .map(|&s| if s && !with_soft { 0.0 } else { PENALTY })
+                .collect();
+            let (f, xa) = self.solve(&m, t_all)?;
+            self.diag.rounding_batches += 1;
+            if f <= self.flips_now {
+                self.flips_now = f;
+                self.x = xa;
+                self.mu = m;
+                self.target = t_all.to_vec();
+                self.todo = if with_soft {
+                    Vec::new()
+                } else {
+                    softs.to_vec()
+                };
+                last_try = None;
+                break;
+            }
+            self.diag.undone_batches += 1;
+            last_try = Some(xa);
+        }
+        Ok(last_try)
+    }
+
+    /// Holds every integer at t_all except the soft ones and those within 3h of the flips of xa, which are left to
+    /// round greedily, when that adds no flips.
+    fn free_near_flips(&mut self, xa: &[f64], t_all: Vec<f64>) -> Result<()> {
+        let (tm, lay, cands) = (self.tm, self.lay, self.cands);
+        let uv = corner_uv(lay, xa);
         let bad: Vec<[f64; 2]> = flipped(&uv).iter().map(|&t| tm.centroid(t)).collect();
         let mut var_pos: HashMap<u32, [f64; 2]> = HashMap::new();
         for c in 0..tm.opp.len() {
@@ -496,11 +579,12 @@ pub fn quantize(so: &SeamlessOutcome, budget: &Budget, soft: bool) -> Result<Qua
             }
         }
         let radius = 3.0 * tm.h;
-        let near: Vec<bool> = free
+        let near: Vec<bool> = self
+            .free
             .iter()
             .map(|&i| {
-                cands[i].soft()
-                    || cands[i].terms.iter().any(|&(v, _)| {
+                cands.forms[i].soft()
+                    || cands.forms[i].terms.iter().any(|&(v, _)| {
                         var_pos.get(&v).is_some_and(|p| {
                             bad.iter()
                                 .any(|b| crate::mesh::geom::dist(*b, *p) <= radius)
@@ -512,73 +596,93 @@ pub fn quantize(so: &SeamlessOutcome, budget: &Budget, soft: bool) -> Result<Qua
             .iter()
             .map(|&n| if n { 0.0 } else { PENALTY })
             .collect();
-        let (f2, x2) = solve(&m2, &t_all)?;
-        diag.rounding_batches += 1;
-        if f2 <= flips_now {
-            flips_now = f2;
-            x = x2;
-            mu = m2;
-            target = t_all;
-            todo = free
+        let (f2, x2) = self.solve(&m2, &t_all)?;
+        self.diag.rounding_batches += 1;
+        if f2 <= self.flips_now {
+            self.flips_now = f2;
+            self.x = x2;
+            self.mu = m2;
+            self.target = t_all;
+            self.todo = self
+                .free
                 .iter()
                 .zip(&near)
                 .filter(|(_, &n)| n)
                 .map(|(&i, _)| i)
                 .collect();
         } else {
-            diag.undone_batches += 1;
+            self.diag.undone_batches += 1;
         }
+        Ok(())
     }
-    while !todo.is_empty() {
-        budget.check(crate::budget::Stage::Quantization)?;
-        let mut errs: Vec<(bool, f64, usize, f64)> = todo
-            .iter()
-            .map(|&i| {
-                let v = cands[i].eval(&x);
-                (cands[i].soft(), (v - round_to(i, v)).abs(), i, v)
-            })
-            .collect();
-        // the held integers first, each kind by its rounding error
-        errs.sort_by(|a, b| a.0.cmp(&b.0).then(a.1.total_cmp(&b.1)));
-        // a batch: the smallest rounding errors of one kind, their sum at most BATCH_ERROR; halved while it adds
-        // flips
-        let mut sum = 0.0;
-        let mut batch = Vec::new();
-        for &(soft, e, i, v) in &errs {
-            if !batch.is_empty() && (sum + e > BATCH_ERROR || soft != errs[0].0) {
-                break;
+
+    /// Rounds the candidates left greedily in batches until none is left.
+    fn greedy(&mut self, budget: &Budget) -> Result<()> {
+        let cands = self.cands;
+        while !self.todo.is_empty() {
+            budget.check(crate::budget::Stage::Quantization)?;
+            let mut errs: Vec<(bool, f64, usize, f64)> = self
+                .todo
+                .iter()
+                .map(|&i| {
+                    let v = cands.forms[i].eval(&self.x);
+                    (
+                        cands.forms[i].soft(),
+                        (v - cands.round_to(i, v)).abs(),
+                        i,
+                        v,
+                    )
+                })
+                .collect();
+            // the held integers first, each kind by its rounding error
+            errs.sort_by(|a, b| a.0.cmp(&b.0).then(a.1.total_cmp(&b.1)));
+            // a batch: the smallest rounding errors of one kind, their sum at most BATCH_ERROR; halved while it adds
+            // flips
+            let mut sum = 0.0;
+            let mut batch = Vec::new();
+            for &(soft, e, i, v) in &errs {
+                if !batch.is_empty() && (sum + e > BATCH_ERROR || soft != errs[0].0) {
+                    break;
+                }
+                sum += e;
+                batch.push((i, v));
             }
-            sum += e;
-            batch.push((i, v));
+            self.diag.rounding_batches += 1;
+            let done = self.round_batch(&batch)?;
+            self.todo.retain(|i| !done.contains(i));
         }
-        diag.rounding_batches += 1;
+        Ok(())
+    }
+
+    /// Holds the batch, or the largest leading half, quarter, … of it that adds no flips; a single held integer
+    /// that adds flips is held anyway (the other way round when that is close enough and better), a single soft
+    /// vertex stays free. Returns the candidates done with.
+    fn round_batch(&mut self, batch: &[(usize, f64)]) -> Result<Vec<usize>> {
+        let cands = self.cands;
         let mut size = batch.len();
-        let done: Vec<usize>;
         loop {
-            let (mut m2, mut t2) = (mu.clone(), target.clone());
+            let (mut m2, mut t2) = (self.mu.clone(), self.target.clone());
             for &(i, v) in &batch[..size] {
-                m2[slot[&i]] = PENALTY;
-                t2[slot[&i]] = round_to(i, v);
+                m2[self.slot[&i]] = PENALTY;
+                t2[self.slot[&i]] = cands.round_to(i, v);
             }
-            let (f, xn) = solve(&m2, &t2)?;
-            if f <= flips_now {
-                flips_now = f;
-                x = xn;
-                mu = m2;
-                target = t2;
-                done = batch[..size].iter().map(|b| b.0).collect();
-                break;
+            let (f, xn) = self.solve(&m2, &t2)?;
+            if f <= self.flips_now {
+                self.flips_now = f;
+                self.x = xn;
+                self.mu = m2;
+                self.target = t2;
+                return Ok(batch[..size].iter().map(|b| b.0).collect());
             }
-            diag.undone_batches += 1;
+            self.diag.undone_batches += 1;
             if size > 1 {
                 size /= 2;
                 continue;
             }
             let (i, v) = batch[0];
-            if cands[i].soft() {
+            if cands.forms[i].soft() {
                 // a soft vertex that adds flips stays free
-                done = vec![i];
-                break;
+                return Ok(vec![i]);
             }
             // one held integer that adds flips: the other way round when that is close enough and better
             let far = if v > v.round() {
@@ -588,32 +692,31 @@ pub fn quantize(so: &SeamlessOutcome, budget: &Budget, soft: bool) -> Result<Qua
             };
             let mut keep = (f, xn, v.round());
             if (v - far).abs() < 0.75 {
-                t2[slot[&i]] = far;
-                let (f2, x2) = solve(&m2, &t2)?;
+                t2[self.slot[&i]] = far;
+                let (f2, x2) = self.solve(&m2, &t2)?;
                 if f2 < f {
                     keep = (f2, x2, far);
                 }
             }
-            mu[slot[&i]] = PENALTY;
-            target[slot[&i]] = keep.2;
-            flips_now = keep.0;
-            x = keep.1;
-            done = vec![i];
-            break;
+            self.mu[self.slot[&i]] = PENALTY;
+            self.target[self.slot[&i]] = keep.2;
+            self.flips_now = keep.0;
+            self.x = keep.1;
+            return Ok(vec![i]);
         }
-        todo.retain(|i| !done.contains(i));
     }
-    diag.soft_vertices = softs.len();
-    diag.soft_vertices_held = softs.iter().filter(|&&i| mu[slot[&i]] > 0.0).count();
-    let fixed: Vec<Relation> = free
-        .iter()
-        .enumerate()
-        .filter(|&(k, _)| mu[k] > 0.0)
-        .map(|(k, &i)| Relation::new(cands[i].terms.clone(), target[k]))
-        .collect();
-    // final solve with every integer held, reweighting against flips
-    let mut integ = Integrator::new(tm, lay, &fixed)?;
-    diag.flips_after_rounding = flips_now;
+}
+
+/// The final solve with every integer of `fixed` held, reweighting against flips, then the foldover-free
+/// optimiser around the flips left; returns x and its flipped triangle count.
+fn hold_integers(
+    tm: &TriMesh,
+    lay: &Layout,
+    fixed: &[Relation],
+    budget: &Budget,
+    diag: &mut QuantDiagnostics,
+) -> Result<(Vec<f64>, usize)> {
+    let mut integ = Integrator::new(tm, lay, fixed)?;
     let res = integrate(tm, lay, &mut integ, budget)?;
     let (mut xf, mut nflip) = (res.x, res.flipped);
     // backstop: the foldover-free optimiser with every integer held, on 3 then 8 vertex rings around the flips
@@ -633,17 +736,73 @@ pub fn quantize(so: &SeamlessOutcome, budget: &Budget, soft: bool) -> Result<Qua
         }
     }
     diag.flips_repaired = diag.flips_after_rounding.saturating_sub(nflip);
-    let res = crate::quadcover::seamless::integrate::Integration {
-        x: xf,
-        flipped: nflip,
-        ..res
+    Ok((xf, nflip))
+}
+
+/// `soft`: ask the polyline vertices that turn to be quad vertices (`soft_vertices`).
+pub fn quantize(so: &SeamlessOutcome, budget: &Budget, soft: bool) -> Result<Quantized> {
+    let tm = &so.mesh;
+    let lay = &so.layout;
+    let scale = map_scale(so);
+    let x0: Vec<f64> = so.x.iter().map(|v| v * scale).collect();
+    let cands = all_candidates(tm, so, &x0, soft);
+    let mut diag = QuantDiagnostics {
+        candidates: cands.forms.len(),
+        scale,
+        ..Default::default()
     };
-    let uv = corner_uv(lay, &res.x);
+    // independent subset, in priority order
+    let free = independent(&cands.forms, lay, budget)?;
+    diag.integer_variables = free.iter().filter(|&&i| !cands.forms[i].soft()).count();
+    // the integration target follows the scale: gradients a·scale/h
+    let mut scaled = tm.clone();
+    scaled.h = tm.h / scale;
+    let tm = &scaled;
+    // greedy rounding in batches
+    let mut r = Rounding::new(tm, so, &cands, &free, x0, &mut diag)?;
+    let is_soft: Vec<bool> = free.iter().map(|&i| cands.forms[i].soft()).collect();
+    let softs: Vec<usize> = free
+        .iter()
+        .zip(&is_soft)
+        .filter(|(_, &s)| s)
+        .map(|(&i, _)| i)
+        .collect();
+    let t_all: Vec<f64> = free
+        .iter()
+        .map(|&i| cands.round_to(i, cands.forms[i].eval(&r.x)))
+        .collect();
+    // first everything at once (soft vertices included, then without them); if that flips triangles, free the
+    // held integers near the flips and round only those greedily (the trouble is local: a thin part, a tight
+    // corner), the soft vertices after them
+    if let Some(xa) = r.all_at_once(&is_soft, &softs, &t_all)? {
+        r.free_near_flips(&xa, t_all)?;
+    }
+    r.greedy(budget)?;
+    let Rounding {
+        mu,
+        target,
+        flips_now,
+        slot,
+        ..
+    } = r;
+    diag.soft_vertices = softs.len();
+    diag.soft_vertices_held = softs.iter().filter(|&&i| mu[slot[&i]] > 0.0).count();
+    let fixed: Vec<Relation> = free
+        .iter()
+        .enumerate()
+        .filter(|&(k, _)| mu[k] > 0.0)
+        .map(|(k, &i)| Relation::new(cands.forms[i].terms.clone(), target[k]))
+        .collect();
+    // final solve with every integer held, reweighting against flips
+    diag.flips_after_rounding = flips_now;
+    let (xf, nflip) = hold_integers(tm, lay, &fixed, budget, &mut diag)?;
+    let uv = corner_uv(lay, &xf);
     diag.max_integer_error = cands
+        .forms
         .iter()
         .filter(|f| !f.soft())
         .map(|f| {
-            let v = f.eval(&res.x);
+            let v = f.eval(&xf);
             (v - v.round()).abs()
         })
         .fold(0.0, f64::max);
@@ -654,7 +813,7 @@ pub fn quantize(so: &SeamlessOutcome, budget: &Budget, soft: bool) -> Result<Qua
     let flipped_at = flipped(&uv).iter().map(|&t| tm.centroid(t)).collect();
     Ok(Quantized {
         uv,
-        flipped: res.flipped,
+        flipped: nflip,
         flipped_at,
         diag,
     })

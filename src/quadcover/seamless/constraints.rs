@@ -122,30 +122,50 @@ fn add_term(e: &mut Vec<(u32, f64)>, j: u32, a: f64) {
     }
 }
 
-/// Eliminates the relations over n_x variables. `priority[j]`: higher keeps x_j free when pivots tie.
-/// `tol`: relations whose reduced form has no coefficient above 1e-12 are redundant if |rhs| ≤ tol.
-pub fn eliminate(
-    n_x: usize,
-    relations: &[Relation],
-    priority: &[u8],
-    tol: f64,
-) -> Result<Reduction> {
-    // expr[j]: for an eliminated x_j, its expression in the currently free variables (terms, constant)
-    let mut expr: Vec<Option<Expr>> = vec![None; n_x];
-    // occ[j]: eliminated variables whose expression may mention the free x_j
-    let mut occ: Vec<Vec<u32>> = vec![Vec::new(); n_x];
-    let mut acc = vec![0.0f64; n_x];
-    let mut touched: Vec<u32> = Vec::new();
-    let mut redundant = 0;
-    for (ri, rel) in relations.iter().enumerate() {
-        let mut rhs = rel.rhs;
-        let mut add = |j: u32, a: f64, acc: &mut Vec<f64>| {
-            if acc[j as usize] == 0.0 {
-                touched.push(j);
+/// Dense accumulator of one relation's terms in the free variables, with the entries it touched (in order).
+struct Accumulator {
+    acc: Vec<f64>,
+    touched: Vec<u32>,
+}
+
+impl Accumulator {
+    /// Adds a·x_j to the relation being rewritten.
+    fn add(&mut self, j: u32, a: f64) {
+        if self.acc[j as usize] == 0.0 {
+            self.touched.push(j);
+        }
+        // an entry that cancels to 0 and is hit again is listed twice: the second visit reads 0
+        self.acc[j as usize] += a;
+    }
+    /// The accumulated terms above DROP in the order first touched; leaves the accumulator empty.
+    fn take_terms(&mut self) -> Vec<(u32, f64)> {
+        let mut terms: Vec<(u32, f64)> = Vec::new();
+        for &j in &self.touched {
+            let a = self.acc[j as usize];
+            self.acc[j as usize] = 0.0;
+            if a.abs() > DROP {
+                terms.push((j, a));
             }
-            // an entry that cancels to 0 and is hit again is listed twice: the second visit reads 0
-            acc[j as usize] += a;
-        };
+        }
+        self.touched.clear();
+        terms
+    }
+}
+
+/// State of the elimination: the expressions of the eliminated variables and where each free one occurs.
+struct Elimination {
+    /// expr[j]: for an eliminated x_j, its expression in the currently free variables (terms, constant)
+    expr: Vec<Option<Expr>>,
+    /// occ[j]: eliminated variables whose expression may mention the free x_j
+    occ: Vec<Vec<u32>>,
+    acc: Accumulator,
+}
+
+impl Elimination {
+    /// Relation ri rewritten in the currently free variables: its terms (tiny ones dropped) and right-hand side.
+    fn rewrite(&mut self, ri: usize, rel: &Relation) -> Result<Expr> {
+        let n_x = self.expr.len();
+        let mut rhs = rel.rhs;
         for &(j, a) in &rel.terms {
             if j as usize >= n_x {
                 return Err(Problem::new(
@@ -153,54 +173,22 @@ pub fn eliminate(
                     format!("relation {ri} names variable {j} of {n_x}"),
                 ));
             }
-            match &expr[j as usize] {
+            match &self.expr[j as usize] {
                 Some((terms, c)) => {
                     for &(k, b) in terms {
-                        add(k, a * b, &mut acc);
+                        self.acc.add(k, a * b);
                     }
                     rhs -= a * c;
                 }
-                None => add(j, a, &mut acc),
+                None => self.acc.add(j, a),
             }
         }
-        let mut terms: Vec<(u32, f64)> = Vec::new();
-        for &j in &touched {
-            let a = acc[j as usize];
-            acc[j as usize] = 0.0;
-            if a.abs() > DROP {
-                terms.push((j, a));
-            }
-        }
-        touched.clear();
-        if terms.is_empty() {
-            if rhs.abs() <= tol {
-                redundant += 1;
-                continue;
-            }
-            return Err(Problem::new(
-                ProblemKind::Internal,
-                format!("inconsistent constraints: relation {ri} reduces to 0 = {rhs:e}"),
-            ));
-        }
-        let amax = terms.iter().fold(0.0f64, |m, t| m.max(t.1.abs()));
-        let &(p, ap) = terms
-            .iter()
-            .filter(|t| t.1.abs() >= 0.5 * amax)
-            .min_by(|x, y| {
-                (priority[x.0 as usize], -x.1.abs(), std::cmp::Reverse(x.0))
-                    .partial_cmp(&(priority[y.0 as usize], -y.1.abs(), std::cmp::Reverse(y.0)))
-                    .unwrap_or(std::cmp::Ordering::Equal)
-            })
-            .ok_or_else(|| {
-                Problem::new(ProblemKind::Internal, "no pivot in a non-empty relation")
-            })?;
-        let e_terms: Vec<(u32, f64)> = terms
-            .iter()
-            .filter(|t| t.0 != p)
-            .map(|&(j, a)| (j, -a / ap))
-            .collect();
-        let e_c = rhs / ap;
-        // substitute x_p into the expressions that mention it
+        Ok((self.acc.take_terms(), rhs))
+    }
+
+    /// Eliminates x_p = e_terms + e_c: substitutes it into the expressions that mention it, then records it.
+    fn substitute(&mut self, p: u32, e_terms: Vec<(u32, f64)>, e_c: f64) {
+        let (expr, occ) = (&mut self.expr, &mut self.occ);
         for q in std::mem::take(&mut occ[p as usize]) {
             let Some((qt, qc)) = expr[q as usize].as_mut() else {
                 continue;
@@ -225,6 +213,27 @@ pub fn eliminate(
         }
         expr[p as usize] = Some((e_terms, e_c));
     }
+}
+
+/// The pivot of a reduced relation: among the terms within half the largest |coefficient|, the lowest priority,
+/// then the largest |coefficient|, then the highest index.
+fn pivot(terms: &[(u32, f64)], priority: &[u8]) -> Result<(u32, f64)> {
+    let amax = terms.iter().fold(0.0f64, |m, t| m.max(t.1.abs()));
+    let &(p, ap) = terms
+        .iter()
+        .filter(|t| t.1.abs() >= 0.5 * amax)
+        .min_by(|x, y| {
+            (priority[x.0 as usize], -x.1.abs(), std::cmp::Reverse(x.0))
+                .partial_cmp(&(priority[y.0 as usize], -y.1.abs(), std::cmp::Reverse(y.0)))
+                .unwrap_or(std::cmp::Ordering::Equal)
+        })
+        .ok_or_else(|| Problem::new(ProblemKind::Internal, "no pivot in a non-empty relation"))?;
+    Ok((p, ap))
+}
+
+/// x = N·y + c from the expressions of the eliminated variables (the free ones numbered in order as y).
+fn reduction(expr: &[Option<Expr>], redundant: usize) -> Result<Reduction> {
+    let n_x = expr.len();
     let mut y_of_x = vec![u32::MAX; n_x];
     let mut x_of_y = Vec::new();
     for j in 0..n_x {
@@ -266,6 +275,49 @@ pub fn eliminate(
         x_of_y,
         redundant,
     })
+}
+
+/// Eliminates the relations over n_x variables. `priority[j]`: higher keeps x_j free when pivots tie.
+/// `tol`: relations whose reduced form has no coefficient above 1e-12 are redundant if |rhs| ≤ tol.
+pub fn eliminate(
+    n_x: usize,
+    relations: &[Relation],
+    priority: &[u8],
+    tol: f64,
+) -> Result<Reduction> {
+    let mut el = Elimination {
+        expr: vec![None; n_x],
+        occ: vec![Vec::new(); n_x],
+        acc: Accumulator {
+            acc: vec![0.0f64; n_x],
+            touched: Vec::new(),
+        },
+    };
+    let mut redundant = 0;
+    for (ri, rel) in relations.iter().enumerate() {
+        // the relation in the currently free variables
+        let (terms, rhs) = el.rewrite(ri, rel)?;
+        if terms.is_empty() {
+            if rhs.abs() <= tol {
+                redundant += 1;
+                continue;
+            }
+            return Err(Problem::new(
+                ProblemKind::Internal,
+                format!("inconsistent constraints: relation {ri} reduces to 0 = {rhs:e}"),
+            ));
+        }
+        let (p, ap) = pivot(&terms, priority)?;
+        let e_terms: Vec<(u32, f64)> = terms
+            .iter()
+            .filter(|t| t.0 != p)
+            .map(|&(j, a)| (j, -a / ap))
+            .collect();
+        let e_c = rhs / ap;
+        // substitute x_p into the expressions that mention it
+        el.substitute(p, e_terms, e_c);
+    }
+    reduction(&el.expr, redundant)
 }
 
 #[cfg(test)]

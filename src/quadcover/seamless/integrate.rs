@@ -86,12 +86,12 @@ impl Layout {
     }
 }
 
-pub fn layout(tm: &TriMesh, topo: &Topology) -> Result<Layout> {
+/// Combing over a BFS dual spanning tree from triangle 0: quarter turns per triangle and the halfedges the tree
+/// crosses.
+fn comb(tm: &TriMesh, topo: &Topology) -> Result<(Vec<i32>, Vec<bool>)> {
     let nt = tm.n_tris();
-    let nh = tm.opp.len();
-    // combing over a BFS dual spanning tree
     let mut k = vec![i32::MIN; nt];
-    let mut tree = vec![false; nh];
+    let mut tree = vec![false; tm.opp.len()];
     let mut q = VecDeque::new();
     k[0] = 0;
     q.push_back(0usize);
@@ -118,21 +118,20 @@ pub fn layout(tm: &TriMesh, topo: &Topology) -> Result<Layout> {
             "the triangulation is not connected ({reached} of {nt} triangles reached)"
         )));
     }
-    let mut rot = vec![0i32; nh];
-    for h in 0..nh {
-        let o = tm.opp[h];
-        if o != NONE {
-            rot[h] = topo.p[h] + k[h / 3] - k[(o / 3) as usize];
-        }
-    }
-    let theta: Vec<f64> = (0..nt)
-        .map(|t| topo.theta[t] + k[t] as f64 * FRAC_PI_2)
-        .collect();
-    // cut graph, pruned
+    Ok((k, tree))
+}
+
+/// The cut graph: interior edges not crossed by the tree, pruned of dangling branches that end neither at a
+/// singularity nor on the boundary.
+fn pruned_cut(
+    tm: &TriMesh,
+    topo: &Topology,
+    tree: &[bool],
+    rot: &[i32],
+    singular: &[bool],
+) -> Result<Vec<bool>> {
+    let nh = tm.opp.len();
     let nv = tm.n_verts();
-    let singular: Vec<bool> = (0..nv as u32)
-        .map(|v| !topo.fans.boundary[v as usize] && topo.count(tm, v) != 4)
-        .collect();
     let mut cut: Vec<bool> = (0..nh).map(|h| tm.opp[h] != NONE && !tree[h]).collect();
     let mut deg = vec![0u32; nv];
     for h in 0..nh {
@@ -168,6 +167,13 @@ pub fn layout(tm: &TriMesh, topo: &Topology) -> Result<Layout> {
             stack.push(y);
         }
     }
+    Ok(cut)
+}
+
+/// The scalar variables: corners merged across tree and pruned edges, then the u (or v) of the two ends of every
+/// constrained edge merged along its isoline. Returns (corner_var, n_vars, along).
+fn variables(tm: &TriMesh, theta: &[f64], cut: &[bool]) -> (Vec<[u32; 2]>, usize, Vec<i8>) {
+    let nh = tm.opp.len();
     // corners merged across tree and pruned edges
     let mut uf = UnionFind::new(nh);
     for h in 0..nh as u32 {
@@ -201,8 +207,19 @@ pub fn layout(tm: &TriMesh, topo: &Topology) -> Result<Layout> {
     let corner_var: Vec<[u32; 2]> = (0..nh)
         .map(|c| [svar[2 * cls[c] as usize], svar[2 * cls[c] as usize + 1]])
         .collect();
+    (corner_var, n_vars, along)
+}
+
+/// Elimination priority per variable: 3 at corners and singular vertices, 2 on the boundary and features, else 0.
+fn priorities(
+    tm: &TriMesh,
+    topo: &Topology,
+    singular: &[bool],
+    corner_var: &[[u32; 2]],
+    n_vars: usize,
+) -> Vec<u8> {
     let mut priority = vec![0u8; n_vars];
-    for c in 0..nh as u32 {
+    for c in 0..tm.opp.len() as u32 {
         let v = tm.from(c) as usize;
         let pr = if tm.corner[v] || singular[v] {
             3
@@ -215,9 +232,18 @@ pub fn layout(tm: &TriMesh, topo: &Topology) -> Result<Layout> {
             priority[s as usize] = priority[s as usize].max(pr);
         }
     }
-    // seam relations: U'(B) − U'(A) = R^r (U(B) − U(A)) on every cut edge
+    priority
+}
+
+/// Seam relations: U'(B) − U'(A) = R^r (U(B) − U(A)) on every cut edge, two per edge.
+fn seam_relations(
+    tm: &TriMesh,
+    rot: &[i32],
+    cut: &[bool],
+    corner_var: &[[u32; 2]],
+) -> Vec<Relation> {
     let mut relations = Vec::new();
-    for h in 0..nh as u32 {
+    for h in 0..tm.opp.len() as u32 {
         let o = tm.opp[h as usize];
         if o == NONE || h > o || !cut[h as usize] {
             continue;
@@ -238,13 +264,45 @@ pub fn layout(tm: &TriMesh, topo: &Topology) -> Result<Layout> {
             relations.push(Relation::new(terms, 0.0));
         }
     }
+    relations
+}
+
+/// The corner pinned at (0, 0): the outgoing corner of the first corner vertex, else of the first boundary vertex.
+fn pinned_corner(tm: &TriMesh, topo: &Topology) -> Result<u32> {
     let pin_vertex = tm
         .corners
         .first()
         .copied()
-        .or_else(|| (0..nv as u32).find(|&v| topo.fans.boundary[v as usize]))
+        .or_else(|| (0..tm.n_verts() as u32).find(|&v| topo.fans.boundary[v as usize]))
         .ok_or_else(|| internal("no boundary vertex to pin"))?;
-    let pin_corner = topo.fans.out[pin_vertex as usize];
+    Ok(topo.fans.out[pin_vertex as usize])
+}
+
+pub fn layout(tm: &TriMesh, topo: &Topology) -> Result<Layout> {
+    let nt = tm.n_tris();
+    let nh = tm.opp.len();
+    // combing over a BFS dual spanning tree
+    let (k, tree) = comb(tm, topo)?;
+    let mut rot = vec![0i32; nh];
+    for h in 0..nh {
+        let o = tm.opp[h];
+        if o != NONE {
+            rot[h] = topo.p[h] + k[h / 3] - k[(o / 3) as usize];
+        }
+    }
+    let theta: Vec<f64> = (0..nt)
+        .map(|t| topo.theta[t] + k[t] as f64 * FRAC_PI_2)
+        .collect();
+    // cut graph, pruned
+    let nv = tm.n_verts();
+    let singular: Vec<bool> = (0..nv as u32)
+        .map(|v| !topo.fans.boundary[v as usize] && topo.count(tm, v) != 4)
+        .collect();
+    let cut = pruned_cut(tm, topo, &tree, &rot, &singular)?;
+    let (corner_var, n_vars, along) = variables(tm, &theta, &cut);
+    let priority = priorities(tm, topo, &singular, &corner_var, n_vars);
+    let mut relations = seam_relations(tm, &rot, &cut, &corner_var);
+    let pin_corner = pinned_corner(tm, topo)?;
     for s in corner_var[pin_corner as usize] {
         relations.push(Relation::new(vec![(s, 1.0)], 0.0));
     }

@@ -394,32 +394,12 @@ fn newton(
     Ok(it)
 }
 
-/// Moves the variables of the triangles within `rings` vertex rings of the flipped ones (every variable with
-/// `rings` None) to remove the flips, with every relation kept. Projected Newton (per-triangle Hessians made
-/// positive semi-definite, one symbolic factorisation) inside the paper's ε schedule.
-pub fn untangle(
-    tm: &TriMesh,
-    lay: &Layout,
-    red: &Reduction,
-    x0: &[f64],
-    rings: Option<usize>,
-    budget: &Budget,
-) -> Result<Untangled> {
-    let nt = tm.n_tris();
-    let uv0 = corner_uv(lay, x0);
-    let fl = flipped(&uv0);
-    if fl.is_empty() {
-        return Ok(Untangled {
-            x: x0.to_vec(),
-            flipped: 0,
-            iterations: 0,
-        });
-    }
-    // region: vertex rings around the flips
-    let mut in_region = vec![rings.is_none(); nt];
+/// Triangles within `k` vertex rings of the flipped ones `fl` (every triangle with `rings` None).
+fn region(tm: &TriMesh, fl: &[usize], rings: Option<usize>) -> Vec<bool> {
+    let mut in_region = vec![rings.is_none(); tm.n_tris()];
     if let Some(k) = rings {
         let vt = super::integrate::vertex_triangles(tm);
-        let mut front = fl.clone();
+        let mut front = fl.to_vec();
         for &t in &front {
             in_region[t] = true;
         }
@@ -431,12 +411,15 @@ pub fn untangle(
             }
         }
     }
-    let xs_of = |t: usize| lay.tri_vars(t);
-    // moving y: those of region triangles
+    in_region
+}
+
+/// The y the region's triangles depend on, in order of first use: (position in z per y or u32::MAX, the y).
+fn moving_y(lay: &Layout, red: &Reduction, in_region: &[bool]) -> (Vec<u32>, Vec<u32>) {
     let mut pos_of_y = vec![u32::MAX; red.n_y];
     let mut free = Vec::new();
-    for t in (0..nt).filter(|&t| in_region[t]) {
-        for x in xs_of(t) {
+    for t in (0..in_region.len()).filter(|&t| in_region[t]) {
+        for x in lay.tri_vars(t) {
             for &(j, _) in &red.rows[x as usize] {
                 if pos_of_y[j as usize] == u32::MAX {
                     pos_of_y[j as usize] = free.len() as u32;
@@ -445,6 +428,45 @@ pub fn untangle(
             }
         }
     }
+    (pos_of_y, free)
+}
+
+/// Inverse reference matrix and reference area of triangle t: the triangle turned by −θ', through the target
+/// model, scaled by 1/h.
+fn reference(tm: &TriMesh, lay: &Layout, t: usize) -> ([[f64; 2]; 2], f64) {
+    let th = lay.theta[t];
+    let (c, s) = (th.cos(), th.sin());
+    let p = tm.tris[t].map(|v| tm.verts[v as usize]);
+    // the integration's target: ∇u = M a/h, ∇v = M b/h (target model M: local size, multi-geometry), so the
+    // reference of an edge d is (a·Mᵀd, b·Mᵀd)/h
+    let m = lay.target.as_ref().and_then(|m| m.get(t)).copied();
+    let r = |q: [f64; 2]| -> [f64; 2] {
+        let d0 = [q[0] - p[0][0], q[1] - p[0][1]];
+        let d = match m {
+            Some(m) => [
+                m[0][0] * d0[0] + m[1][0] * d0[1],
+                m[0][1] * d0[0] + m[1][1] * d0[1],
+            ],
+            None => d0,
+        };
+        [(c * d[0] + s * d[1]) / tm.h, (-s * d[0] + c * d[1]) / tm.h]
+    };
+    let (r1, r2) = (r(p[1]), r(p[2]));
+    let det = r1[0] * r2[1] - r2[0] * r1[1];
+    // M = [r1 r2] (columns); its inverse
+    let mi = [[r2[1] / det, -r2[0] / det], [-r1[1] / det, r1[0] / det]];
+    (mi, 0.5 * det)
+}
+
+/// The energy of the moving y: every triangle touched by one, and the x rows that depend on one.
+fn energy_problem<'a>(
+    tm: &TriMesh,
+    lay: &Layout,
+    red: &'a Reduction,
+    x0: &[f64],
+    in_region: &[bool],
+) -> Problem2<'a> {
+    let (pos_of_y, free) = moving_y(lay, red, in_region);
     // energy triangles: every triangle touched by a moving y
     let mut dep = vec![false; red.n_x];
     let mut dep_x = Vec::new();
@@ -455,56 +477,40 @@ pub fn untangle(
         }
     }
     let mut tris = Vec::new();
-    for t in 0..nt {
-        let xs = xs_of(t);
+    for t in 0..tm.n_tris() {
+        let xs = lay.tri_vars(t);
         if !xs.iter().any(|&x| dep[x as usize]) {
             continue;
         }
-        let th = lay.theta[t];
-        let (c, s) = (th.cos(), th.sin());
-        let p = tm.tris[t].map(|v| tm.verts[v as usize]);
-        // the integration's target: ∇u = M a/h, ∇v = M b/h (target model M: local size, multi-geometry), so the
-        // reference of an edge d is (a·Mᵀd, b·Mᵀd)/h
-        let m = lay.target.as_ref().and_then(|m| m.get(t)).copied();
-        let r = |q: [f64; 2]| -> [f64; 2] {
-            let d0 = [q[0] - p[0][0], q[1] - p[0][1]];
-            let d = match m {
-                Some(m) => [
-                    m[0][0] * d0[0] + m[1][0] * d0[1],
-                    m[0][1] * d0[0] + m[1][1] * d0[1],
-                ],
-                None => d0,
-            };
-            [(c * d[0] + s * d[1]) / tm.h, (-s * d[0] + c * d[1]) / tm.h]
-        };
-        let (r1, r2) = (r(p[1]), r(p[2]));
-        let det = r1[0] * r2[1] - r2[0] * r1[1];
-        // M = [r1 r2] (columns); its inverse
-        let mi = [[r2[1] / det, -r2[0] / det], [-r1[1] / det, r1[0] / det]];
-        tris.push((xs, mi, 0.5 * det));
+        let (mi, area) = reference(tm, lay, t);
+        tris.push((xs, mi, area));
     }
     let y0 = red.restrict(x0);
-    let mut pb = Problem2 {
+    Problem2 {
         red,
         tris,
-        free: free.clone(),
+        free,
         pos_of_y,
         x: x0.to_vec(),
         dep_x,
-        y: y0.clone(),
-    };
-    let mut z: Vec<f64> = free.iter().map(|&j| y0[j as usize]).collect();
+        y: y0,
+    }
+}
+
+/// The paper's ε schedule around damped Newton from z, until the map is positive and the energy settles or the
+/// worst triangle stalls at the ε floor; returns the Newton iterations.
+fn eps_schedule(pb: &mut Problem2, z: &mut [f64], budget: &Budget) -> Result<usize> {
     let pattern = pb.hessian_pattern(z.len());
     let npat = pattern.len() - z.len();
     let mut solver = SpdSolver::new(z.len(), &pattern)?;
-    let (_, dmin0) = pb.eval(&z, 1.0, None);
+    let (_, dmin0) = pb.eval(z, 1.0, None);
     let mut eps = (1e-10 + 0.04 * dmin0.min(0.0).powi(2)).sqrt();
     let mut iterations = 0;
     let (mut best_dmin, mut stalled) = (f64::NEG_INFINITY, 0);
     for _outer in 0..60 {
-        let e_prev = pb.eval(&z, eps, None).0;
-        iterations += newton(&mut pb, &mut z, eps, &mut solver, npat, 12, budget)?;
-        let (e, dmin) = pb.eval(&z, eps, None);
+        let e_prev = pb.eval(z, eps, None).0;
+        iterations += newton(pb, z, eps, &mut solver, npat, 12, budget)?;
+        let (e, dmin) = pb.eval(z, eps, None);
         let sigma = (1.0 - e / e_prev).max(SIGMA_MIN);
         let mu = (1.0 - sigma) * chi(dmin, eps);
         eps = if dmin < mu {
@@ -529,6 +535,35 @@ pub fn untangle(
             break;
         }
     }
+    Ok(iterations)
+}
+
+/// Moves the variables of the triangles within `rings` vertex rings of the flipped ones (every variable with
+/// `rings` None) to remove the flips, with every relation kept. Projected Newton (per-triangle Hessians made
+/// positive semi-definite, one symbolic factorisation) inside the paper's ε schedule.
+pub fn untangle(
+    tm: &TriMesh,
+    lay: &Layout,
+    red: &Reduction,
+    x0: &[f64],
+    rings: Option<usize>,
+    budget: &Budget,
+) -> Result<Untangled> {
+    let uv0 = corner_uv(lay, x0);
+    let fl = flipped(&uv0);
+    if fl.is_empty() {
+        return Ok(Untangled {
+            x: x0.to_vec(),
+            flipped: 0,
+            iterations: 0,
+        });
+    }
+    // region: vertex rings around the flips
+    let in_region = region(tm, &fl, rings);
+    // moving y: those of region triangles
+    let mut pb = energy_problem(tm, lay, red, x0, &in_region);
+    let mut z: Vec<f64> = pb.free.iter().map(|&j| pb.y[j as usize]).collect();
+    let iterations = eps_schedule(&mut pb, &mut z, budget)?;
     pb.set(&z);
     let x = pb.x.clone();
     let n = flipped(&corner_uv(lay, &x)).len();
