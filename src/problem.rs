@@ -149,6 +149,10 @@ impl Problem {
             retry_after: None,
         }
     }
+    /// A bug: a stage found its own invariant broken (answered 500, logged).
+    pub fn internal(detail: impl Into<String>) -> Self {
+        Problem::new(ProblemKind::Internal, detail)
+    }
     /// A reason about the query parameter `name` (`?name=`).
     pub fn in_query(kind: ProblemKind, name: &str, reason: impl Into<String>) -> Self {
         let reason = reason.into();

@@ -1,7 +1,7 @@
 //! Sparse SPD solves: a fixed sparsity pattern given once as (row, col) pairs of the lower triangle, faer's
 //! symbolic Cholesky (AMD ordering) computed once, numeric refactorisation for every new set of values.
 
-use crate::problem::{Problem, ProblemKind, Result};
+use crate::problem::{Problem, Result};
 use faer::dyn_stack::{MemBuffer, MemStack, StackReq};
 use faer::sparse::linalg::cholesky::{
     factorize_symbolic_cholesky, CholeskySymbolicParams, LltRef, SymbolicCholesky,
@@ -10,11 +10,8 @@ use faer::sparse::linalg::cholesky::{
 use faer::sparse::{Argsort, Pair, SparseColMat, SymbolicSparseColMat};
 use faer::{Conj, MatMut, Par, Side};
 
-fn internal(what: &str, e: impl std::fmt::Debug) -> Problem {
-    Problem::new(
-        ProblemKind::Internal,
-        format!("sparse solver: {what}: {e:?}"),
-    )
+fn solver_error(what: &str, e: impl std::fmt::Debug) -> Problem {
+    Problem::internal(format!("sparse solver: {what}: {e:?}"))
 }
 
 /// A symmetric positive definite system with a fixed pattern. Entries are given as a list of lower-triangle
@@ -40,21 +37,21 @@ impl SpdSolver {
             })
             .collect();
         let (pattern, argsort) = SymbolicSparseColMat::try_new_from_indices(n, n, &pairs)
-            .map_err(|e| internal("pattern", e))?;
+            .map_err(|e| solver_error("pattern", e))?;
         let symbolic = factorize_symbolic_cholesky(
             pattern.as_ref(),
             Side::Lower,
             SymmetricOrdering::Amd,
             CholeskySymbolicParams::default(),
         )
-        .map_err(|e| internal("symbolic factorisation", e))?;
+        .map_err(|e| solver_error("symbolic factorisation", e))?;
         let lval = vec![0.0; symbolic.len_val()];
         let par = Par::Seq;
         let req = StackReq::any_of(&[
             symbolic.factorize_numeric_llt_scratch::<f64>(par, Default::default()),
             symbolic.solve_in_place_scratch::<f64>(2, par),
         ]);
-        let mem = MemBuffer::try_new(req).map_err(|e| internal("workspace", e))?;
+        let mem = MemBuffer::try_new(req).map_err(|e| solver_error("workspace", e))?;
         Ok(SpdSolver {
             n,
             pattern,
@@ -72,7 +69,7 @@ impl SpdSolver {
     pub fn factor(&mut self, values: &[f64]) -> Result<()> {
         self.factored = false;
         let a = SparseColMat::new_from_argsort(self.pattern.clone(), &self.argsort, values)
-            .map_err(|e| internal("values", e))?;
+            .map_err(|e| solver_error("values", e))?;
         self.symbolic
             .factorize_numeric_llt::<f64>(
                 &mut self.lval,
@@ -83,7 +80,7 @@ impl SpdSolver {
                 MemStack::new(&mut self.mem),
                 Default::default(),
             )
-            .map_err(|e| internal("the matrix is not positive definite", e))?;
+            .map_err(|e| solver_error("the matrix is not positive definite", e))?;
         self.factored = true;
         Ok(())
     }
@@ -94,7 +91,7 @@ impl SpdSolver {
     /// Solves for `k` ≤ 2 right-hand sides stored one after the other.
     pub fn solve_cols(&mut self, rhs: &mut [f64], k: usize) -> Result<()> {
         if k > 2 {
-            return Err(internal("solve", "more than 2 columns: use solve_many"));
+            return Err(solver_error("solve", "more than 2 columns: use solve_many"));
         }
         self.solve_in(rhs, k, None)
     }
@@ -105,12 +102,12 @@ impl SpdSolver {
             return self.solve_in(rhs, k, None);
         }
         let req = self.symbolic.solve_in_place_scratch::<f64>(k, Par::Seq);
-        let mut mem = MemBuffer::try_new(req).map_err(|e| internal("workspace", e))?;
+        let mut mem = MemBuffer::try_new(req).map_err(|e| solver_error("workspace", e))?;
         self.solve_in(rhs, k, Some(&mut mem))
     }
     fn solve_in(&mut self, rhs: &mut [f64], k: usize, mem: Option<&mut MemBuffer>) -> Result<()> {
         if !self.factored || rhs.len() != k * self.n {
-            return Err(internal(
+            return Err(solver_error(
                 "solve",
                 "called before a successful factorisation or with a wrong length",
             ));

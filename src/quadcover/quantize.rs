@@ -5,7 +5,7 @@
 
 use crate::budget::Budget;
 use crate::mesh::trimesh::{TriMesh, NONE};
-use crate::problem::{Problem, ProblemKind, Result};
+use crate::problem::{Problem, Result};
 use crate::quadcover::seamless::constraints::Relation;
 use crate::quadcover::seamless::integrate::{
     corner_uv, flipped, integrate, rot_matrix, uv_det, Integrator, Layout, PenalizedIntegrator,
@@ -264,10 +264,6 @@ const PENALTY: f64 = 1e7;
 
 /// Largest sum of rounding errors in one batch before it is tried (halved while it adds flips).
 const BATCH_ERROR: f64 = 1.0;
-
-fn internal(m: impl Into<String>) -> Problem {
-    Problem::new(ProblemKind::Internal, m)
-}
 
 /// The integer candidates, in priority order (chains, singular vertices, corners, cut translations), deduplicated.
 fn candidates(tm: &TriMesh, so: &SeamlessOutcome) -> Vec<Form> {
@@ -808,7 +804,7 @@ pub fn quantize(so: &SeamlessOutcome, budget: &Budget, soft: bool) -> Result<Qua
         .fold(0.0, f64::max);
     diag.uv_area = (0..tm.n_tris()).map(|t| 0.5 * uv_det(&uv, t)).sum();
     if !diag.uv_area.is_finite() {
-        return Err(internal("quantization produced a non-finite map"));
+        return Err(Problem::internal("quantization produced a non-finite map"));
     }
     let flipped_at = flipped(&uv).iter().map(|&t| tm.centroid(t)).collect();
     Ok(Quantized {

@@ -14,7 +14,7 @@ use crate::mesh::linalg::mat2;
 use crate::mesh::linalg::SpdSolver;
 use crate::mesh::trimesh::gradients;
 use crate::mesh::trimesh::{TriMesh, NONE};
-use crate::problem::{Problem, ProblemKind, Result};
+use crate::problem::{Problem, Result};
 use crate::quadcover::field::topology::Topology;
 use std::collections::VecDeque;
 use std::f64::consts::FRAC_PI_2;
@@ -67,10 +67,6 @@ pub struct Layout {
     pub target: Option<Vec<[[f64; 2]; 2]>>,
 }
 
-fn internal(msg: impl Into<String>) -> Problem {
-    Problem::new(ProblemKind::Internal, msg)
-}
-
 impl Layout {
     /// The u variables of triangle t's three corners, then its v variables.
     pub fn tri_vars(&self, t: usize) -> [u32; 6] {
@@ -114,7 +110,7 @@ fn comb(tm: &TriMesh, topo: &Topology) -> Result<(Vec<i32>, Vec<bool>)> {
         }
     }
     if reached != nt {
-        return Err(internal(format!(
+        return Err(Problem::internal(format!(
             "the triangulation is not connected ({reached} of {nt} triangles reached)"
         )));
     }
@@ -149,11 +145,11 @@ fn pruned_cut(
             continue;
         }
         let Some(h) = topo.fans.fan(tm, x).into_iter().find(|&h| cut[h as usize]) else {
-            return Err(internal(format!("cut graph degree of vertex {x} is wrong")));
+            return Err(Problem::internal(format!("cut graph degree of vertex {x} is wrong")));
         };
         let o = tm.opp[h as usize];
         if rot[h as usize].rem_euclid(4) != 0 {
-            return Err(internal(format!(
+            return Err(Problem::internal(format!(
                 "a pruned cut edge at vertex {x} has rotation {}",
                 rot[h as usize]
             )));
@@ -274,7 +270,7 @@ fn pinned_corner(tm: &TriMesh, topo: &Topology) -> Result<u32> {
         .first()
         .copied()
         .or_else(|| (0..tm.n_verts() as u32).find(|&v| topo.fans.boundary[v as usize]))
-        .ok_or_else(|| internal("no boundary vertex to pin"))?;
+        .ok_or_else(|| Problem::internal("no boundary vertex to pin"))?;
     Ok(topo.fans.out[pin_vertex as usize])
 }
 
@@ -389,7 +385,7 @@ impl Integrator {
             bloc.push(bl);
         }
         if let Some(y) = diag.iter().position(|&d| !d) {
-            return Err(internal(format!(
+            return Err(Problem::internal(format!(
                 "reduced variable {y} appears in no triangle"
             )));
         }
@@ -590,7 +586,7 @@ pub fn integrate(
             w[t] = (w[t] * REWEIGHT_FLIPPED).min(WEIGHT_CAP);
         }
     }
-    best.ok_or_else(|| internal("no integration"))
+    best.ok_or_else(|| Problem::internal("no integration"))
 }
 
 /// Soft integer targets for the greedy rounding of quantization: the same integration with penalty terms

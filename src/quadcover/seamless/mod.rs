@@ -8,7 +8,7 @@ pub mod untangle;
 use crate::budget::Budget;
 use crate::mesh::trimesh::TriMesh;
 use crate::multi::Steps;
-use crate::problem::{Problem, ProblemKind, Result};
+use crate::problem::{Problem, Result};
 use crate::quadcover::field::corner_angle;
 use crate::quadcover::field::cross::cross_field;
 use crate::quadcover::field::prep::try_prepare;
@@ -55,17 +55,13 @@ fn ms(t: Instant) -> f64 {
     t.elapsed().as_secs_f64() * 1e3
 }
 
-fn internal(msg: impl Into<String>) -> Problem {
-    Problem::new(ProblemKind::Internal, msg)
-}
-
 fn check_ph(tm: &TriMesh, topo: &Topology, when: &str) -> Result<()> {
     let ok = topo.poincare_hopf(tm);
     debug_assert!(ok, "Poincaré–Hopf fails {when}");
     if ok {
         Ok(())
     } else {
-        Err(internal(format!("Poincaré–Hopf fails {when}")))
+        Err(Problem::internal(format!("Poincaré–Hopf fails {when}")))
     }
 }
 
