@@ -65,23 +65,11 @@ pub fn case_files(dir: &Path) -> Result<Vec<std::path::PathBuf>, String> {
     Ok(files)
 }
 
+/// `quadmesh bench DIR`: the per-case table, then the summary (see the module doc).
 pub fn run(dir: &Path, repeat: usize) -> Result<String, String> {
     let files = case_files(dir)?;
     let mut out = String::new();
-    let cores = std::thread::available_parallelism()
-        .map(|n| n.get())
-        .unwrap_or(1);
-    let _ = writeln!(
-        out,
-        "# quadmesh bench: {} cases in {}, median of {repeat} runs, {cores} cores",
-        files.len(),
-        dir.display()
-    );
-    let _ = writeln!(
-        out,
-        "{:<20} {:<10} {:>6} {:>7} {:>6} {:>6} {:>5} {:>6} {:>8} | {:<9} {:>6} {:>6} {:>5} {:>8} | stage ms (quadcover run) | fallback",
-        "case", "algorithm", "quads", "q/A/h2", "minSJ", "meanSJ", "irreg", "hd/h", "ms", "baseline", "quads", "minSJ", "irreg", "ms"
-    );
+    write_header(&mut out, dir, files.len(), repeat);
     let mut qc = Column::default();
     let mut ts = Column::default();
     for f in &files {
@@ -115,68 +103,110 @@ pub fn run(dir: &Path, repeat: usize) -> Result<String, String> {
                     continue;
                 }
             };
-            let m = last;
-            let a = &m.answer;
-            let q = &a.quality;
-            let irr = (q.irregular_interior + q.irregular_boundary) as f64;
             let col = if k == 0 { &mut qc } else { &mut ts };
-            let valid = q.figures.inverted == 0
-                && q.figures.flat == 0
-                && a.diagnostics.fallback_reason.is_none();
-            if valid {
-                col.ok += 1;
-            }
-            col.sj.push(q.figures.min_scaled_jacobian);
-            col.irr.push(irr);
-            col.ms.push(ms);
+            let irr = col.add(&last.answer, ms);
             if k == 0 {
-                let h = a.diagnostics.target_edge_length;
-                let area: f64 = a
-                    .quads
-                    .iter()
-                    .map(|qq| crate::mesh::geom::loop_area(&qq.map(|i| a.vertices[i as usize])))
-                    .sum();
-                parts[0] = format!(
-                    "{:<10} {:>6} {:>7.2} {:>6.3} {:>6.3} {:>5} {:>6.3} {:>8.1}",
-                    a.diagnostics.algorithm,
-                    a.quads.len(),
-                    a.quads.len() as f64 / (area / (h * h)),
-                    q.figures.min_scaled_jacobian,
-                    q.figures.mean_scaled_jacobian,
-                    irr,
-                    q.boundary_hausdorff_rel,
-                    ms
-                );
-                // stage times of the last run, then the fallback reason if any
-                let stages: Vec<String> = a
-                    .timings_ms
-                    .iter()
-                    .filter(|(_, &v)| v >= 0.05)
-                    .map(|(k, v)| format!("{k}={v:.1}"))
-                    .collect();
-                fallback = format!(
-                    "{}{}",
-                    stages.join(" "),
-                    a.diagnostics
-                        .fallback_reason
-                        .as_ref()
-                        .map(|r| format!(" | fallback: {r}"))
-                        .unwrap_or_default()
-                );
+                (parts[0], fallback) = quadcover_part(&last.answer, irr, ms);
             } else {
-                parts[1] = format!(
-                    "{:<9} {:>6} {:>6.3} {:>5} {:>8.1}",
-                    "tri-split",
-                    a.quads.len(),
-                    q.figures.min_scaled_jacobian,
-                    irr,
-                    ms
-                );
+                parts[1] = baseline_part(&last.answer, irr, ms);
             }
         }
         let _ = writeln!(out, "{name:<20} {} | {} | {fallback}", parts[0], parts[1]);
     }
-    let n = files.len();
+    write_summary(&mut out, files.len(), &mut qc, &mut ts);
+    Ok(out)
+}
+
+/// The title line and the column heads.
+fn write_header(out: &mut String, dir: &Path, cases: usize, repeat: usize) {
+    let cores = std::thread::available_parallelism()
+        .map(|n| n.get())
+        .unwrap_or(1);
+    let _ = writeln!(
+        out,
+        "# quadmesh bench: {} cases in {}, median of {repeat} runs, {cores} cores",
+        cases,
+        dir.display()
+    );
+    let _ = writeln!(
+        out,
+        "{:<20} {:<10} {:>6} {:>7} {:>6} {:>6} {:>5} {:>6} {:>8} | {:<9} {:>6} {:>6} {:>5} {:>8} | stage ms (quadcover run) | fallback",
+        "case", "algorithm", "quads", "q/A/h2", "minSJ", "meanSJ", "irreg", "hd/h", "ms", "baseline", "quads", "minSJ", "irreg", "ms"
+    );
+}
+
+impl Column {
+    /// Counts an answer meshed in `ms` into the column; its irregular vertices.
+    fn add(&mut self, a: &crate::request::MeshAnswer, ms: f64) -> f64 {
+        let q = &a.quality;
+        let irr = (q.irregular_interior + q.irregular_boundary) as f64;
+        let valid = q.figures.inverted == 0
+            && q.figures.flat == 0
+            && a.diagnostics.fallback_reason.is_none();
+        if valid {
+            self.ok += 1;
+        }
+        self.sj.push(q.figures.min_scaled_jacobian);
+        self.irr.push(irr);
+        self.ms.push(ms);
+        irr
+    }
+}
+
+/// The quadcover columns of a case's row, and its stage times and fallback reason.
+fn quadcover_part(a: &crate::request::MeshAnswer, irr: f64, ms: f64) -> (String, String) {
+    let q = &a.quality;
+    let h = a.diagnostics.target_edge_length;
+    let area: f64 = a
+        .quads
+        .iter()
+        .map(|qq| crate::mesh::geom::loop_area(&qq.map(|i| a.vertices[i as usize])))
+        .sum();
+    let part = format!(
+        "{:<10} {:>6} {:>7.2} {:>6.3} {:>6.3} {:>5} {:>6.3} {:>8.1}",
+        a.diagnostics.algorithm,
+        a.quads.len(),
+        a.quads.len() as f64 / (area / (h * h)),
+        q.figures.min_scaled_jacobian,
+        q.figures.mean_scaled_jacobian,
+        irr,
+        q.boundary_hausdorff_rel,
+        ms
+    );
+    // stage times of the last run, then the fallback reason if any
+    let stages: Vec<String> = a
+        .timings_ms
+        .iter()
+        .filter(|(_, &v)| v >= 0.05)
+        .map(|(k, v)| format!("{k}={v:.1}"))
+        .collect();
+    let fallback = format!(
+        "{}{}",
+        stages.join(" "),
+        a.diagnostics
+            .fallback_reason
+            .as_ref()
+            .map(|r| format!(" | fallback: {r}"))
+            .unwrap_or_default()
+    );
+    (part, fallback)
+}
+
+/// The tri-split baseline columns of a case's row.
+fn baseline_part(a: &crate::request::MeshAnswer, irr: f64, ms: f64) -> String {
+    let q = &a.quality;
+    format!(
+        "{:<9} {:>6} {:>6.3} {:>5} {:>8.1}",
+        "tri-split",
+        a.quads.len(),
+        q.figures.min_scaled_jacobian,
+        irr,
+        ms
+    )
+}
+
+/// The summary table over `n` cases.
+fn write_summary(out: &mut String, n: usize, qc: &mut Column, ts: &mut Column) {
     let _ = writeln!(out);
     let _ = writeln!(
         out,
@@ -206,7 +236,6 @@ pub fn run(dir: &Path, repeat: usize) -> Result<String, String> {
         median(&mut qc.ms),
         median(&mut ts.ms)
     );
-    Ok(out)
 }
 
 /// `quadmesh bench --deform DIR`: every case with steps, single-geometry (`steps_mode` evaluate) beside

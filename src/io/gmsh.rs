@@ -13,7 +13,7 @@
 //!   (time k, time-step index k - 1, components dx dy 0): gmsh merges them into one view with K time steps.
 
 use super::{bbox, displacement, push_f64, Export};
-use crate::request::Pt;
+use crate::request::{MeshAnswer, Pt};
 use std::collections::HashMap;
 use std::fmt::Write;
 
@@ -51,11 +51,21 @@ pub fn write_msh(e: &Export) -> String {
     let a = e.answer;
     let nv = a.vertices.len();
     let mut out = String::with_capacity(64 * nv + 64 * a.quads.len() + 1024);
-    let vert = |v: u32| -> Option<&Pt> { a.vertices.get(v as usize) };
 
     out.push_str("$MeshFormat\n4.1 0 8\n$EndMeshFormat\n");
+    write_physical_names(&mut out, e);
+    write_entities(&mut out, e);
+    write_nodes(&mut out, a);
+    let elements = write_elements(&mut out, e);
+    if !a.quads.is_empty() && e.scaled_jacobian.len() == a.quads.len() {
+        write_scaled_jacobian(&mut out, e, &elements);
+    }
+    write_displacements(&mut out, a);
+    out
+}
 
-    // Physical names.
+/// Physical names: the corners, the chains, the surface.
+fn write_physical_names(out: &mut String, e: &Export) {
     let _ = writeln!(
         out,
         "$PhysicalNames\n{}",
@@ -69,25 +79,29 @@ pub fn write_msh(e: &Export) -> String {
     }
     let _ = writeln!(out, "2 1 {}", quoted("surface"));
     out.push_str("$EndPhysicalNames\n");
+}
 
-    // Entities.
+/// Entities: a point per corner, a curve per chain, the surface bounded by the closed chains.
+fn write_entities(out: &mut String, e: &Export) {
+    let a = e.answer;
+    let vert = |v: u32| -> Option<&Pt> { a.vertices.get(v as usize) };
     let _ = writeln!(out, "$Entities\n{} {} 1 0", e.corners.len(), e.chains.len());
     for (i, &v) in e.corners.iter().enumerate() {
         let p = vert(v).copied().unwrap_or([0.0, 0.0]);
         let _ = write!(out, "{} ", i + 1);
-        push_f64(&mut out, p[0]);
+        push_f64(out, p[0]);
         out.push(' ');
-        push_f64(&mut out, p[1]);
+        push_f64(out, p[1]);
         let _ = writeln!(out, " 0 1 {}", i + 1);
     }
     for (j, c) in e.chains.iter().enumerate() {
         let b = bbox(c.vertices.iter().filter_map(|&v| vert(v))).or_else(|| bbox(&c.input));
         let _ = write!(out, "{} ", j + 1);
-        push_bbox(&mut out, b);
+        push_bbox(out, b);
         let _ = writeln!(out, " 1 {} 0", j + 1);
     }
     out.push_str("1 ");
-    push_bbox(&mut out, bbox(&a.vertices));
+    push_bbox(out, bbox(&a.vertices));
     let loops: Vec<usize> = (0..e.chains.len())
         .filter(|&j| e.chains[j].closed)
         .collect();
@@ -96,8 +110,11 @@ pub fn write_msh(e: &Export) -> String {
         let _ = write!(out, " {}", j + 1);
     }
     out.push_str("\n$EndEntities\n");
+}
 
-    // Nodes: one block, the surface.
+/// Nodes: one block, the surface.
+fn write_nodes(out: &mut String, a: &MeshAnswer) {
+    let nv = a.vertices.len();
     if nv == 0 {
         out.push_str("$Nodes\n0 0 0 0\n$EndNodes\n");
     } else {
@@ -106,15 +123,24 @@ pub fn write_msh(e: &Export) -> String {
             let _ = writeln!(out, "{i}");
         }
         for p in &a.vertices {
-            push_f64(&mut out, p[0]);
+            push_f64(out, p[0]);
             out.push(' ');
-            push_f64(&mut out, p[1]);
+            push_f64(out, p[1]);
             out.push_str(" 0\n");
         }
         out.push_str("$EndNodes\n");
     }
+}
 
-    // Elements.
+/// What the element data refers to: the chains' edges and the number of elements.
+struct Elements {
+    edges: Vec<Vec<[u32; 2]>>,
+    count: usize,
+}
+
+/// Elements: the quads, then the chains' edges, then the corner points.
+fn write_elements(out: &mut String, e: &Export) -> Elements {
+    let a = e.answer;
     let edges: Vec<Vec<[u32; 2]>> = e
         .chains
         .iter()
@@ -165,57 +191,64 @@ pub fn write_msh(e: &Export) -> String {
         let _ = writeln!(out, "0 {} 15 1\n{tag} {}", i + 1, v + 1);
     }
     out.push_str("$EndElements\n");
+    Elements { edges, count }
+}
 
-    // Scaled Jacobian: the quads' own, then for every line and point element the minimum over its adjacent
-    // quads (meshio refuses an $ElementData that does not cover every element).
-    if !a.quads.is_empty() && e.scaled_jacobian.len() == a.quads.len() {
-        let mut at_vertex = vec![f64::INFINITY; nv];
-        let mut at_edge: HashMap<(u32, u32), f64> = HashMap::new();
-        for (q, &s) in a.quads.iter().zip(&e.scaled_jacobian) {
-            for i in 0..4 {
-                let (u, v) = (q[i], q[(i + 1) % 4]);
-                if let Some(m) = at_vertex.get_mut(u as usize) {
-                    *m = m.min(s);
-                }
-                let m = at_edge.entry((u.min(v), u.max(v))).or_insert(f64::INFINITY);
+/// Scaled Jacobian: the quads' own, then for every line and point element the minimum over its adjacent
+/// quads (meshio refuses an $ElementData that does not cover every element).
+fn write_scaled_jacobian(out: &mut String, e: &Export, elements: &Elements) {
+    let a = e.answer;
+    let nv = a.vertices.len();
+    let (edges, count) = (&elements.edges, elements.count);
+    let mut at_vertex = vec![f64::INFINITY; nv];
+    let mut at_edge: HashMap<(u32, u32), f64> = HashMap::new();
+    for (q, &s) in a.quads.iter().zip(&e.scaled_jacobian) {
+        for i in 0..4 {
+            let (u, v) = (q[i], q[(i + 1) % 4]);
+            if let Some(m) = at_vertex.get_mut(u as usize) {
                 *m = m.min(s);
             }
+            let m = at_edge.entry((u.min(v), u.max(v))).or_insert(f64::INFINITY);
+            *m = m.min(s);
         }
-        let vertex_value = |v: u32| match at_vertex.get(v as usize) {
-            Some(&m) if m.is_finite() => m,
-            _ => f64::NAN,
-        };
-        let _ = writeln!(
-            out,
-            "$ElementData\n1\n{}\n1\n0\n3\n0\n1\n{count}",
-            quoted("scaled_jacobian")
-        );
-        let mut tag = 0usize;
-        let mut push = |out: &mut String, s: f64| {
-            tag += 1;
-            let _ = write!(out, "{tag} ");
-            push_f64(out, s);
-            out.push('\n');
-        };
-        for &s in &e.scaled_jacobian {
-            push(&mut out, s);
-        }
-        for ed in &edges {
-            for &[u, v] in ed {
-                let s = match at_edge.get(&(u.min(v), u.max(v))) {
-                    Some(&m) if m.is_finite() => m,
-                    _ => vertex_value(u).min(vertex_value(v)),
-                };
-                push(&mut out, s);
-            }
-        }
-        for &v in &e.corners {
-            push(&mut out, vertex_value(v));
-        }
-        out.push_str("$EndElementData\n");
     }
+    let vertex_value = |v: u32| match at_vertex.get(v as usize) {
+        Some(&m) if m.is_finite() => m,
+        _ => f64::NAN,
+    };
+    let _ = writeln!(
+        out,
+        "$ElementData\n1\n{}\n1\n0\n3\n0\n1\n{count}",
+        quoted("scaled_jacobian")
+    );
+    let mut tag = 0usize;
+    let mut push = |out: &mut String, s: f64| {
+        tag += 1;
+        let _ = write!(out, "{tag} ");
+        push_f64(out, s);
+        out.push('\n');
+    };
+    for &s in &e.scaled_jacobian {
+        push(out, s);
+    }
+    for ed in edges {
+        for &[u, v] in ed {
+            let s = match at_edge.get(&(u.min(v), u.max(v))) {
+                Some(&m) if m.is_finite() => m,
+                _ => vertex_value(u).min(vertex_value(v)),
+            };
+            push(out, s);
+        }
+    }
+    for &v in &e.corners {
+        push(out, vertex_value(v));
+    }
+    out.push_str("$EndElementData\n");
+}
 
-    // Displacements, one time step per request step.
+/// Displacements, one time step per request step.
+fn write_displacements(out: &mut String, a: &MeshAnswer) {
+    let nv = a.vertices.len();
     if nv > 0 {
         for k in 1..=a.steps.len() {
             let _ = writeln!(
@@ -227,15 +260,14 @@ pub fn write_msh(e: &Export) -> String {
             for i in 0..nv {
                 let d = displacement(a, k - 1, i);
                 let _ = write!(out, "{} ", i + 1);
-                push_f64(&mut out, d[0]);
+                push_f64(out, d[0]);
                 out.push(' ');
-                push_f64(&mut out, d[1]);
+                push_f64(out, d[1]);
                 out.push_str(" 0\n");
             }
             out.push_str("$EndNodeData\n");
         }
     }
-    out
 }
 
 #[cfg(test)]

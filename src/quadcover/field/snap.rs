@@ -53,6 +53,50 @@ pub fn snap_singularities(
     budget: &Budget,
 ) -> Result<Snapped> {
     let h = tm.h;
+    let plain = plain_boundary(tm, topo);
+    let sing = near_singularities(tm, topo, keep, &plain.verts);
+    let depth = boundary_depth(tm, topo);
+    let mut out = Vec::new();
+    let mut pushed = Vec::new();
+    for (_, s, val) in sing {
+        budget.check(crate::budget::Stage::Topology)?;
+        if topo.count(tm, s) != val {
+            continue; // changed by an earlier snap
+        }
+        let delta = 4 - val;
+        let first = topo.fans.fan(tm, s);
+        // the path cost adds h on reaching a boundary vertex
+        let (dist, par) = topo.dijkstra(tm, s, &first, (CANDIDATE_RADIUS + 1.5) * h);
+        let mv = Move {
+            s,
+            val,
+            delta,
+            dist,
+            par,
+        };
+        let Some((b, n_new)) = best_boundary_vertex(tm, topo, &plain, &mv) else {
+            // no boundary vertex takes it well (a fillet resolved by two or more quads): move the singularity
+            // inwards instead, to a regular vertex about PUSH_TO·h from the boundary
+            if let Some(w) = push_inwards(tm, topo, &depth, &mv) {
+                pushed.push((s, w));
+            }
+            continue;
+        };
+        out.push(snap_onto(tm, topo, &mv, b, n_new));
+    }
+    Ok(Snapped { snaps: out, pushed })
+}
+
+/// The boundary vertices with one sector (corners included) and their domain angles at quad scale.
+struct Plain {
+    /// The vertices, in the order `quad_scale_neighbours` gives them.
+    verts: Vec<u32>,
+    /// Per triangulation vertex: its angle (NaN off `verts`).
+    angle: Vec<f64>,
+}
+
+/// The boundary vertices a singularity may be snapped onto, with their angles to the points about h away.
+fn plain_boundary(tm: &TriMesh, topo: &Topology) -> Plain {
     // boundary vertices with one sector (corners included): (prev, v, next) at quad scale
     let plain: Vec<(u32, u32, u32)> = crate::mesh::boundary::quad_scale_neighbours(tm)
         .into_iter()
@@ -62,7 +106,19 @@ pub fn snap_singularities(
     for &(a, v, b) in &plain {
         angle[v as usize] = crate::mesh::boundary::domain_angle(&tm.verts, a, v, b);
     }
-    let bverts: Vec<u32> = plain.iter().map(|&(_, v, _)| v).collect();
+    let verts: Vec<u32> = plain.iter().map(|&(_, v, _)| v).collect();
+    Plain { verts, angle }
+}
+
+/// The interior valence-3 and valence-5 vertices (not in `keep`) within `SNAP_DISTANCE`·h of a vertex of
+/// `bverts`, as (distance, vertex, valence), nearest first.
+fn near_singularities(
+    tm: &TriMesh,
+    topo: &Topology,
+    keep: &[u32],
+    bverts: &[u32],
+) -> Vec<(f64, u32, i32)> {
+    let h = tm.h;
     let near_boundary = |tm: &TriMesh, s: u32| -> f64 {
         let ps = tm.verts[s as usize];
         bverts
@@ -83,106 +139,123 @@ pub fn snap_singularities(
         .filter(|&(d, _, _)| d <= SNAP_DISTANCE * h)
         .collect();
     sing.sort_by(|a, b| a.0.total_cmp(&b.0));
-    let depth = boundary_depth(tm, topo);
-    let mut out = Vec::new();
-    let mut pushed = Vec::new();
-    for (_, s, val) in sing {
-        budget.check(crate::budget::Stage::Topology)?;
-        if topo.count(tm, s) != val {
-            continue; // changed by an earlier snap
-        }
-        let delta = 4 - val;
-        let first = topo.fans.fan(tm, s);
-        // the path cost adds h on reaching a boundary vertex
-        let (dist, par) = topo.dijkstra(tm, s, &first, (CANDIDATE_RADIUS + 1.5) * h);
-        let ps = tm.verts[s as usize];
-        let mut best: Option<(f64, u32, i32)> = None;
-        for &b in &bverts {
-            if !dist[b as usize].is_finite() {
-                continue;
-            }
-            // a new corner at least CORNER_GAP·h from every other corner: a chain shorter than that collapses
-            let pb = tm.verts[b as usize];
-            if !tm.corner[b as usize]
-                && tm
-                    .corners
-                    .iter()
-                    .any(|&c| geom::dist(tm.verts[c as usize], pb) < CORNER_GAP * h)
-            {
-                continue;
-            }
-            let d = geom::dist(ps, tm.verts[b as usize]);
-            if d > CANDIDATE_RADIUS * h {
-                continue;
-            }
-            let n_new = topo.count(tm, b) - delta;
-            if n_new < 1 {
-                continue;
-            }
-            let q = (angle[b as usize] / n_new as f64).sin();
-            if q < MIN_CORNER_SIN || angle[b as usize] / n_new as f64 >= std::f64::consts::PI {
-                continue;
-            }
-            let score = q - 0.25 * d / h;
-            if best.is_none_or(|(bs, _, _)| score > bs) {
-                best = Some((score, b, n_new));
-            }
-        }
-        let Some((_, b, n_new)) = best else {
-            // no boundary vertex takes it well (a fillet resolved by two or more quads): move the singularity
-            // inwards instead, to a regular vertex about PUSH_TO·h from the boundary
-            let others: Vec<P2> = topo
-                .singularities(tm)
-                .iter()
-                .filter(|&&(x, _)| x != s)
-                .map(|&(x, _)| tm.verts[x as usize])
-                .collect();
-            let mut best: Option<(f64, u32)> = None;
-            for w in 0..tm.n_verts() as u32 {
-                if !dist[w as usize].is_finite()
-                    || topo.fans.boundary[w as usize]
-                    || topo.fans.n_constrained[w as usize] != 0
-                    || topo.count(tm, w) != 4
-                    || depth[w as usize] < PUSH_TO * h
-                {
-                    continue;
-                }
-                let pw = tm.verts[w as usize];
-                if others.iter().any(|&o| geom::dist(o, pw) < h) {
-                    continue;
-                }
-                let score = (depth[w as usize] - PUSH_TO * h).abs() + 0.5 * geom::dist(ps, pw);
-                if best.is_none_or(|(bs, _)| score < bs) {
-                    best = Some((score, w));
-                }
-            }
-            if let Some((_, w)) = best {
-                let path = Topology::path_to(tm, &par, s, w);
-                topo.edit_path(tm, &path, delta);
-                debug_assert_eq!(topo.count(tm, s), 4);
-                debug_assert_eq!(topo.count(tm, w), val);
-                debug_assert!(topo.poincare_hopf(tm), "Poincaré–Hopf broken by a push");
-                pushed.push((s, w));
-            }
+    sing
+}
+
+/// A singularity to move: the vertex, its valence, the change of count a path edit from it makes, and its paths
+/// (distance and parent halfedge per vertex reached).
+struct Move {
+    s: u32,
+    val: i32,
+    delta: i32,
+    dist: Vec<f64>,
+    par: Vec<u32>,
+}
+
+/// The boundary vertex that takes the singularity with the best quad corner (and nearest), with its new count;
+/// None when none takes it well.
+fn best_boundary_vertex(
+    tm: &TriMesh,
+    topo: &Topology,
+    plain: &Plain,
+    mv: &Move,
+) -> Option<(u32, i32)> {
+    let h = tm.h;
+    let (dist, delta, angle) = (&mv.dist, mv.delta, &plain.angle);
+    let ps = tm.verts[mv.s as usize];
+    let mut best: Option<(f64, u32, i32)> = None;
+    for &b in &plain.verts {
+        if !dist[b as usize].is_finite() {
             continue;
-        };
-        let path = Topology::path_to(tm, &par, s, b);
-        topo.edit_path(tm, &path, delta);
-        debug_assert_eq!(topo.count(tm, s), 4);
-        debug_assert_eq!(topo.count(tm, b), n_new);
-        debug_assert!(topo.poincare_hopf(tm), "Poincaré–Hopf broken by a snap");
-        if !tm.corner[b as usize] {
-            tm.corner[b as usize] = true;
-            tm.corners.push(b);
         }
-        out.push(Snap {
-            singular: s,
-            valence: val,
-            boundary: b,
-            count: n_new,
-        });
+        // a new corner at least CORNER_GAP·h from every other corner: a chain shorter than that collapses
+        let pb = tm.verts[b as usize];
+        if !tm.corner[b as usize]
+            && tm
+                .corners
+                .iter()
+                .any(|&c| geom::dist(tm.verts[c as usize], pb) < CORNER_GAP * h)
+        {
+            continue;
+        }
+        let d = geom::dist(ps, tm.verts[b as usize]);
+        if d > CANDIDATE_RADIUS * h {
+            continue;
+        }
+        let n_new = topo.count(tm, b) - delta;
+        if n_new < 1 {
+            continue;
+        }
+        let q = (angle[b as usize] / n_new as f64).sin();
+        if q < MIN_CORNER_SIN || angle[b as usize] / n_new as f64 >= std::f64::consts::PI {
+            continue;
+        }
+        let score = q - 0.25 * d / h;
+        if best.is_none_or(|(bs, _, _)| score > bs) {
+            best = Some((score, b, n_new));
+        }
     }
-    Ok(Snapped { snaps: out, pushed })
+    best.map(|(_, b, n_new)| (b, n_new))
+}
+
+/// Moves the singularity inwards, to the regular vertex nearest `PUSH_TO`·h from the boundary (and to it) that is
+/// at least h from the other singularities; the vertex it went to, None when there is none.
+fn push_inwards(tm: &TriMesh, topo: &mut Topology, depth: &[f64], mv: &Move) -> Option<u32> {
+    let h = tm.h;
+    let (s, val, dist) = (mv.s, mv.val, &mv.dist);
+    let ps = tm.verts[s as usize];
+    let others: Vec<P2> = topo
+        .singularities(tm)
+        .iter()
+        .filter(|&&(x, _)| x != s)
+        .map(|&(x, _)| tm.verts[x as usize])
+        .collect();
+    let mut best: Option<(f64, u32)> = None;
+    for w in 0..tm.n_verts() as u32 {
+        if !dist[w as usize].is_finite()
+            || topo.fans.boundary[w as usize]
+            || topo.fans.n_constrained[w as usize] != 0
+            || topo.count(tm, w) != 4
+            || depth[w as usize] < PUSH_TO * h
+        {
+            continue;
+        }
+        let pw = tm.verts[w as usize];
+        if others.iter().any(|&o| geom::dist(o, pw) < h) {
+            continue;
+        }
+        let score = (depth[w as usize] - PUSH_TO * h).abs() + 0.5 * geom::dist(ps, pw);
+        if best.is_none_or(|(bs, _)| score < bs) {
+            best = Some((score, w));
+        }
+    }
+    let (_, w) = best?;
+    let path = Topology::path_to(tm, &mv.par, s, w);
+    topo.edit_path(tm, &path, mv.delta);
+    debug_assert_eq!(topo.count(tm, s), 4);
+    debug_assert_eq!(topo.count(tm, w), val);
+    debug_assert!(topo.poincare_hopf(tm), "Poincaré–Hopf broken by a push");
+    Some(w)
+}
+
+/// Moves the singularity onto boundary vertex b (new count `n_new`) and makes b a corner.
+fn snap_onto(tm: &mut TriMesh, topo: &mut Topology, mv: &Move, b: u32, n_new: i32) -> Snap {
+    let s = mv.s;
+    let path = Topology::path_to(tm, &mv.par, s, b);
+    topo.edit_path(tm, &path, mv.delta);
+    debug_assert_eq!(topo.count(tm, s), 4);
+    debug_assert_eq!(topo.count(tm, b), n_new);
+    debug_assert!(topo.poincare_hopf(tm), "Poincaré–Hopf broken by a snap");
+    if !tm.corner[b as usize] {
+        tm.corner[b as usize] = true;
+        tm.corners.push(b);
+    }
+    Snap {
+        singular: s,
+        valence: mv.val,
+        boundary: b,
+        count: n_new,
+    }
 }
 
 /// Per vertex: the length of the shortest edge path to the boundary (an upper bound of the distance).

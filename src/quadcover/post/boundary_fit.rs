@@ -21,17 +21,6 @@ pub const TOLERANCE: f64 = 0.04;
 const MIN_SJ: f64 = 0.4;
 const PASSES: usize = 3;
 
-pub(crate) fn seg_dist(p: P2, a: P2, b: P2) -> f64 {
-    let d = geom::sub(b, a);
-    let l2 = geom::dot(d, d);
-    let t = if l2 > 0.0 {
-        (geom::dot(geom::sub(p, a), d) / l2).clamp(0.0, 1.0)
-    } else {
-        0.0
-    };
-    geom::dist(p, geom::add(a, geom::scale(d, t)))
-}
-
 /// Positions along one triangulation boundary loop: a quad vertex's parameter (loop index + fraction along the edge
 /// to the next loop vertex) from its (triangle, barycentric) origin, and the loop vertices between two parameters.
 pub(crate) struct LoopParam<'a> {
@@ -91,52 +80,7 @@ impl<'a> LoopParam<'a> {
 /// Slides boundary quad vertices onto polyline vertices (see the module doc). `steps`: per step, per vertex of `tm`.
 /// Returns the number of slides.
 pub fn fit_boundary(q: &mut QuadMesh, tm: &TriMesh, steps: &[Vec<P2>]) -> usize {
-    let h = tm.h;
-    let nq = q.verts.len();
-    let mut quads_of: Vec<Vec<u32>> = vec![Vec::new(); nq];
-    for (k, quad) in q.quads.iter().enumerate() {
-        for &v in quad {
-            quads_of[v as usize].push(k as u32);
-        }
-    }
-    let is_corner = {
-        let mut c = vec![false; nq];
-        for &v in &q.corners {
-            c[v as usize] = true;
-        }
-        for f in &q.features {
-            for &v in f {
-                c[v as usize] = true; // feature vertices stay on their features
-            }
-        }
-        c
-    };
-    // per-step positions of the quad vertices, from their origins
-    let at_step = |origin: (u32, [f64; 3]), k: usize| -> P2 {
-        let tri = tm.tris[origin.0 as usize];
-        let b = origin.1;
-        let s = &steps[k];
-        (0..3).fold([0.0, 0.0], |acc, i| {
-            geom::add(acc, geom::scale(s[tri[i] as usize], b[i]))
-        })
-    };
-    let mut pos_steps: Vec<Vec<P2>> = (0..steps.len())
-        .map(|k| q.origin.iter().map(|&o| at_step(o, k)).collect())
-        .collect();
-    // worst scaled Jacobian of the quads around v over the initial geometry and the steps
-    let worst = |q: &QuadMesh, pos_steps: &[Vec<P2>], v: usize| -> f64 {
-        let mut w = f64::INFINITY;
-        for &k in &quads_of[v] {
-            let quad = q.quads[k as usize];
-            w = w.min(quad_min_sj(quad.map(|i| q.verts[i as usize])));
-            for ps in pos_steps {
-                w = w.min(quad_min_sj(quad.map(|i| ps[i as usize])));
-            }
-        }
-        w
-    };
-    // the origin of a vertex moved onto a triangulation vertex
-    let vertex_origin = tm.vertex_origins();
+    let mut fit = Fit::new(q, tm, steps);
     let mut slides = 0;
     for (li, qloop) in q.loops.clone().iter().enumerate() {
         let Some(tloop) = tm.loops.get(li) else {
@@ -147,107 +91,115 @@ pub fn fit_boundary(q: &mut QuadMesh, tm: &TriMesh, steps: &[Vec<P2>]) -> usize 
         if n < 3 || m < 3 {
             continue;
         }
-        let lp = LoopParam::new(tm, li);
-        let param = |origin: (u32, [f64; 3])| lp.param(tm, origin);
-        let index = &lp.index;
+        let lf = LoopFit {
+            lp: LoopParam::new(tm, li),
+            qloop,
+            n,
+            m,
+        };
+        slides += fit.fit_loop(q, &lf);
+    }
+    slides
+}
+
+type Origin = (u32, [f64; 3]);
+
+/// What the slides look up and keep up to date: the quads around each vertex, the vertices that stay, the origins
+/// of the triangulation vertices and the quad vertices' positions at every step.
+struct Fit<'a> {
+    tm: &'a TriMesh,
+    steps: &'a [Vec<P2>],
+    quads_of: Vec<Vec<u32>>,
+    is_corner: Vec<bool>,
+    /// The origin of a vertex moved onto a triangulation vertex.
+    vertex_origin: Vec<Option<Origin>>,
+    /// Per step, the positions of the quad vertices (from their origins).
+    pos_steps: Vec<Vec<P2>>,
+}
+
+/// One quad loop being fitted, with the triangulation loop it lies on.
+struct LoopFit<'l> {
+    lp: LoopParam<'l>,
+    qloop: &'l [u32],
+    /// Vertices of the triangulation loop.
+    n: usize,
+    /// Vertices of the quad loop.
+    m: usize,
+}
+
+impl LoopFit<'_> {
+    /// The loop parameter of a point given by its origin.
+    fn param(&self, tm: &TriMesh, origin: Origin) -> Option<f64> {
+        self.lp.param(tm, origin)
+    }
+}
+
+impl<'a> Fit<'a> {
+    /// The lookups for `q` on `tm`, with the step positions of its vertices.
+    fn new(q: &QuadMesh, tm: &'a TriMesh, steps: &'a [Vec<P2>]) -> Self {
+        let nq = q.verts.len();
+        let mut quads_of: Vec<Vec<u32>> = vec![Vec::new(); nq];
+        for (k, quad) in q.quads.iter().enumerate() {
+            for &v in quad {
+                quads_of[v as usize].push(k as u32);
+            }
+        }
+        let is_corner = {
+            let mut c = vec![false; nq];
+            for &v in &q.corners {
+                c[v as usize] = true;
+            }
+            for f in &q.features {
+                for &v in f {
+                    c[v as usize] = true; // feature vertices stay on their features
+                }
+            }
+            c
+        };
+        // per-step positions of the quad vertices, from their origins
+        let at_step = |origin: (u32, [f64; 3]), k: usize| -> P2 {
+            let tri = tm.tris[origin.0 as usize];
+            let b = origin.1;
+            let s = &steps[k];
+            (0..3).fold([0.0, 0.0], |acc, i| {
+                geom::add(acc, geom::scale(s[tri[i] as usize], b[i]))
+            })
+        };
+        let pos_steps: Vec<Vec<P2>> = (0..steps.len())
+            .map(|k| q.origin.iter().map(|&o| at_step(o, k)).collect())
+            .collect();
+        // the origin of a vertex moved onto a triangulation vertex
+        let vertex_origin = tm.vertex_origins();
+        Fit {
+            tm,
+            steps,
+            quads_of,
+            is_corner,
+            vertex_origin,
+            pos_steps,
+        }
+    }
+
+    /// Worst scaled Jacobian of the quads around v over the initial geometry and the steps.
+    fn worst(&self, q: &QuadMesh, v: usize) -> f64 {
+        let mut w = f64::INFINITY;
+        for &k in &self.quads_of[v] {
+            let quad = q.quads[k as usize];
+            w = w.min(quad_min_sj(quad.map(|i| q.verts[i as usize])));
+            for ps in &self.pos_steps {
+                w = w.min(quad_min_sj(quad.map(|i| ps[i as usize])));
+            }
+        }
+        w
+    }
+
+    /// Up to `PASSES` passes over the edges of one loop; the number of slides.
+    fn fit_loop(&mut self, q: &mut QuadMesh, lf: &LoopFit) -> usize {
+        let mut slides = 0;
         for _ in 0..PASSES {
             let mut moved = false;
-            for e in 0..m {
-                let (a, b) = (qloop[e] as usize, qloop[(e + 1) % m] as usize);
-                let (Some(sa), Some(sb)) = (param(q.origin[a]), param(q.origin[b])) else {
-                    continue;
-                };
-                let between = lp.between(sa, sb);
-                let (pa, pb) = (q.verts[a], q.verts[b]);
-                let Some((dev, p)) = between
-                    .iter()
-                    .map(|&v| (seg_dist(tm.verts[v as usize], pa, pb), v))
-                    .max_by(|x, y| x.0.total_cmp(&y.0))
-                else {
-                    continue;
-                };
-                if dev <= TOLERANCE * h {
-                    continue;
-                }
-                // try moving a or b onto p; keep the better one that helps
-                let mut best: Option<(f64, usize, (u32, [f64; 3]))> = None;
-                for v in [a, b] {
-                    if is_corner[v] || !q.on_boundary[v] {
-                        continue;
-                    }
-                    let Some(origin) = vertex_origin[p as usize] else {
-                        continue;
-                    };
-                    // the deviation of the two boundary edges at v, before and after
-                    let k = qloop.iter().position(|&x| x as usize == v).unwrap_or(0);
-                    let (u, w) = (qloop[(k + m - 1) % m] as usize, qloop[(k + 1) % m] as usize);
-                    let dev_of = |q: &QuadMesh, v_pos: P2, v_param: f64| -> f64 {
-                        let mut d = 0.0f64;
-                        for (x, y) in [(u, v), (v, w)] {
-                            let (px, py) = (
-                                if x == v { v_pos } else { q.verts[x] },
-                                if y == v { v_pos } else { q.verts[y] },
-                            );
-                            let (Some(s0), Some(s1)) = (
-                                param(q.origin[x]).or(Some(0.0)),
-                                param(q.origin[y]).or(Some(0.0)),
-                            ) else {
-                                continue;
-                            };
-                            let s0 = if x == v { v_param } else { s0 };
-                            let s1 = if y == v { v_param } else { s1 };
-                            for j in lp.between(s0, s1) {
-                                d = d.max(seg_dist(tm.verts[j as usize], px, py));
-                            }
-                        }
-                        d
-                    };
-                    let Some(sv) = param(q.origin[v]) else {
-                        continue;
-                    };
-                    let before = dev_of(q, q.verts[v], sv);
-                    // p must stay between v's neighbours along the loop
-                    let (Some(su), Some(sw)) = (param(q.origin[u]), param(q.origin[w])) else {
-                        continue;
-                    };
-                    let sp = index[&p] as f64;
-                    let inside = {
-                        let a = (sp - su).rem_euclid(n as f64);
-                        let b = (sw - su).rem_euclid(n as f64);
-                        a > 0.0 && a < b
-                    };
-                    if !inside {
-                        continue;
-                    }
-                    let old = (q.verts[v], q.origin[v]);
-                    let sj_before = worst(q, &pos_steps, v);
-                    q.verts[v] = tm.verts[p as usize];
-                    q.origin[v] = origin;
-                    let old_steps: Vec<P2> = pos_steps.iter().map(|ps| ps[v]).collect();
-                    for (ps, s) in pos_steps.iter_mut().zip(steps) {
-                        ps[v] = s[p as usize];
-                    }
-                    let sj_after = worst(q, &pos_steps, v);
-                    let after = dev_of(q, q.verts[v], index[&p] as f64);
-                    // undo (the choice is made below)
-                    q.verts[v] = old.0;
-                    q.origin[v] = old.1;
-                    for (ps, s) in pos_steps.iter_mut().zip(&old_steps) {
-                        ps[v] = *s;
-                    }
-                    if after < before && sj_after >= MIN_SJ.min(sj_before) {
-                        let score = after;
-                        if best.is_none_or(|(bs, _, _)| score < bs) {
-                            best = Some((score, v, origin));
-                        }
-                    }
-                }
-                if let Some((_, v, origin)) = best {
-                    q.verts[v] = tm.verts[p as usize];
-                    q.origin[v] = origin;
-                    for (ps, s) in pos_steps.iter_mut().zip(steps) {
-                        ps[v] = s[p as usize];
-                    }
+            for e in 0..lf.m {
+                if self.fit_edge(q, lf, e) {
                     slides += 1;
                     moved = true;
                 }
@@ -256,8 +208,141 @@ pub fn fit_boundary(q: &mut QuadMesh, tm: &TriMesh, steps: &[Vec<P2>]) -> usize 
                 break;
             }
         }
+        slides
     }
-    slides
+
+    /// Where loop edge e leaves the polyline by more than `TOLERANCE`·h, slides the better of its ends that helps
+    /// onto the farthest polyline vertex; whether one slid.
+    fn fit_edge(&mut self, q: &mut QuadMesh, lf: &LoopFit, e: usize) -> bool {
+        let (tm, h, m, qloop) = (self.tm, self.tm.h, lf.m, lf.qloop);
+        let (a, b) = (qloop[e] as usize, qloop[(e + 1) % m] as usize);
+        let (Some(sa), Some(sb)) = (lf.param(tm, q.origin[a]), lf.param(tm, q.origin[b])) else {
+            return false;
+        };
+        let between = lf.lp.between(sa, sb);
+        let (pa, pb) = (q.verts[a], q.verts[b]);
+        let Some((dev, p)) = between
+            .iter()
+            .map(|&v| {
+                (
+                    geom::point_segment_distance(tm.verts[v as usize], pa, pb),
+                    v,
+                )
+            })
+            .max_by(|x, y| x.0.total_cmp(&y.0))
+        else {
+            return false;
+        };
+        if dev <= TOLERANCE * h {
+            return false;
+        }
+        // try moving a or b onto p; keep the better one that helps
+        let mut best: Option<(f64, usize, (u32, [f64; 3]))> = None;
+        for v in [a, b] {
+            if self.is_corner[v] || !q.on_boundary[v] {
+                continue;
+            }
+            let Some(origin) = self.vertex_origin[p as usize] else {
+                continue;
+            };
+            let Some(score) = self.slide_score(q, lf, v, p, origin) else {
+                continue;
+            };
+            if best.is_none_or(|(bs, _, _)| score < bs) {
+                best = Some((score, v, origin));
+            }
+        }
+        let Some((_, v, origin)) = best else {
+            return false;
+        };
+        q.verts[v] = tm.verts[p as usize];
+        q.origin[v] = origin;
+        for (ps, s) in self.pos_steps.iter_mut().zip(self.steps) {
+            ps[v] = s[p as usize];
+        }
+        true
+    }
+
+    /// The deviation of the two boundary edges at v after sliding v onto loop vertex p (origin `origin`), when the
+    /// slide lowers it and keeps the quads around v at `MIN_SJ` (or their worst before, if lower); `q` is left as it
+    /// was.
+    fn slide_score(
+        &mut self,
+        q: &mut QuadMesh,
+        lf: &LoopFit,
+        v: usize,
+        p: u32,
+        origin: Origin,
+    ) -> Option<f64> {
+        let (tm, m, n, qloop) = (self.tm, lf.m, lf.n, lf.qloop);
+        let index = &lf.lp.index;
+        // the deviation of the two boundary edges at v, before and after
+        let k = qloop.iter().position(|&x| x as usize == v).unwrap_or(0);
+        let (u, w) = (qloop[(k + m - 1) % m] as usize, qloop[(k + 1) % m] as usize);
+        let sv = lf.param(tm, q.origin[v])?;
+        let before = edges_deviation(tm, lf, q, [u, v, w], q.verts[v], sv);
+        // p must stay between v's neighbours along the loop
+        let (Some(su), Some(sw)) = (lf.param(tm, q.origin[u]), lf.param(tm, q.origin[w])) else {
+            return None;
+        };
+        let sp = index[&p] as f64;
+        let inside = {
+            let a = (sp - su).rem_euclid(n as f64);
+            let b = (sw - su).rem_euclid(n as f64);
+            a > 0.0 && a < b
+        };
+        if !inside {
+            return None;
+        }
+        let old = (q.verts[v], q.origin[v]);
+        let sj_before = self.worst(q, v);
+        q.verts[v] = tm.verts[p as usize];
+        q.origin[v] = origin;
+        let old_steps: Vec<P2> = self.pos_steps.iter().map(|ps| ps[v]).collect();
+        for (ps, s) in self.pos_steps.iter_mut().zip(self.steps) {
+            ps[v] = s[p as usize];
+        }
+        let sj_after = self.worst(q, v);
+        let after = edges_deviation(tm, lf, q, [u, v, w], q.verts[v], index[&p] as f64);
+        // undo (the choice is made by the caller)
+        q.verts[v] = old.0;
+        q.origin[v] = old.1;
+        for (ps, s) in self.pos_steps.iter_mut().zip(&old_steps) {
+            ps[v] = *s;
+        }
+        (after < before && sj_after >= MIN_SJ.min(sj_before)).then_some(after)
+    }
+}
+
+/// The largest distance of the polyline vertices from the two boundary edges (u, v) and (v, w), v at `v_pos` with
+/// loop parameter `v_param`.
+fn edges_deviation(
+    tm: &TriMesh,
+    lf: &LoopFit,
+    q: &QuadMesh,
+    [u, v, w]: [usize; 3],
+    v_pos: P2,
+    v_param: f64,
+) -> f64 {
+    let mut d = 0.0f64;
+    for (x, y) in [(u, v), (v, w)] {
+        let (px, py) = (
+            if x == v { v_pos } else { q.verts[x] },
+            if y == v { v_pos } else { q.verts[y] },
+        );
+        let (Some(s0), Some(s1)) = (
+            lf.param(tm, q.origin[x]).or(Some(0.0)),
+            lf.param(tm, q.origin[y]).or(Some(0.0)),
+        ) else {
+            continue;
+        };
+        let s0 = if x == v { v_param } else { s0 };
+        let s1 = if y == v { v_param } else { s1 };
+        for j in lf.lp.between(s0, s1) {
+            d = d.max(geom::point_segment_distance(tm.verts[j as usize], px, py));
+        }
+    }
+    d
 }
 
 /// Test support shared with src/refine.rs: the quads of a shared shape straight from extraction, and their
@@ -283,7 +368,7 @@ pub(crate) mod test_support {
             .flatten()
             .map(|&v| {
                 segs.iter()
-                    .map(|&(a, b)| seg_dist(tm.verts[v as usize], a, b))
+                    .map(|&(a, b)| geom::point_segment_distance(tm.verts[v as usize], a, b))
                     .fold(f64::INFINITY, f64::min)
             })
             .fold(0.0, f64::max)

@@ -18,7 +18,7 @@ use crate::mesh::geom::{self, P2};
 use crate::mesh::quadmesh::QuadMesh;
 use crate::mesh::trimesh::TriMesh;
 use crate::problem::Problem;
-use crate::quadcover::post::boundary_fit::{seg_dist, LoopParam, TOLERANCE};
+use crate::quadcover::post::boundary_fit::{LoopParam, TOLERANCE};
 use crate::quality::quad_min_sj;
 use std::collections::{HashMap, HashSet};
 
@@ -144,7 +144,7 @@ fn loop_edges(q: &QuadMesh, tm: &TriMesh) -> HashMap<(u32, u32), LoopEdge> {
             let (pa, pb) = (q.verts[a as usize], q.verts[b as usize]);
             let dev = between
                 .iter()
-                .map(|&v| seg_dist(tm.verts[v as usize], pa, pb))
+                .map(|&v| geom::point_segment_distance(tm.verts[v as usize], pa, pb))
                 .fold(0.0, f64::max);
             out.insert((a, b), LoopEdge { li, dev });
         }
@@ -278,19 +278,55 @@ fn split_chord(
     ledges: &HashMap<(u32, u32), LoopEdge>,
     loop_dir: &HashMap<(u32, u32), (u32, u32)>,
 ) -> bool {
-    let (class, quads) = (chord.class, chord.quads);
-    let in_class: HashSet<(u32, u32)> = class.iter().copied().collect();
-    // where each new vertex goes
+    let Some(places) = new_places(q, tm, chord.class, ledges, loop_dir) else {
+        return false;
+    };
+    let Some(split) = new_quads(q, chord) else {
+        return false;
+    };
+    if split.quads.len() - split.replaced.len() > chord.room {
+        return false;
+    }
+    let Some(new_verts) = new_vertices(tm, ctx, &places, &split.centres) else {
+        return false;
+    };
+    let at_steps = Positions {
+        q,
+        tm,
+        steps,
+        base: split.base,
+        new_verts: &new_verts,
+    };
+    let before = at_steps.worst(&mut split.replaced.iter().map(|&k| q.quads[k]));
+    let after = at_steps.worst(&mut split.quads.iter().copied());
+    if after < MIN_SJ.min(before) - 1e-9 {
+        tracing::debug!(
+            before,
+            after,
+            quads = chord.quads.len(),
+            "chord not split: quality"
+        );
+        return false;
+    }
+    commit(q, chord.quads, new_verts, split);
+    true
+}
+
+/// Where each new vertex of the chord's class goes (in class order); None when a boundary edge has no place.
+fn new_places(
+    q: &QuadMesh,
+    tm: &TriMesh,
+    class: &[(u32, u32)],
+    ledges: &HashMap<(u32, u32), LoopEdge>,
+    loop_dir: &HashMap<(u32, u32), (u32, u32)>,
+) -> Option<Vec<Place>> {
     let mut places: Vec<Place> = Vec::with_capacity(class.len());
     for &e in class {
         let place = match loop_dir
             .get(&e)
             .and_then(|d| ledges.get(d).map(|le| (d, le)))
         {
-            Some((&(a, b), le)) => match boundary_place(q, tm, a, b, le.li) {
-                Some(p) => p,
-                None => return false,
-            },
+            Some((&(a, b), le)) => boundary_place(q, tm, a, b, le.li)?,
             None => {
                 let (pa, pb) = (q.verts[e.0 as usize], q.verts[e.1 as usize]);
                 Place::Interior(geom::scale(geom::add(pa, pb), 0.5))
@@ -298,7 +334,28 @@ fn split_chord(
         };
         places.push(place);
     }
-    // the new quads
+    Some(places)
+}
+
+/// The split of a chord's quads: the new quads and the vertices they add.
+struct Split {
+    /// The first new vertex: class edge i gets vertex base + i, then come the centres.
+    base: u32,
+    /// The new vertex of each class edge.
+    mid: HashMap<(u32, u32), u32>,
+    /// The centres of the quads where the chord crosses itself.
+    centres: Vec<P2>,
+    /// The quads that replace the chord's.
+    quads: Vec<[u32; 4]>,
+    /// The chord's quads, in index order.
+    replaced: Vec<usize>,
+}
+
+/// The quads that replace the chord's (two per quad, four where the chord crosses itself); None when a quad of
+/// the chord does not have opposite edges in the class.
+fn new_quads(q: &QuadMesh, chord: &Chord) -> Option<Split> {
+    let (class, quads) = (chord.class, chord.quads);
+    let in_class: HashSet<(u32, u32)> = class.iter().copied().collect();
     let base = q.verts.len() as u32;
     let mid: HashMap<(u32, u32), u32> = class
         .iter()
@@ -322,7 +379,7 @@ fn split_chord(
                     0.25,
                 ));
                 let (Some(m0), Some(m1), Some(m2), Some(m3)) = (m(0), m(1), m(2), m(3)) else {
-                    return false;
+                    return None;
                 };
                 new_quads.push([v[0], m0, c, m3]);
                 new_quads.push([m0, v[1], m1, c]);
@@ -332,27 +389,40 @@ fn split_chord(
             (true, false) | (false, true) => {
                 let r = if split(0) { 0 } else { 1 };
                 let (Some(ma), Some(mb)) = (m(r), m(r + 2)) else {
-                    return false;
+                    return None;
                 };
                 let w = |i: usize| v[(r + i) % 4];
                 new_quads.push([w(0), ma, mb, w(3)]);
                 new_quads.push([ma, w(1), w(2), mb]);
             }
             // a quad of the chord has its opposite edges in the class by construction
-            (false, false) => return false,
+            (false, false) => return None,
         }
     }
-    if new_quads.len() - sorted.len() > chord.room {
-        return false;
-    }
-    // positions and origins of the new vertices
+    Some(Split {
+        base,
+        mid,
+        centres,
+        quads: new_quads,
+        replaced: sorted,
+    })
+}
+
+/// Positions and origins of the new vertices (class edges, then centres), with whether each is on the boundary;
+/// None when one cannot be placed exactly on the triangulation.
+fn new_vertices(
+    tm: &TriMesh,
+    ctx: &Context,
+    places: &[Place],
+    centres: &[P2],
+) -> Option<Vec<(P2, Origin, bool)>> {
     let mut interior_pts: Vec<P2> = Vec::new();
-    for p in &places {
+    for p in places {
         if let Place::Interior(x) = p {
             interior_pts.push(*x);
         }
     }
-    interior_pts.extend_from_slice(&centres);
+    interior_pts.extend_from_slice(centres);
     let located = ctx.locator.locate(&interior_pts);
     // a located point must be where it was asked for (inside the triangulation)
     if located
@@ -360,102 +430,113 @@ fn split_chord(
         .zip(&interior_pts)
         .any(|(&o, &p)| geom::dist(at(tm, o), p) > 1e-9 * tm.h)
     {
-        return false;
+        return None;
     }
     let mut located = located.into_iter();
     let mut new_verts: Vec<(P2, Origin, bool)> = Vec::new();
-    for p in &places {
+    for p in places {
         let v = match *p {
-            Place::LoopVertex(t) => match ctx.vertex_origin(t) {
-                Some(o) => (tm.verts[t as usize], o, true),
-                None => return false,
-            },
-            Place::LoopEdge(x, y, s) => match ctx.edge_origin(x, y, s) {
-                Some(o) => (at(tm, o), o, true),
-                None => return false,
-            },
-            Place::Interior(_) => match located.next() {
-                Some(o) => (at(tm, o), o, false),
-                None => return false,
-            },
+            Place::LoopVertex(t) => {
+                let o = ctx.vertex_origin(t)?;
+                (tm.verts[t as usize], o, true)
+            }
+            Place::LoopEdge(x, y, s) => {
+                let o = ctx.edge_origin(x, y, s)?;
+                (at(tm, o), o, true)
+            }
+            Place::Interior(_) => {
+                let o = located.next()?;
+                (at(tm, o), o, false)
+            }
         };
         new_verts.push(v);
     }
-    for _ in &centres {
-        match located.next() {
-            Some(o) => new_verts.push((at(tm, o), o, false)),
-            None => return false,
-        }
+    for _ in centres {
+        let o = located.next()?;
+        new_verts.push((at(tm, o), o, false));
     }
-    // quality of the new quads against the ones they replace, at the initial geometry and every step
-    let pos = |i: u32, k: Option<usize>| -> P2 {
-        let (x, o) = if (i as usize) < q.verts.len() {
-            (q.verts[i as usize], q.origin[i as usize])
+    Some(new_verts)
+}
+
+/// Positions of the quad vertices and of the new ones, at the initial geometry and every step.
+struct Positions<'a> {
+    q: &'a QuadMesh,
+    tm: &'a TriMesh,
+    steps: &'a [Vec<P2>],
+    base: u32,
+    new_verts: &'a [(P2, Origin, bool)],
+}
+
+impl Positions<'_> {
+    /// The position of vertex i at the initial geometry (None) or at step k.
+    fn pos(&self, i: u32, k: Option<usize>) -> P2 {
+        let (x, o) = if (i as usize) < self.q.verts.len() {
+            (self.q.verts[i as usize], self.q.origin[i as usize])
         } else {
-            let nv = &new_verts[(i - base) as usize];
+            let nv = &self.new_verts[(i - self.base) as usize];
             (nv.0, nv.1)
         };
         match k {
             None => x,
-            Some(k) => interp(tm, &steps[k], o),
+            Some(k) => interp(self.tm, &self.steps[k], o),
         }
-    };
-    // a NaN scaled Jacobian (a degenerate quad) counts as the worst
-    let sj = |p: [P2; 4]| -> f64 {
-        let s = quad_min_sj(p);
-        if s.is_nan() {
-            f64::NEG_INFINITY
-        } else {
-            s
-        }
-    };
-    let worst = |qs: &mut dyn Iterator<Item = [u32; 4]>| -> f64 {
+    }
+
+    /// The worst scaled Jacobian of some quads over the initial geometry and every step.
+    fn worst(&self, qs: &mut dyn Iterator<Item = [u32; 4]>) -> f64 {
         let mut w = f64::INFINITY;
         for quad in qs {
-            w = w.min(sj(quad.map(|i| pos(i, None))));
-            for k in 0..steps.len() {
-                w = w.min(sj(quad.map(|i| pos(i, Some(k)))));
+            w = w.min(sj(quad.map(|i| self.pos(i, None))));
+            for k in 0..self.steps.len() {
+                w = w.min(sj(quad.map(|i| self.pos(i, Some(k)))));
             }
         }
         w
-    };
-    let before = worst(&mut sorted.iter().map(|&k| q.quads[k]));
-    let after = worst(&mut new_quads.iter().copied());
-    if after < MIN_SJ.min(before) - 1e-9 {
-        tracing::debug!(
-            before,
-            after,
-            quads = quads.len(),
-            "chord not split: quality"
-        );
-        return false;
     }
-    // commit: vertices, quads, boundary chains
+}
+
+/// The scaled Jacobian of a quad, a NaN one (a degenerate quad) counting as the worst.
+fn sj(p: [P2; 4]) -> f64 {
+    let s = quad_min_sj(p);
+    if s.is_nan() {
+        f64::NEG_INFINITY
+    } else {
+        s
+    }
+}
+
+/// Puts the split into `q`: the new vertices, the new quads in place of the chord's, the new boundary vertices
+/// into the loop chains.
+fn commit(
+    q: &mut QuadMesh,
+    quads: &HashSet<usize>,
+    new_verts: Vec<(P2, Origin, bool)>,
+    split: Split,
+) {
     for (x, o, b) in new_verts {
         q.verts.push(x);
         q.origin.push(o);
         q.on_boundary.push(b);
     }
-    let mut out: Vec<[u32; 4]> = Vec::with_capacity(q.quads.len() + new_quads.len());
+    let mut out: Vec<[u32; 4]> = Vec::with_capacity(q.quads.len() + split.quads.len());
     for (k, quad) in q.quads.iter().enumerate() {
         if !quads.contains(&k) {
             out.push(*quad);
         }
     }
-    out.extend(new_quads);
+    out.extend(split.quads);
     q.quads = out;
     for l in q.loops.iter_mut() {
         let m = l.len();
         let mut nl = Vec::with_capacity(m + 2);
         for i in 0..m {
             nl.push(l[i]);
-            if let Some(&x) = mid.get(&ekey(l[i], l[(i + 1) % m])) {
+            if let Some(&x) = split.mid.get(&ekey(l[i], l[(i + 1) % m])) {
                 nl.push(x);
             }
         }
         *l = nl;
     }
-    true
 }
 
 /// Where the split of boundary quad edge (a, b) on loop `li` goes: of the polyline vertices between a and b that cut
@@ -510,7 +591,7 @@ fn boundary_place(q: &QuadMesh, tm: &TriMesh, a: u32, b: u32, li: usize) -> Opti
         let mut d = 0.0f64;
         for k in 1..path.len() - 1 {
             let (x, y) = if below(k) { (pa, split) } else { (split, pb) };
-            d = d.max(seg_dist(path[k].1, x, y));
+            d = d.max(geom::point_segment_distance(path[k].1, x, y));
         }
         d
     };

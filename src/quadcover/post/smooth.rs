@@ -26,214 +26,32 @@ pub fn smooth(
     steps: &[Vec<P2>],
     passes: usize,
 ) -> usize {
-    use crate::quality::{quad_edges, quad_min_sj_of};
     let n = q.verts.len();
-    let nq = q.quads.len();
-    let ns = steps.len() + 1;
-    // x[k][v]: position of quad vertex v at step k (k = 0: initial)
-    let mut x: Vec<Vec<P2>> = Vec::with_capacity(ns);
-    x.push(q.verts.clone());
-    for s in steps {
-        x.push(q.origin.iter().map(|&o| interpolate(tm, o, s)).collect());
-    }
-    // incident[v]: (quad, position of v in it)
-    let mut incident: Vec<Vec<(u32, u8)>> = vec![Vec::new(); n];
-    for (k, quad) in q.quads.iter().enumerate() {
-        for (i, &v) in quad.iter().enumerate() {
-            incident[v as usize].push((k as u32, i as u8));
-        }
-    }
-    // star[v]: the vertices of v's quads (v included)
-    let star: Vec<Vec<u32>> = incident
-        .iter()
-        .map(|qs| {
-            let mut s: Vec<u32> = qs.iter().flat_map(|&(k, _)| q.quads[k as usize]).collect();
-            s.sort_unstable();
-            s.dedup();
-            s
-        })
-        .collect();
+    let around = Around::new(&q.quads, n);
     let topo = crate::quality::topology(n, &q.quads);
-    // len[(qk·ns + k)·4 + j]: length of edge j of quad qk at step k; qmin[qk]: its worst over the steps
-    let mut len = vec![0.0; nq * ns * 4];
-    let mut qmin = vec![f64::INFINITY; nq];
-    let mut qarg = vec![0u32; nq];
-    for (qk, quad) in q.quads.iter().enumerate() {
-        for (k, xk) in x.iter().enumerate() {
-            let e = quad_edges(quad.map(|i| xk[i as usize]));
-            let l = e.map(geom::norm);
-            len[(qk * ns + k) * 4..(qk * ns + k) * 4 + 4].copy_from_slice(&l);
-            let s = quad_min_sj_of(&e, &l);
-            if s < qmin[qk] {
-                (qmin[qk], qarg[qk]) = (s, k as u32);
-            }
-        }
-    }
-    // Are all quads of v, v displaced by f[k]·d at step k, above `bar` at every step? On success `out` holds each
-    // incident quad's new worst over the steps and `out_len` the new lengths of its two edges at v, per step.
-    // (A NaN figure is skipped, as f64::min skips it.)
-    let above = |x: &[Vec<P2>],
-                 len: &[f64],
-                 f: &[[[f64; 2]; 2]],
-                 v: usize,
-                 d: P2,
-                 bar: f64,
-                 qarg: &[u32],
-                 out: &mut Vec<(f64, u32)>,
-                 out_len: &mut Vec<[f64; 2]>| {
-        let m = incident[v].len();
-        let sj_at = |k: usize, qk: u32, i: u8, pv: P2| -> ([P2; 4], [f64; 4]) {
-            let xk = &x[k];
-            let quad = q.quads[qk as usize];
-            let i = i as usize;
-            let (ip, io) = ((i + 3) % 4, (i + 2) % 4);
-            let mut p = [pv; 4];
-            p[(i + 1) % 4] = xk[quad[(i + 1) % 4] as usize];
-            p[io] = xk[quad[io] as usize];
-            p[ip] = xk[quad[ip] as usize];
-            let e = quad_edges(p);
-            let base = (qk as usize * ns + k) * 4;
-            let mut l = [len[base], len[base + 1], len[base + 2], len[base + 3]];
-            l[i] = geom::norm(e[i]);
-            l[ip] = geom::norm(e[ip]);
-            (e, l)
-        };
-        // first each quad at its current worst step, where a trial that fails mostly fails
-        for &(qk, i) in &incident[v] {
-            let k = qarg[qk as usize] as usize;
-            let (e, l) = sj_at(k, qk, i, geom::add(x[k][v], mat2::vec(&f[k], d)));
-            if quad_min_sj_of(&e, &l) <= bar {
-                return false;
-            }
-        }
-        out.clear();
-        out.resize(m, (f64::INFINITY, 0));
-        out_len.resize(m * ns, [0.0; 2]);
-        for k in 0..ns {
-            let xk = &x[k];
-            let pv = geom::add(xk[v], mat2::vec(&f[k], d));
-            for (j, &(qk, i)) in incident[v].iter().enumerate() {
-                let (e, l) = sj_at(k, qk, i, pv);
-                let s = quad_min_sj_of(&e, &l);
-                if s <= bar {
-                    return false;
-                }
-                if s < out[j].0 {
-                    out[j] = (s, k as u32);
-                }
-                let (i, ip) = (i as usize, (i as usize + 3) % 4);
-                out_len[j * ns + k] = [l[i], l[ip]];
-            }
-        }
-        true
-    };
-    let mut moved = vec![false; n];
-    let mut moves = 0;
-    // clock: number of moves so far; moved_at[v]: clock after v's last move; tried_at[v]: clock at v's last trial
-    let mut clock = 0u64;
-    let mut moved_at = vec![0u64; n];
-    let mut tried_at: Vec<Option<u64>> = vec![None; n];
+    let mut g = Geometry::new(q, tm, steps);
+    let mut clock = Clock::new(n);
     // per vertex: the deformation gradient of its origin triangle at every step (k = 0: the identity)
     let mut grads: Vec<Vec<[[f64; 2]; 2]>> = vec![Vec::new(); n];
-    let mut fresh: Vec<(f64, u32)> = Vec::new();
-    let mut fresh_len: Vec<[f64; 2]> = Vec::new();
+    let mut fresh = Fresh::default();
+    let mut moves = 0;
     for _ in 0..passes {
         let mut changed = 0;
         for v in 0..n {
-            if topo.on_boundary[v] || incident[v].is_empty() {
+            if topo.on_boundary[v] || around.incident[v].is_empty() {
                 continue;
             }
-            if let Some(t0) = tried_at[v] {
-                if star[v].iter().all(|&w| moved_at[w as usize] <= t0) {
-                    continue; // nothing it depends on has moved: the same trial would fail again
-                }
+            if !clock.due(&around, v) {
+                continue; // nothing it depends on has moved: the same trial would fail again
             }
-            tried_at[v] = Some(clock);
+            clock.tried_at[v] = Some(clock.now);
             if grads[v].is_empty() {
-                let t = q.origin[v].0 as usize;
-                let f = &mut grads[v];
-                f.push([[1.0, 0.0], [0.0, 1.0]]);
-                if mat2::det(&edge_matrix(tm, &tm.verts, t)) == 0.0 {
-                    f.extend(steps.iter().map(|_| [[1.0, 0.0], [0.0, 1.0]]));
-                } else {
-                    let inv = inverse_edges(tm, &tm.verts, t);
-                    f.extend(
-                        steps
-                            .iter()
-                            .map(|s| mat2::mul(&edge_matrix(tm, s, t), &inv)),
-                    );
-                }
+                grads[v] = gradients(tm, steps, q.origin[v].0 as usize);
             }
             let f = &grads[v];
-            let old = x[0][v];
-            let before = incident[v]
-                .iter()
-                .map(|&(k, _)| qmin[k as usize])
-                .fold(f64::INFINITY, f64::min);
-            let mut target = [0.0, 0.0];
-            for &(k, i) in &incident[v] {
-                let quad = q.quads[k as usize];
-                let i = i as usize;
-                let (a, b, c) = (
-                    x[0][quad[(i + 1) % 4] as usize],
-                    x[0][quad[(i + 2) % 4] as usize],
-                    x[0][quad[(i + 3) % 4] as usize],
-                );
-                target = geom::add(target, geom::sub(geom::add(a, c), b));
-            }
-            target = geom::scale(target, 1.0 / incident[v].len() as f64);
-            // the parallelogram average, then shorter steps towards it; for a vertex of a bad quad also steps in
-            // eight directions, a fraction of its shortest edge long (untangles a corner the extraction left
-            // folded, as beside a tiny step)
-            let mut trials: Vec<P2> = [1.0, 0.5, 0.25]
-                .iter()
-                .map(|&s| geom::scale(geom::sub(target, old), s))
-                .collect();
-            if before < BAD_QUAD {
-                let rmin = incident[v]
-                    .iter()
-                    .map(|&(qk, i)| {
-                        let base = qk as usize * ns * 4;
-                        let (i, ip) = (i as usize, (i as usize + 3) % 4);
-                        len[base + i].min(len[base + ip])
-                    })
-                    .fold(f64::INFINITY, f64::min);
-                for r in [0.5, 0.25, 0.1] {
-                    for j in 0..8 {
-                        let a = j as f64 * std::f64::consts::FRAC_PI_4;
-                        trials.push([r * rmin * a.cos(), r * rmin * a.sin()]);
-                    }
-                }
-            }
-            let best = trials.into_iter().find(|&d| {
-                above(
-                    &x,
-                    &len,
-                    f,
-                    v,
-                    d,
-                    before + 1e-9,
-                    &qarg,
-                    &mut fresh,
-                    &mut fresh_len,
-                )
-            });
-            if let Some(d) = best {
-                for k in 0..ns {
-                    x[k][v] = geom::add(x[k][v], mat2::vec(&f[k], d));
-                }
-                for (j, &(qk, i)) in incident[v].iter().enumerate() {
-                    (qmin[qk as usize], qarg[qk as usize]) = fresh[j];
-                    let (i, ip) = (i as usize, (i as usize + 3) % 4);
-                    for k in 0..ns {
-                        let base = (qk as usize * ns + k) * 4;
-                        len[base + i] = fresh_len[j * ns + k][0];
-                        len[base + ip] = fresh_len[j * ns + k][1];
-                    }
-                }
-                clock += 1;
-                moved_at[v] = clock;
-                moved[v] = true;
+            if let Some(d) = best_move(&around, &g, f, v, &mut fresh) {
+                g.apply(&around, f, v, d, &fresh);
+                clock.moved(v);
                 changed += 1;
             }
         }
@@ -242,18 +60,326 @@ pub fn smooth(
             break;
         }
     }
+    relocate(q, tm, &g.x[0], &clock.moved);
+    moves
+}
+
+/// The quads around each vertex, as the trials look at them.
+struct Around<'q> {
+    quads: &'q [[u32; 4]],
+    /// incident[v]: (quad, position of v in it)
+    incident: Vec<Vec<(u32, u8)>>,
+    /// star[v]: the vertices of v's quads (v included)
+    star: Vec<Vec<u32>>,
+}
+
+impl<'q> Around<'q> {
+    /// The incident quads and stars of the `n` vertices of `quads`.
+    fn new(quads: &'q [[u32; 4]], n: usize) -> Self {
+        let mut incident: Vec<Vec<(u32, u8)>> = vec![Vec::new(); n];
+        for (k, quad) in quads.iter().enumerate() {
+            for (i, &v) in quad.iter().enumerate() {
+                incident[v as usize].push((k as u32, i as u8));
+            }
+        }
+        let star: Vec<Vec<u32>> = incident
+            .iter()
+            .map(|qs| {
+                let mut s: Vec<u32> = qs.iter().flat_map(|&(k, _)| quads[k as usize]).collect();
+                s.sort_unstable();
+                s.dedup();
+                s
+            })
+            .collect();
+        Around {
+            quads,
+            incident,
+            star,
+        }
+    }
+}
+
+/// The quad vertices at every step, with each quad's edge lengths per step and its worst over the steps.
+struct Geometry {
+    /// Number of geometries: the initial one and the steps.
+    ns: usize,
+    /// x[k][v]: position of quad vertex v at step k (k = 0: initial)
+    x: Vec<Vec<P2>>,
+    /// len[(qk·ns + k)·4 + j]: length of edge j of quad qk at step k
+    len: Vec<f64>,
+    /// qmin[qk]: the worst scaled Jacobian of quad qk over the steps, qarg[qk] its step
+    qmin: Vec<f64>,
+    qarg: Vec<u32>,
+}
+
+impl Geometry {
+    /// The positions of q's vertices at every step (from their origins) and its quads' figures.
+    fn new(q: &crate::mesh::quadmesh::QuadMesh, tm: &TriMesh, steps: &[Vec<P2>]) -> Self {
+        use crate::quality::{quad_edges, quad_min_sj_of};
+        let nq = q.quads.len();
+        let ns = steps.len() + 1;
+        // x[k][v]: position of quad vertex v at step k (k = 0: initial)
+        let mut x: Vec<Vec<P2>> = Vec::with_capacity(ns);
+        x.push(q.verts.clone());
+        for s in steps {
+            x.push(q.origin.iter().map(|&o| interpolate(tm, o, s)).collect());
+        }
+        // len[(qk·ns + k)·4 + j]: length of edge j of quad qk at step k; qmin[qk]: its worst over the steps
+        let mut len = vec![0.0; nq * ns * 4];
+        let mut qmin = vec![f64::INFINITY; nq];
+        let mut qarg = vec![0u32; nq];
+        for (qk, quad) in q.quads.iter().enumerate() {
+            for (k, xk) in x.iter().enumerate() {
+                let e = quad_edges(quad.map(|i| xk[i as usize]));
+                let l = e.map(geom::norm);
+                len[(qk * ns + k) * 4..(qk * ns + k) * 4 + 4].copy_from_slice(&l);
+                let s = quad_min_sj_of(&e, &l);
+                if s < qmin[qk] {
+                    (qmin[qk], qarg[qk]) = (s, k as u32);
+                }
+            }
+        }
+        Geometry {
+            ns,
+            x,
+            len,
+            qmin,
+            qarg,
+        }
+    }
+
+    /// Moves v by f[k]·d at every step k and takes the figures of its quads from the trial that passed.
+    fn apply(&mut self, around: &Around, f: &[[[f64; 2]; 2]], v: usize, d: P2, fresh: &Fresh) {
+        let ns = self.ns;
+        for k in 0..ns {
+            self.x[k][v] = geom::add(self.x[k][v], mat2::vec(&f[k], d));
+        }
+        for (j, &(qk, i)) in around.incident[v].iter().enumerate() {
+            (self.qmin[qk as usize], self.qarg[qk as usize]) = fresh.worst[j];
+            let (i, ip) = (i as usize, (i as usize + 3) % 4);
+            for k in 0..ns {
+                let base = (qk as usize * ns + k) * 4;
+                self.len[base + i] = fresh.len[j * ns + k][0];
+                self.len[base + ip] = fresh.len[j * ns + k][1];
+            }
+        }
+    }
+}
+
+/// What a trial that passed computed for v's quads: each one's new worst over the steps (and its step), and the
+/// new lengths of its two edges at v, per step.
+#[derive(Default)]
+struct Fresh {
+    worst: Vec<(f64, u32)>,
+    len: Vec<[f64; 2]>,
+}
+
+/// Which vertices moved and when, so that a vertex is tried again only when something it depends on has moved.
+struct Clock {
+    /// Number of moves so far.
+    now: u64,
+    /// moved_at[v]: the clock after v's last move.
+    moved_at: Vec<u64>,
+    /// tried_at[v]: the clock at v's last trial.
+    tried_at: Vec<Option<u64>>,
+    moved: Vec<bool>,
+}
+
+impl Clock {
+    /// Nothing moved and nothing tried among `n` vertices.
+    fn new(n: usize) -> Self {
+        Clock {
+            now: 0,
+            moved_at: vec![0u64; n],
+            tried_at: vec![None; n],
+            moved: vec![false; n],
+        }
+    }
+
+    /// Whether v has not been tried yet or a vertex of its quads (or itself) moved since its last trial.
+    fn due(&self, around: &Around, v: usize) -> bool {
+        if let Some(t0) = self.tried_at[v] {
+            if around.star[v]
+                .iter()
+                .all(|&w| self.moved_at[w as usize] <= t0)
+            {
+                return false;
+            }
+        }
+        true
+    }
+
+    /// Records a move of v.
+    fn moved(&mut self, v: usize) {
+        self.now += 1;
+        self.moved_at[v] = self.now;
+        self.moved[v] = true;
+    }
+}
+
+/// The deformation gradient of triangle t at every step, the identity first (and at every step for a flat
+/// triangle).
+fn gradients(tm: &TriMesh, steps: &[Vec<P2>], t: usize) -> Vec<[[f64; 2]; 2]> {
+    let mut f = Vec::new();
+    f.push([[1.0, 0.0], [0.0, 1.0]]);
+    if mat2::det(&edge_matrix(tm, &tm.verts, t)) == 0.0 {
+        f.extend(steps.iter().map(|_| [[1.0, 0.0], [0.0, 1.0]]));
+    } else {
+        let inv = inverse_edges(tm, &tm.verts, t);
+        f.extend(
+            steps
+                .iter()
+                .map(|s| mat2::mul(&edge_matrix(tm, s, t), &inv)),
+        );
+    }
+    f
+}
+
+/// The first trial displacement of v (in the initial geometry) under which its quads improve on their worst at
+/// every step; `fresh` then holds their new figures.
+fn best_move(
+    around: &Around,
+    g: &Geometry,
+    f: &[[[f64; 2]; 2]],
+    v: usize,
+    fresh: &mut Fresh,
+) -> Option<P2> {
+    let old = g.x[0][v];
+    let before = around.incident[v]
+        .iter()
+        .map(|&(k, _)| g.qmin[k as usize])
+        .fold(f64::INFINITY, f64::min);
+    let target = parallelogram_target(around, g, v);
+    trials(around, g, v, geom::sub(target, old), before)
+        .into_iter()
+        .find(|&d| above(around, g, f, v, d, before + 1e-9, fresh))
+}
+
+/// The parallelogram-rule average of v's quads in the initial geometry.
+fn parallelogram_target(around: &Around, g: &Geometry, v: usize) -> P2 {
+    let x = &g.x;
+    let mut target = [0.0, 0.0];
+    for &(k, i) in &around.incident[v] {
+        let quad = around.quads[k as usize];
+        let i = i as usize;
+        let (a, b, c) = (
+            x[0][quad[(i + 1) % 4] as usize],
+            x[0][quad[(i + 2) % 4] as usize],
+            x[0][quad[(i + 3) % 4] as usize],
+        );
+        target = geom::add(target, geom::sub(geom::add(a, c), b));
+    }
+    geom::scale(target, 1.0 / around.incident[v].len() as f64)
+}
+
+/// The displacements v tries, in order, towards the parallelogram average (`to_target` away) and, when its quads'
+/// worst `before` is below `BAD_QUAD`, in eight directions.
+fn trials(around: &Around, g: &Geometry, v: usize, to_target: P2, before: f64) -> Vec<P2> {
+    let ns = g.ns;
+    // the parallelogram average, then shorter steps towards it; for a vertex of a bad quad also steps in
+    // eight directions, a fraction of its shortest edge long (untangles a corner the extraction left
+    // folded, as beside a tiny step)
+    let mut trials: Vec<P2> = [1.0, 0.5, 0.25]
+        .iter()
+        .map(|&s| geom::scale(to_target, s))
+        .collect();
+    if before < BAD_QUAD {
+        let rmin = around.incident[v]
+            .iter()
+            .map(|&(qk, i)| {
+                let base = qk as usize * ns * 4;
+                let (i, ip) = (i as usize, (i as usize + 3) % 4);
+                g.len[base + i].min(g.len[base + ip])
+            })
+            .fold(f64::INFINITY, f64::min);
+        for r in [0.5, 0.25, 0.1] {
+            for j in 0..8 {
+                let a = j as f64 * std::f64::consts::FRAC_PI_4;
+                trials.push([r * rmin * a.cos(), r * rmin * a.sin()]);
+            }
+        }
+    }
+    trials
+}
+
+/// Are all quads of v, v displaced by f[k]·d at step k, above `bar` at every step? On success `fresh` holds each
+/// incident quad's new worst over the steps and the new lengths of its two edges at v, per step.
+/// (A NaN figure is skipped, as f64::min skips it.)
+fn above(
+    around: &Around,
+    g: &Geometry,
+    f: &[[[f64; 2]; 2]],
+    v: usize,
+    d: P2,
+    bar: f64,
+    fresh: &mut Fresh,
+) -> bool {
+    use crate::quality::{quad_edges, quad_min_sj_of};
+    let (x, len, qarg, ns) = (&g.x, &g.len, &g.qarg, g.ns);
+    let (out, out_len) = (&mut fresh.worst, &mut fresh.len);
+    let incident = &around.incident;
+    let m = incident[v].len();
+    let sj_at = |k: usize, qk: u32, i: u8, pv: P2| -> ([P2; 4], [f64; 4]) {
+        let xk = &x[k];
+        let quad = around.quads[qk as usize];
+        let i = i as usize;
+        let (ip, io) = ((i + 3) % 4, (i + 2) % 4);
+        let mut p = [pv; 4];
+        p[(i + 1) % 4] = xk[quad[(i + 1) % 4] as usize];
+        p[io] = xk[quad[io] as usize];
+        p[ip] = xk[quad[ip] as usize];
+        let e = quad_edges(p);
+        let base = (qk as usize * ns + k) * 4;
+        let mut l = [len[base], len[base + 1], len[base + 2], len[base + 3]];
+        l[i] = geom::norm(e[i]);
+        l[ip] = geom::norm(e[ip]);
+        (e, l)
+    };
+    // first each quad at its current worst step, where a trial that fails mostly fails
+    for &(qk, i) in &incident[v] {
+        let k = qarg[qk as usize] as usize;
+        let (e, l) = sj_at(k, qk, i, geom::add(x[k][v], mat2::vec(&f[k], d)));
+        if quad_min_sj_of(&e, &l) <= bar {
+            return false;
+        }
+    }
+    out.clear();
+    out.resize(m, (f64::INFINITY, 0));
+    out_len.resize(m * ns, [0.0; 2]);
+    for k in 0..ns {
+        let xk = &x[k];
+        let pv = geom::add(xk[v], mat2::vec(&f[k], d));
+        for (j, &(qk, i)) in incident[v].iter().enumerate() {
+            let (e, l) = sj_at(k, qk, i, pv);
+            let s = quad_min_sj_of(&e, &l);
+            if s <= bar {
+                return false;
+            }
+            if s < out[j].0 {
+                out[j] = (s, k as u32);
+            }
+            let (i, ip) = (i as usize, (i as usize + 3) % 4);
+            out_len[j * ns + k] = [l[i], l[ip]];
+        }
+    }
+    true
+}
+
+/// Gives the moved vertices their new positions with a new (triangle, barycentric) origin; a vertex that has none
+/// (outside the triangulation) stays where it was.
+fn relocate(q: &mut crate::mesh::quadmesh::QuadMesh, tm: &TriMesh, x0: &[P2], moved: &[bool]) {
+    let n = moved.len();
     let idx: Vec<usize> = (0..n).filter(|&v| moved[v]).collect();
     if !idx.is_empty() {
-        let pts: Vec<P2> = idx.iter().map(|&v| x[0][v]).collect();
+        let pts: Vec<P2> = idx.iter().map(|&v| x0[v]).collect();
         let loc = locate(tm, &pts);
         for (&v, &(t, b)) in idx.iter().zip(&loc) {
             if b.iter().all(|&y| y >= -1e-9) {
                 q.origin[v] = (t, b);
-                q.verts[v] = x[0][v];
+                q.verts[v] = x0[v];
             }
         }
     }
-    moves
 }
 
 /// Worst scaled Jacobian below which a vertex the parallelogram average cannot improve tries directional steps.
