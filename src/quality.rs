@@ -1,4 +1,4 @@
-//! Quad quality (design.md §9): scaled Jacobian, shape, angles, edge ratio, irregular vertices, boundary
+//! Quad quality (docs/design.md §9): scaled Jacobian, shape, angles, edge ratio, irregular vertices, boundary
 //! fidelity, per step.
 
 use crate::mesh::geom::{self, P2};

@@ -1,6 +1,6 @@
 //! `quadmesh bench DIR`: every case file in DIR through the library call, with quadcover (the default, falling
 //! back to tri-split when it must) and with the tri-split baseline; per-case figures and stage times (median of
-//! the repetitions), then the summary table of issue 4 (valid meshes without fallback, median min scaled
+//! the repetitions), then the summary table (valid meshes without fallback, median min scaled
 //! Jacobian, median irregular vertices, median time).
 
 pub mod seamless;

@@ -1,4 +1,4 @@
-//! Local quad size (design.md §6, thin parts): a size field L(x) ≤ h from the boundary, so that quadcover refines
+//! Local quad size (docs/design.md §6, thin parts): a size field L(x) ≤ h from the boundary, so that quadcover refines
 //! where one size h cannot fit the input:
 //! - small holes: a loop shorter than SMALL_LOOP·h gets L ≤ perimeter/SMALL_LOOP at its vertices;
 //! - short chains: two corners less than h apart along the boundary get L ≤ that length;

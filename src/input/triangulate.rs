@@ -70,7 +70,7 @@ struct Chains {
 /// Triangulates the domain with triangles of edge length about `h_tri` (internal units); `h` is recorded as the
 /// quad size of the result.
 ///
-/// `size` (src/sizing.rs) refines the boundary split where the local quad size is below h (triangles of about
+/// `size` (`input::sizing`) refines the boundary split where the local quad size is below h (triangles of about
 /// h_tri·L/h there; the angle limit grades the interior), and becomes the mesh's per-vertex `size`.
 pub fn triangulate(
     d: &PolygonDomain,

@@ -54,7 +54,7 @@ impl QuadMesh {
                     self.verts[b as usize],
                     self.verts[c as usize],
                 );
-                // the corner's scaled Jacobian: above the flat threshold of the quality report (src/quality.rs)
+                // the corner's scaled Jacobian: above the flat threshold of the quality report (`quality`)
                 let cr = geom::orient(pa, pb, pc) / (geom::dist(pa, pb) * geom::dist(pb, pc));
                 if cr.is_nan() || cr <= min_sj {
                     return Err(Defect {

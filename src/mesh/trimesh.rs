@@ -31,7 +31,7 @@ pub struct TriMesh {
     pub corners: Vec<u32>,
     /// Target quad edge length, internal units.
     pub h: f64,
-    /// Per vertex: the local quad size L ≤ h (src/sizing.rs); empty where the size is h everywhere.
+    /// Per vertex: the local quad size L ≤ h (`input::sizing`); empty where the size is h everywhere.
     pub size: Vec<f64>,
     /// Initial weight of the triangles on a boundary or feature edge in the quadcover integration (1: uniform; more
     /// keeps the map's spacing along the boundary close to the size, where a turning frame field compresses it).

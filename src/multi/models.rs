@@ -73,7 +73,7 @@ pub fn mean_stretch(mesh: &TriMesh, pos: &[Vec<P2>]) -> Vec<[[f64; 2]; 2]> {
         .collect()
 }
 
-/// What the integration of a multi-geometry request targets (design.md §8).
+/// What the integration of a multi-geometry request targets (docs/design.md §8).
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum StepModel {
     /// Boundary counts from the steps only; the integration targets the initial cross field.

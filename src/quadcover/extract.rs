@@ -1,4 +1,4 @@
-//! IntegerGridMap -> QuadMesh: exact extraction of the quads of an integer grid map (design.md §7).
+//! IntegerGridMap -> QuadMesh: exact extraction of the quads of an integer grid map (docs/design.md §7).
 //!
 //! The map is given per triangle corner. Transitions across interior edges are recomputed from it (rotation by
 //! quarter turns, integer translation); the uv are then made exactly consistent by propagating one rounded value

@@ -1,4 +1,4 @@
-//! SeamlessMap -> IntegerGridMap (design.md §6): integer unknowns (boundary and feature chain constants, both
+//! SeamlessMap -> IntegerGridMap (docs/design.md §6): integer unknowns (boundary and feature chain constants, both
 //! coordinates of singular vertices and corners, cut translations), an independent subset found by a rank test in
 //! the reduced variables (priority order), greedy rounding in batches with a re-solve after each batch, then the
 //! final solve with every integer held and reweighting against flips.
@@ -70,11 +70,10 @@ struct SoftPlan {
 }
 
 /// The along-chain coordinates of the polyline vertices that turn by more than SOFT_TURN_DEG, each a soft integer
-/// candidate so that a quad vertex lands on it and the quad boundary follows the polyline (issue: boundary within
-/// 0.05 h). Per chain, the soft vertices and the corners get distinct increasing integers (`assign_chain`); a corner
+/// candidate so that a quad vertex lands on it and the quad boundary follows the polyline (within 0.05 h). Per chain, the soft vertices and the corners get distinct increasing integers (`assign_chain`); a corner
 /// may round away from its nearest integer when that gives a turning vertex between two corners its own grid line.
-/// With `soft` false the plan is empty. (Giving the corners of corner-only chains distinct integers the same way
-/// was measured: it moved slotted_plate from 0.035 to 0.156 h off the boundary, and did not mend seal_door_bulb.)
+/// With `soft` false the plan is empty. Chains with corners only keep their nearest integers: forcing distinct ones
+/// there pushes the boundary off on short chains between corners.
 fn soft_vertices(tm: &TriMesh, so: &SeamlessOutcome, x: &[f64], soft: bool) -> SoftPlan {
     let lay = &so.layout;
     let nv = tm.n_verts();
@@ -381,7 +380,7 @@ fn map_scale(so: &SeamlessOutcome) -> f64 {
     // scale: least squares on a frame field that turns (curved boundaries, singularities) shrinks the map; every
     // constraint is homogeneous, so scaling x keeps it seamless and sets the uv area to area/h² (the quad count)
     let uv_area: f64 = (0..tm.n_tris()).map(|t| 0.5 * uv_det(&so.uv, t)).sum();
-    // the quad count aimed at: Σ A_t det(M_t)/h² with the local size and the target model (src/sizing.rs, src/multi.rs)
+    // the quad count aimed at: Σ A_t det(M_t)/h² with the local size and the target model (`input::sizing`, `multi`)
     let target = match lay.target.as_ref() {
         Some(m) => (0..tm.n_tris())
             .map(|t| {

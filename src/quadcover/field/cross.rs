@@ -1,4 +1,4 @@
-//! Per-triangle cross field (design.md §3): z_t = (cos 4θ_t, sin 4θ_t), Σ_edges w_e |z_t − z_t'|² with w_e the
+//! Per-triangle cross field (docs/design.md §3): z_t = (cos 4θ_t, sin 4θ_t), Σ_edges w_e |z_t − z_t'|² with w_e the
 //! dual-edge ratio |e| / |c_t − c_t'|, every triangle with a constrained edge held at that edge's direction; then a
 //! few passes "solve with a small pull towards the normalised field" on the same factorisation pattern.
 

@@ -1,4 +1,4 @@
-//! Cross field and its topology (design.md §1, §3, §4): mesh preparation, per-triangle cross field, period
+//! Cross field and its topology (docs/design.md §1, §3, §4): mesh preparation, per-triangle cross field, period
 //! jumps, valences and boundary quad counts, path edits (low-angle corners, dipoles).
 
 pub mod cross;

@@ -1,4 +1,4 @@
-//! Preparation of a triangulation for the cross field and the seamless map (design.md §2, "Preprocess"):
+//! Preparation of a triangulation for the cross field and the seamless map (docs/design.md §2, "Preprocess"):
 //! no triangle keeps two constrained edges (the edge opposite the shared corner is split at its midpoint, which
 //! splits both triangles on it; a triangle with three constrained edges gets its barycentre) and no interior edge
 //! joins two vertices of one boundary or feature chain (split at its midpoint). Only unconstrained edges are split,

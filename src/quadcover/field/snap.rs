@@ -1,4 +1,4 @@
-//! Singularities next to the boundary (design.md §6's "a singularity on a boundary isoline"): a valence-3 vertex
+//! Singularities next to the boundary (docs/design.md §6's "a singularity on a boundary isoline"): a valence-3 vertex
 //! inside a rounded convex corner, or a valence-5 one beside a small hole or a concave fillet, lies less than one
 //! quad from the boundary. Quantization must then put the singularity and the boundary chain on integers less than
 //! one apart, which collapses or folds the quads between them. The cure is to move the singularity onto the

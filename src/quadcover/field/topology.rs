@@ -1,4 +1,4 @@
-//! Period jumps and the topology of the cross field (design.md §0, §1, §4).
+//! Period jumps and the topology of the cross field (docs/design.md §0, §1, §4).
 //!
 //! p_h on the interior halfedge h of t facing t' = tri(opp h) is round((θ_t − θ_t')/(π/2)), computed once per edge
 //! with p_opp = −p. The counter-clockwise sweep around v = t[i] crosses (t, i+2), the halfedge pointing into v.
@@ -38,7 +38,7 @@ pub struct Topology {
     pub fans: Fans,
     /// Euler characteristic V − E + F of the mesh (1 − holes for a polygon domain).
     pub chi: i32,
-    /// Multi-geometry (src/multi.rs): per triangle a target model M_t (any 2×2 matrix with det > 0); the
+    /// Multi-geometry (`multi`): per triangle a target model M_t (any 2×2 matrix with det > 0); the
     /// integration then targets the uv Jacobian with rows ∇u ≈ M_t a_t/h, ∇v ≈ M_t b_t/h instead of a_t/h,
     /// b_t/h (every Jacobian is M_t applied to the frame of θ). It does not depend on the combing nor on p.
     /// None: the identity.
@@ -634,7 +634,7 @@ impl Topology {
         Ok(())
     }
 
-    /// Multi-geometry (design.md §8): the rotation δ_k of every triangle's cross at each step k, the same linear
+    /// Multi-geometry (docs/design.md §8): the rotation δ_k of every triangle's cross at each step k, the same linear
     /// re-smoothing as `resmooth` with p fixed and the held triangles at `held_delta[k]` (their edge's rotation
     /// from the initial geometry to step k; other entries are ignored). The equations are linear and p enters
     /// their right-hand side only, so the step-k field on the shared topology is θ_k = θ + δ_k for any p, and δ_k

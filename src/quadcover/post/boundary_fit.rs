@@ -1,4 +1,4 @@
-//! Boundary fitting of an extracted quad mesh (issue 4: the quad boundary within 0.05 h of the polyline). The
+//! Boundary fitting of an extracted quad mesh, so that the quad boundary stays within 0.05 h of the polyline. The
 //! extraction puts boundary quad vertices where the integer isolines meet the boundary, so a quad edge can cut across
 //! a polyline vertex that turns (a chamfer vertex, a coarse fillet): (L/2)·sin(τ/2) away for an edge of length L
 //! centred on a vertex turning by τ. Where a boundary quad edge leaves the polyline by more than `TOLERANCE`·h, one
@@ -16,8 +16,8 @@ use std::collections::HashMap;
 
 /// Deviation (in h) above which a boundary edge is refitted.
 pub const TOLERANCE: f64 = 0.04;
-/// Smallest scaled Jacobian a slide may leave in the quads around the moved vertex (or the one before, if lower);
-/// measured on the 30 shapes: 0.6 kept 18 / 29 within 0.05 h at a median min SJ of 0.759, 0.4 gives 20 / 29 at 0.734.
+/// Smallest scaled Jacobian a slide may leave in the quads around the moved vertex (or the one before, if lower):
+/// a stricter bound refuses slides that a curved boundary needs, a looser one trades quad shape for boundary fit.
 const MIN_SJ: f64 = 0.4;
 const PASSES: usize = 3;
 
@@ -345,7 +345,7 @@ fn edges_deviation(
     d
 }
 
-/// Test support shared with src/refine.rs: the quads of a shared shape straight from extraction, and their
+/// Test support shared with `post::refine`: the quads of a shared shape straight from extraction, and their
 /// deviation from the polyline.
 #[cfg(test)]
 pub(crate) mod test_support {

@@ -1,5 +1,5 @@
-//! Chord refinement of an extracted quad mesh (issue 4: the quad boundary within 0.05 h of the polyline). Where a
-//! boundary quad edge still cuts across a turning polyline vertex after the boundary fit (src/boundary_fit.rs) — the
+//! Chord refinement of an extracted quad mesh, so that the quad boundary stays within 0.05 h of the polyline. Where a
+//! boundary quad edge still cuts across a turning polyline vertex after the boundary fit (`post::boundary_fit`) — the
 //! integer grid map put too few grid lines along a tight curve, e.g. bracket's round ends around its bolt holes —
 //! the quad strip (dual chord) through that edge is split lengthwise in two: every edge of the chord's class (the
 //! edges it crosses) gets a new vertex, every quad of the chord becomes two (four where the chord crosses itself).
@@ -27,7 +27,7 @@ use std::collections::{HashMap, HashSet};
 const MIN_SJ: f64 = 0.3;
 /// Most chords split in one mesh (each after a fresh look at the deviating edges).
 const MAX_CHORDS: usize = 32;
-/// Most quads the splits may leave, as a multiple of area / h² (issue 4 asks for ±25 %)...
+/// Most quads the splits may leave, as a multiple of area / h² (a user expects the quad count within ±25 % of area/h²)...
 const MAX_PER_AREA: f64 = 1.2;
 /// ...but they may always add this fraction of the quads (a mesh refined by the size field has more than area / h²).
 const MIN_ADDED: f64 = 0.05;

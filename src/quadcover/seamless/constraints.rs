@@ -1,4 +1,4 @@
-//! Exact linear constraints by elimination (design.md §5): union-find for pure equalities (corner merging,
+//! Exact linear constraints by elimination (docs/design.md §5): union-find for pure equalities (corner merging,
 //! boundary isolines), then rank-revealing sparse elimination of the remaining relations to x = N·y + c. Every
 //! relation is rewritten in the current free variables before a pivot is chosen (largest |coefficient|, ties to the
 //! lowest priority so that important unknowns stay free); a relation that reduces to nothing is redundant (or, if

@@ -1,4 +1,4 @@
-//! Seamless map (design.md §5): per-corner (u, v); combing over a dual spanning tree; cut graph = edges not
+//! Seamless map (docs/design.md §5): per-corner (u, v); combing over a dual spanning tree; cut graph = edges not
 //! crossed by the tree, pruned of dangling branches that end neither at a singularity nor on the boundary; corners
 //! merged across tree and pruned edges only (every cut edge keeps its rotation and its own translation); boundary
 //! edges are isolines of their triangle's chart (along a ⇒ v equal at both corners, along b ⇒ u equal); one corner
@@ -145,7 +145,9 @@ fn pruned_cut(
             continue;
         }
         let Some(h) = topo.fans.fan(tm, x).into_iter().find(|&h| cut[h as usize]) else {
-            return Err(Problem::internal(format!("cut graph degree of vertex {x} is wrong")));
+            return Err(Problem::internal(format!(
+                "cut graph degree of vertex {x} is wrong"
+            )));
         };
         let o = tm.opp[h as usize];
         if rot[h as usize].rem_euclid(4) != 0 {
@@ -347,7 +349,7 @@ impl Integrator {
             let (g, area) = gradients(tm, t);
             let a0 = [lay.theta[t].cos() / tm.h, lay.theta[t].sin() / tm.h];
             let b0 = [-a0[1], a0[0]];
-            // multi-geometry: target Jacobian rows M_t a_t/h, M_t b_t/h (src/multi.rs)
+            // multi-geometry: target Jacobian rows M_t a_t/h, M_t b_t/h (`multi`)
             let (a, b) = match lay.target.as_ref().and_then(|s| s.get(t)) {
                 Some(m) => (mat2::vec(m, a0), mat2::vec(m, b0)),
                 None => (a0, b0),
@@ -510,8 +512,8 @@ pub struct Integration {
 pub const MAX_REWEIGHT: usize = 20;
 /// Weight factor of a flipped triangle per pass (on top of the ring factor).
 pub const REWEIGHT_FLIPPED: f64 = 2.0;
-/// Weight factor of every triangle sharing a vertex with a flipped one. (A measured choice: ×4 on the whole ring
-/// spreads the flips, 16 → 470 on the 10° dart; ×2 and ×1.25 converge in 3–7 passes on the sharp shapes.)
+/// Weight factor of every triangle sharing a vertex with a flipped one: a strong ring factor spreads the flips
+/// into the ring instead of removing them; a mild one lets the flipped triangle's own factor do the work.
 pub const REWEIGHT_RING: f64 = 1.25;
 pub const WEIGHT_CAP: f64 = 1e4;
 

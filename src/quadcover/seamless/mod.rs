@@ -1,5 +1,5 @@
 //! The first half of the quadcover pipeline: prepared triangulation → cross field → topology (period jumps,
-//! low-angle corners, dipoles) → seamless map (design.md §3–§5).
+//! low-angle corners, dipoles) → seamless map (docs/design.md §3–§5).
 
 pub mod constraints;
 pub mod integrate;
@@ -158,7 +158,7 @@ pub fn integrate_with_retries(
     Ok(r)
 }
 
-/// The local quad size (src/sizing.rs) as the integration target: ∇u ≈ (h/L_t)·M_t a_t/h, i.e. the target model
+/// The local quad size (`input::sizing`) as the integration target: ∇u ≈ (h/L_t)·M_t a_t/h, i.e. the target model
 /// M_t (identity in single geometry) scaled by h/L_t.
 fn apply_size_field(mesh: &TriMesh, topo: &mut Topology) {
     if mesh.size.len() != mesh.verts.len() {
