@@ -111,7 +111,7 @@ pub fn bench_seamless(shapes_dir: &Path) -> String {
             }
         };
         let cpu0 = thread_cpu_ms();
-        match seamless_stage(&tm, None, 0, &Budget::unlimited()) {
+        match seamless_stage(&tm, None, Default::default(), &Budget::unlimited()) {
             Ok(o) => {
                 let cpu = thread_cpu_ms() - cpu0;
                 let t = &o.timings;

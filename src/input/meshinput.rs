@@ -113,7 +113,6 @@ fn build(
         corners,
         h: 0.0,
         size: Vec::new(),
-        boundary_weight: 1.0,
     };
     m.check()
         .map_err(|e| Problem::new(ProblemKind::Internal, format!("mesh invariant: {e}")))?;

@@ -147,7 +147,6 @@ pub fn triangulate(
         corners,
         h,
         size: new_verts_size,
-        boundary_weight: 1.0,
     };
     m.check().map_err(|e| {
         Problem::new(

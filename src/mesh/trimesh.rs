@@ -33,9 +33,6 @@ pub struct TriMesh {
     pub h: f64,
     /// Per vertex: the local quad size L ≤ h (`input::sizing`); empty where the size is h everywhere.
     pub size: Vec<f64>,
-    /// Initial weight of the triangles on a boundary or feature edge in the quadcover integration (1: uniform; more
-    /// keeps the map's spacing along the boundary close to the size, where a turning frame field compresses it).
-    pub boundary_weight: f64,
 }
 
 impl TriMesh {

@@ -291,7 +291,7 @@ struct Attempt {
 fn attempt(job: &Job<'_>, s: &Search, budget: &Budget, timer: &mut Timer) -> Result<Attempt> {
     let started = Instant::now();
     let tuning = s.policy.variants[s.variant];
-    let mut p = prepare(
+    let p = prepare(
         job.geometry,
         job.steps,
         job.settings,
@@ -300,7 +300,6 @@ fn attempt(job: &Job<'_>, s: &Search, budget: &Budget, timer: &mut Timer) -> Res
         Purpose::Quadcover,
         &s.extra,
     )?;
-    p.tm.boundary_weight = tuning.boundary_weight;
     timer.lap(Stage::Triangulate);
     let optimize = !p.steps.is_empty() && job.settings.steps_mode != StepsMode::Evaluate;
     let cap =
@@ -311,7 +310,10 @@ fn attempt(job: &Job<'_>, s: &Search, budget: &Budget, timer: &mut Timer) -> Res
             positions: &p.steps,
             model: crate::multi::models::DEFAULT_MODEL,
         }),
-        seed: job.settings.seed,
+        seamless: crate::quadcover::seamless::SeamlessParams {
+            seed: job.settings.seed,
+            boundary_weight: tuning.boundary_weight,
+        },
         soft_vertices: tuning.soft_vertices,
         overlay: job.overlays,
     };

@@ -37,12 +37,12 @@ const SMOOTHING_PASSES: usize = 20;
 /// What one quadcover run takes.
 #[derive(Debug, Clone, Copy)]
 pub struct Input<'a> {
-    /// The triangulation, with its size field and boundary weight.
+    /// The triangulation, with its size field.
     pub tm: &'a TriMesh,
     /// Multi-geometry (`steps_mode: optimize`): the steps per vertex of `tm` and the model; None otherwise.
     pub steps: Option<Steps<'a>>,
-    /// Seed of the random choices (dipoles).
-    pub seed: u64,
+    /// Seed of the dipoles and the boundary triangles' weight in the integration.
+    pub seamless: seamless::SeamlessParams,
     /// Whether polyline vertices that turn are asked to be quad vertices (`quantize`).
     pub soft_vertices: bool,
     /// Whether to keep the pictures of the field and of the map (`Overlay`) for an SVG preview.
@@ -181,7 +181,7 @@ pub fn run(input: &Input<'_>, budget: &Budget) -> Result<Run, Box<Failed>> {
             overlay: overlay.clone(),
         })
     };
-    let so = seamless::seamless_stage(input.tm, input.steps, input.seed, budget)
+    let so = seamless::seamless_stage(input.tm, input.steps, input.seamless, budget)
         .map_err(|p| fail(Failure::Stopped(p), &report, &overlay))?;
     report.timings.extend([
         (Stage::Field, so.timings.field_ms),

@@ -380,10 +380,14 @@ pub(crate) mod test_support {
     pub fn extracted(name: &str, boundary_weight: f64, soft: bool) -> (TriMesh, QuadMesh) {
         let path =
             crate::quadcover::field::topology::tests::shapes_dir().join(format!("{name}.json"));
-        let (_, mut tm) = crate::bench::seamless::load_shape(&path).expect("shape");
-        tm.boundary_weight = boundary_weight;
+        let (_, tm) = crate::bench::seamless::load_shape(&path).expect("shape");
+        let params = crate::quadcover::seamless::SeamlessParams {
+            seed: 0,
+            boundary_weight,
+        };
         let b = Budget::unlimited();
-        let so = crate::quadcover::seamless::seamless_stage(&tm, None, 0, &b).expect("seamless");
+        let so =
+            crate::quadcover::seamless::seamless_stage(&tm, None, params, &b).expect("seamless");
         let qz = crate::quadcover::quantize::quantize(&so, &b, soft).expect("quantize");
         assert_eq!(qz.flipped, 0);
         let ex = crate::quadcover::extract::extract(&crate::quadcover::extract::IntegerGridMap {

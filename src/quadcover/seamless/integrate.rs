@@ -65,6 +65,9 @@ pub struct Layout {
     pub priority: Vec<u8>,
     /// Multi-geometry: per-triangle target model (Topology::target), read by `Integrator::new`.
     pub target: Option<Vec<[[f64; 2]; 2]>>,
+    /// Initial weight of the triangles on a boundary or feature edge in the integration (1: uniform; more keeps the
+    /// map's spacing along the boundary close to the size, where a turning frame field compresses it).
+    pub boundary_weight: f64,
 }
 
 impl Layout {
@@ -318,7 +321,26 @@ pub fn layout(tm: &TriMesh, topo: &Topology) -> Result<Layout> {
         pin_corner,
         priority,
         target: topo.target.clone(),
+        boundary_weight: SeamlessParams::default().boundary_weight,
     })
+}
+
+/// The seamless stage's choices.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct SeamlessParams {
+    /// Seed of the random choices (dipoles). Default 0.
+    pub seed: u64,
+    /// `Layout::boundary_weight`. Default 1 (uniform).
+    pub boundary_weight: f64,
+}
+
+impl Default for SeamlessParams {
+    fn default() -> Self {
+        SeamlessParams {
+            seed: 0,
+            boundary_weight: 1.0,
+        }
+    }
 }
 
 /// Least-squares integration in the reduced variables with a fixed pattern.
@@ -544,7 +566,7 @@ pub fn vertex_triangles(tm: &TriMesh) -> Vec<Vec<u32>> {
     vt
 }
 
-/// Solves (boundary triangles at `tm.boundary_weight`), then raises the weights of flipped triangles (×2.5) and their vertex ring (×1.25), capped, until none
+/// Solves (boundary triangles at `lay.boundary_weight`), then raises the weights of flipped triangles (×2.5) and their vertex ring (×1.25), capped, until none
 /// is flipped or the iterations run out; keeps the solve with fewest flips.
 pub fn integrate(
     tm: &TriMesh,
@@ -556,7 +578,7 @@ pub fn integrate(
     let mut w: Vec<f64> = (0..tm.n_tris())
         .map(|t| {
             if (0..3).any(|i| tm.constrained[3 * t + i]) {
-                tm.boundary_weight
+                lay.boundary_weight
             } else {
                 1.0
             }

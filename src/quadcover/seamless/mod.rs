@@ -17,6 +17,7 @@ use crate::quadcover::seamless::untangle::untangle;
 use crate::request::diagnostics::{
     BoundaryCount, Dipole, FieldDiagnostics, SeamlessDiagnostics, Singularity, SnappedSingularity,
 };
+pub use integrate::SeamlessParams;
 use integrate::{flipped, integrate, layout, Integration, Integrator, Layout};
 use rand_chacha::ChaCha8Rng;
 use serde::Serialize;
@@ -69,9 +70,11 @@ fn check_ph(tm: &TriMesh, topo: &Topology, when: &str) -> Result<()> {
 fn attempt(
     tm: &TriMesh,
     topo: &Topology,
+    boundary_weight: f64,
     budget: &Budget,
 ) -> Result<(Layout, Integrator, Integration)> {
-    let lay = layout(tm, topo)?;
+    let mut lay = layout(tm, topo)?;
+    lay.boundary_weight = boundary_weight;
     let mut integ = Integrator::new(tm, &lay, &[])?;
     let res = integrate(tm, &lay, &mut integ, budget)?;
     Ok((lay, integ, res))
@@ -119,10 +122,11 @@ pub struct Integrated {
 pub fn integrate_with_retries(
     mesh: &TriMesh,
     topo: Topology,
+    boundary_weight: f64,
     rng: &mut ChaCha8Rng,
     budget: &Budget,
 ) -> Result<Integrated> {
-    let (layout, integrator, best) = attempt(mesh, &topo, budget)?;
+    let (layout, integrator, best) = attempt(mesh, &topo, boundary_weight, budget)?;
     let mut r = Integrated {
         topo,
         layout,
@@ -142,7 +146,7 @@ pub fn integrate_with_retries(
         };
         t2.resmooth(mesh, budget)?;
         check_ph(mesh, &t2, "after a dipole")?;
-        let (l2, i2, b2) = attempt(mesh, &t2, budget)?;
+        let (l2, i2, b2) = attempt(mesh, &t2, boundary_weight, budget)?;
         if b2.flipped < r.best.flipped {
             r.topo = t2;
             r.layout = l2;
@@ -179,13 +183,74 @@ fn apply_size_field(mesh: &TriMesh, topo: &mut Topology) {
     );
 }
 
+/// The topology edits a field report counts.
+struct Edits {
+    corners_fixed: usize,
+    corners_fixed_to_valence5: usize,
+    steps_count_edits: usize,
+    snaps: crate::quadcover::field::snap::Snapped,
+}
+
+/// The field's figures: singularities, boundary counts, the edits made (internal coordinates).
+fn field_report(
+    mesh: &TriMesh,
+    topo: &Topology,
+    edits: &Edits,
+    dipoles: Vec<Dipole>,
+) -> FieldDiagnostics {
+    let singularities = topo
+        .singularities(mesh)
+        .into_iter()
+        .map(|(v, d)| Singularity {
+            position: mesh.verts[v as usize],
+            valence: d,
+        })
+        .collect();
+    let boundary_counts = mesh
+        .corners
+        .iter()
+        .map(|&c| BoundaryCount {
+            position: mesh.verts[c as usize],
+            angle_deg: topo
+                .fans
+                .sectors(mesh, c)
+                .iter()
+                .flatten()
+                .map(|&h| corner_angle(mesh, h))
+                .sum::<f64>()
+                .to_degrees(),
+            quads: topo.count(mesh, c),
+        })
+        .collect();
+    FieldDiagnostics {
+        singularities,
+        boundary_counts,
+        corners_fixed: edits.corners_fixed,
+        corners_fixed_to_valence5: edits.corners_fixed_to_valence5,
+        dipoles,
+        poincare_hopf: topo.poincare_hopf(mesh),
+        steps_count_edits: edits.steps_count_edits,
+        pushed: edits.snaps.pushed.len(),
+        snapped: edits
+            .snaps
+            .snaps
+            .iter()
+            .map(|s| SnappedSingularity {
+                position: mesh.verts[s.boundary as usize],
+                quads: s.count,
+                valence: s.valence,
+            })
+            .collect(),
+    }
+}
+
 /// Prepared mesh → cross field → topology → seamless map, with diagnostics and timings. With `steps`
 /// (multi-geometry, `steps` per vertex of `tm`), the boundary counts come from the steps' angles and the
 /// integration targets the steps' models.
 pub fn seamless_stage(
     tm: &TriMesh,
     steps: Option<Steps<'_>>,
-    seed: u64,
+    params: SeamlessParams,
     budget: &Budget,
 ) -> Result<SeamlessOutcome> {
     let t0 = Instant::now();
@@ -225,6 +290,12 @@ pub fn seamless_stage(
     }
     check_ph(&mesh, &topo, "after the corner fixes")?;
     let topology_ms = ms(t1);
+    let edits = Edits {
+        corners_fixed: fixes.len(),
+        corners_fixed_to_valence5: fixes.iter().filter(|f| f.to_valence5).count(),
+        steps_count_edits,
+        snaps,
+    };
 
     let t2 = Instant::now();
     let Integrated {
@@ -234,55 +305,19 @@ pub fn seamless_stage(
         best,
         dipoles,
         untangled,
-    } = integrate_with_retries(&mesh, topo, &mut rng(seed), budget)?;
+    } = integrate_with_retries(
+        &mesh,
+        topo,
+        params.boundary_weight,
+        &mut rng(params.seed),
+        budget,
+    )?;
     let integration_ms = ms(t2);
 
     let uv = best.uv.clone();
     let max_seam_error = integrate::max_seam_error(&mesh, &lay, &uv);
     let translation = integrate::translations(&mesh, &lay, &uv);
-    let singularities = topo
-        .singularities(&mesh)
-        .into_iter()
-        .map(|(v, d)| Singularity {
-            position: mesh.verts[v as usize],
-            valence: d,
-        })
-        .collect();
-    let boundary_counts = mesh
-        .corners
-        .iter()
-        .map(|&c| BoundaryCount {
-            position: mesh.verts[c as usize],
-            angle_deg: topo
-                .fans
-                .sectors(&mesh, c)
-                .iter()
-                .flatten()
-                .map(|&h| corner_angle(&mesh, h))
-                .sum::<f64>()
-                .to_degrees(),
-            quads: topo.count(&mesh, c),
-        })
-        .collect();
-    let field = FieldDiagnostics {
-        singularities,
-        boundary_counts,
-        corners_fixed: fixes.len(),
-        corners_fixed_to_valence5: fixes.iter().filter(|f| f.to_valence5).count(),
-        dipoles,
-        poincare_hopf: topo.poincare_hopf(&mesh),
-        steps_count_edits,
-        pushed: snaps.pushed.len(),
-        snapped: snaps
-            .snaps
-            .iter()
-            .map(|s| SnappedSingularity {
-                position: mesh.verts[s.boundary as usize],
-                quads: s.count,
-                valence: s.valence,
-            })
-            .collect(),
-    };
+    let field = field_report(&mesh, &topo, &edits, dipoles);
     let seamless = SeamlessDiagnostics {
         flipped: best.flipped,
         iterations: best.iterations,
@@ -360,7 +395,7 @@ mod tests {
                 .map(|s| s.to_string_lossy().to_string())
                 .unwrap_or_default();
             let tm = load_shape(&p).expect("load").1;
-            let o = seamless_stage(&tm, None, 0, &Budget::unlimited())
+            let o = seamless_stage(&tm, None, SeamlessParams::default(), &Budget::unlimited())
                 .unwrap_or_else(|e| panic!("{name}: {e}"));
             assert!(o.field.poincare_hopf, "{name}: Poincaré–Hopf");
             for c in &o.field.boundary_counts {
@@ -404,7 +439,8 @@ mod tests {
     fn annulus_hole_cut_carries_a_translation() {
         let p = crate::quadcover::field::topology::tests::shapes_dir().join("annulus.json");
         let tm = load_shape(&p).expect("load").1;
-        let o = seamless_stage(&tm, None, 0, &Budget::unlimited()).expect("stage");
+        let o = seamless_stage(&tm, None, SeamlessParams::default(), &Budget::unlimited())
+            .expect("stage");
         assert!(o.field.singularities.is_empty());
         // Σp = ±4 around the hole: over the fans of the hole's vertices
         let topo = &o.topology;
@@ -452,10 +488,10 @@ mod tests {
             }
         }
         assert!(topo.poincare_hopf(&tm));
-        let (_, _, plain) = attempt(&tm, &topo, &Budget::unlimited()).expect("attempt");
+        let (_, _, plain) = attempt(&tm, &topo, 1.0, &Budget::unlimited()).expect("attempt");
         assert!(plain.flipped > 0, "the field should not integrate");
-        let res =
-            integrate_with_retries(&tm, topo, &mut rng(7), &Budget::unlimited()).expect("retries");
+        let res = integrate_with_retries(&tm, topo, 1.0, &mut rng(7), &Budget::unlimited())
+            .expect("retries");
         assert!(!res.dipoles.is_empty(), "no dipole");
         assert_eq!(res.best.flipped, 0);
         assert!(integrate::max_seam_error(&tm, &res.layout, &res.best.uv) < 1e-9);
@@ -512,7 +548,8 @@ pub(crate) mod svg_debug {
         )
         .expect("load")
         .1;
-        let o = seamless_stage(&tm, None, 0, &Budget::unlimited()).expect("stage");
+        let o = seamless_stage(&tm, None, SeamlessParams::default(), &Budget::unlimited())
+            .expect("stage");
         field_svg(
             &o.mesh,
             &o.topology,
@@ -678,7 +715,7 @@ mod feature_tests {
         let tm =
             crate::input::triangulate::triangulate_uniform(&d, h / 3.0, h, &Budget::unlimited())
                 .expect("tri");
-        seamless_stage(&tm, None, 0, &Budget::unlimited()).expect("stage")
+        seamless_stage(&tm, None, SeamlessParams::default(), &Budget::unlimited()).expect("stage")
     }
 
     fn check(o: &SeamlessOutcome) {
