@@ -111,13 +111,40 @@ fn skip_ws(s: &[u8], mut i: usize) -> usize {
     i
 }
 
-fn references(code: &str, module: &str) -> Vec<Vec<String>> {
+/// The child modules a file declares (`mod x;`, `pub mod x;`).
+fn children(text: &str) -> Vec<String> {
+    text.lines()
+        .filter_map(|l| {
+            let t = l.trim_start();
+            let t = t.strip_prefix("pub ").unwrap_or(t);
+            let t = t.strip_prefix("pub(crate) ").unwrap_or(t);
+            let name = t.strip_prefix("mod ")?.strip_suffix(';')?;
+            Some(name.trim().to_string())
+        })
+        .collect()
+}
+
+fn references(code: &str, module: &str, kids: &[String]) -> Vec<Vec<String>> {
     let s = code.as_bytes();
     let mut out = Vec::new();
+    let here: Vec<String> = module
+        .split("::")
+        .filter(|p| !p.is_empty())
+        .map(String::from)
+        .collect();
     let mut i = 0;
     while i < s.len() {
         let boundary =
             i == 0 || !(s[i - 1].is_ascii_alphanumeric() || s[i - 1] == b'_' || s[i - 1] == b':');
+        // a path through a child module the file declares (`use child::…`, `child::f()`)
+        let kid = kids
+            .iter()
+            .find(|k| boundary && s[i..].starts_with(format!("{k}::").as_bytes()));
+        if let Some(k) = kid {
+            paths_at(s, i, here.clone(), &mut out);
+            i += k.len() + 2;
+            continue;
+        }
         if boundary && s[i..].starts_with(b"crate::") {
             paths_at(s, i + 7, Vec::new(), &mut out);
             i += 7;
@@ -151,7 +178,7 @@ fn no_import_cycle_between_source_files() {
     let mut edges: BTreeMap<String, BTreeSet<String>> = BTreeMap::new();
     for (m, f) in &modules {
         let text = std::fs::read_to_string(f).expect("read source");
-        for path in references(&production_code(&text), m) {
+        for path in references(&production_code(&text), m, &children(&text)) {
             // the longest prefix that is a module file
             let target = (0..=path.len())
                 .rev()

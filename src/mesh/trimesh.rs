@@ -36,6 +36,30 @@ pub struct TriMesh {
 }
 
 impl TriMesh {
+    /// The interior edges once each (h < opp(h)) as (h, t, t', w), with the dual weight w = |e| / |c_t − c_t'|
+    /// (edge length over the distance of the two triangles' `centroid`s): the weight of the cross-field energies.
+    pub fn dual_edges<'a>(
+        &'a self,
+        centroid: &'a [P2],
+    ) -> impl Iterator<Item = (u32, usize, usize, f64)> + 'a {
+        (0..self.opp.len() as u32).filter_map(move |h| {
+            let o = self.opp[h as usize];
+            if o == NONE || h > o {
+                return None;
+            }
+            let (t, u) = ((h / 3) as usize, (o / 3) as usize);
+            let len = geom::dist(
+                self.verts[self.from(h) as usize],
+                self.verts[self.to(h) as usize],
+            );
+            Some((
+                h,
+                t,
+                u,
+                len / geom::dist(centroid[t], centroid[u]).max(1e-300),
+            ))
+        })
+    }
     /// Per vertex: the (triangle, barycentric) origin of the vertex itself, in the first triangle that has it (None
     /// for a vertex in no triangle). Quad vertices moved onto a triangulation vertex take it as their origin.
     pub fn vertex_origins(&self) -> Vec<Option<(u32, [f64; 3])>> {

@@ -1,9 +1,9 @@
 //! A mesher's quads → the answer: the checks every returned mesh passes, step positions, quality, user
 //! coordinates, the typed diagnostics and the writers' extras.
 
+use super::job::Meshed;
 use super::prepare::Prepared;
 use super::timer::Timer;
-use super::Meshed;
 use crate::budget::{Budget, Stage};
 use crate::input::domain::Transform;
 use crate::io::NamedChain;

@@ -5,72 +5,22 @@
 //! why (`diagnostics.fallback_reason`). Every returned mesh has passed `finish::validate_quads`.
 
 pub mod finish;
+pub mod job;
 pub mod prepare;
 pub mod strategy;
 pub mod timer;
 
 pub use crate::request::parse_request;
+pub use job::{Job, Limits, Meshed};
 
 use crate::baseline::tri_split::tri_split;
 use crate::budget::{Budget, Stage};
-use crate::io::{Export, NamedChain};
 use crate::problem::{Problem, ProblemKind, Result};
-use crate::request::{Algorithm, Geometry, MeshRequest, MeshSettings, Pt};
+use crate::request::{Algorithm, MeshRequest, MeshSettings};
 use finish::{Origin, Provenance};
 use prepare::{prepare, Purpose};
 use strategy::Ending;
 use timer::Timer;
-
-/// Server-side limits applied before any work.
-#[derive(Debug, Clone)]
-pub struct Limits {
-    pub max_vertices: usize,
-    pub max_quads: u64,
-}
-
-impl Default for Limits {
-    fn default() -> Self {
-        Limits {
-            max_vertices: 250_000,
-            max_quads: 250_000,
-        }
-    }
-}
-
-/// A meshed, validated answer plus what the writers need.
-#[derive(Debug, Clone)]
-pub struct Meshed {
-    pub answer: crate::request::MeshAnswer,
-    /// Cross-field and uv overlays of the quadcover stages (`?format=svg&layers=field,uv`), when asked for.
-    pub overlays: Option<(crate::io::svg::FieldOverlay, crate::io::svg::UvOverlay)>,
-    pub chains: Vec<NamedChain>,
-    pub corners: Vec<u32>,
-    pub scaled_jacobian: Vec<f64>,
-    pub irregular: Vec<(u32, u32)>,
-}
-
-impl Meshed {
-    pub fn export(&self) -> Export<'_> {
-        Export {
-            answer: &self.answer,
-            chains: self.chains.clone(),
-            corners: self.corners.clone(),
-            scaled_jacobian: self.scaled_jacobian.clone(),
-            irregular: self.irregular.clone(),
-        }
-    }
-}
-
-/// One request as the stages see it.
-pub struct Job<'a> {
-    pub name: Option<String>,
-    pub geometry: &'a Geometry,
-    pub steps: &'a [Vec<Pt>],
-    pub settings: &'a MeshSettings,
-    pub limits: &'a Limits,
-    /// Keep the field and uv pictures for an SVG preview.
-    pub overlays: bool,
-}
 
 /// Meshes a request: validation, triangulation, meshing, checks, quality, answer in user coordinates.
 pub fn mesh(req: &MeshRequest, limits: &Limits, budget: &Budget) -> Result<Meshed> {
@@ -111,15 +61,7 @@ fn baseline(
     mut timer: Timer,
     budget: &Budget,
 ) -> Result<Meshed> {
-    let p = prepare(
-        job.geometry,
-        job.steps,
-        job.settings,
-        job.limits,
-        budget,
-        Purpose::TriSplit,
-        &[],
-    )?;
+    let p = prepare(job, budget, Purpose::TriSplit, &[])?;
     timer.lap(Stage::Triangulate);
     budget.check(Stage::TriSplit)?;
     let diag = finish::diagnostics(

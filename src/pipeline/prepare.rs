@@ -1,7 +1,7 @@
 //! Request → `Prepared`: the input validated, refused early when it would exceed the limits, triangulated at the
 //! size its mesher wants, its steps carried to every triangulation vertex, its polylines named.
 
-use super::Limits;
+use super::job::{Job, Limits};
 use crate::budget::Budget;
 use crate::input::domain::{self, PolygonDomain, Transform};
 use crate::input::meshinput;
@@ -62,15 +62,13 @@ pub struct Prepared {
 
 /// `extra`: size sources (internal point, size) added to the size field (quadcover's refinement retries).
 pub fn prepare(
-    req_geometry: &Geometry,
-    steps_in: &[Vec<Pt>],
-    s: &MeshSettings,
-    limits: &Limits,
+    job: &Job<'_>,
     budget: &Budget,
     purpose: Purpose,
     extra: &[(P2, f64)],
 ) -> Result<Prepared> {
-    match req_geometry {
+    let (steps_in, s, limits) = (job.steps, job.settings, job.limits);
+    match job.geometry {
         Geometry::Polygon {
             outer,
             holes,
@@ -87,7 +85,7 @@ pub fn prepare(
         }
         Geometry::Triangles { vertices, .. } | Geometry::Quads { vertices, .. } => {
             check_vertex_count(vertices.len(), limits, "/geometry/vertices")?;
-            prepare_mesh(req_geometry, steps_in, s, budget, purpose, extra)
+            prepare_mesh(job.geometry, steps_in, s, budget, purpose, extra)
         }
     }
 }

@@ -9,9 +9,9 @@
 //! answer; without one, the driver falls back to tri-split and says why.
 
 use super::finish::{self, Origin, Provenance};
+use super::job::{Job, Meshed};
 use super::prepare::{prepare, Prepared, Purpose};
 use super::timer::Timer;
-use super::{Job, Meshed};
 use crate::budget::{Budget, Stage};
 use crate::mesh::geom::P2;
 use crate::mesh::quadmesh::QuadMesh;
@@ -291,15 +291,7 @@ struct Attempt {
 fn attempt(job: &Job<'_>, s: &Search, budget: &Budget, timer: &mut Timer) -> Result<Attempt> {
     let started = Instant::now();
     let tuning = s.policy.variants[s.variant];
-    let p = prepare(
-        job.geometry,
-        job.steps,
-        job.settings,
-        job.limits,
-        budget,
-        Purpose::Quadcover,
-        &s.extra,
-    )?;
+    let p = prepare(job, budget, Purpose::Quadcover, &s.extra)?;
     timer.lap(Stage::Triangulate);
     let optimize = !p.steps.is_empty() && job.settings.steps_mode != StepsMode::Evaluate;
     let cap =

@@ -5,7 +5,7 @@
 use crate::budget::Budget;
 use crate::mesh::geom;
 use crate::mesh::linalg::SpdSolver;
-use crate::mesh::trimesh::{TriMesh, NONE};
+use crate::mesh::trimesh::TriMesh;
 use crate::problem::Result;
 
 #[derive(Debug, Clone)]
@@ -56,17 +56,10 @@ pub fn cross_field(tm: &TriMesh, budget: &Budget) -> Result<CrossField> {
         let mean_area = area.iter().sum::<f64>() / nt as f64;
         // edges: (t, t', w)
         let mut edges = Vec::new();
-        for h in 0..tm.opp.len() as u32 {
-            let o = tm.opp[h as usize];
-            if o == NONE || h > o {
-                continue;
-            }
-            let (t, u) = ((h / 3) as usize, (o / 3) as usize);
+        for (_, t, u, w) in tm.dual_edges(&centroid) {
             if held[t] && held[u] {
                 continue;
             }
-            let len = geom::dist(tm.verts[tm.from(h) as usize], tm.verts[tm.to(h) as usize]);
-            let w = len / geom::dist(centroid[t], centroid[u]).max(1e-300);
             edges.push((t, u, w));
         }
         let mut pattern: Vec<(usize, usize)> = (0..nf).map(|i| (i, i)).collect();

@@ -707,17 +707,10 @@ impl ThetaSystem {
         let mut pattern: Vec<(usize, usize)> = (0..free.len()).map(|i| (i, i)).collect();
         let mut vals = vec![0.0; free.len()];
         let mut edges = Vec::new();
-        for h in 0..tm.opp.len() as u32 {
-            let o = tm.opp[h as usize];
-            if o == NONE || h > o {
-                continue;
-            }
-            let (t, u) = ((h / 3) as usize, (o / 3) as usize);
+        for (h, t, u, w) in tm.dual_edges(&cen) {
             if held[t] && held[u] {
                 continue;
             }
-            let w = geom::dist(tm.verts[tm.from(h) as usize], tm.verts[tm.to(h) as usize])
-                / geom::dist(cen[t], cen[u]).max(1e-300);
             if !held[t] {
                 vals[idx[t]] += w;
             }
