@@ -92,6 +92,15 @@ enum Cmd {
         /// Cases with steps: single-geometry (evaluate) beside multi-geometry (optimize) per case.
         #[arg(long)]
         deform: bool,
+        /// A large corpus: each case once with quadcover, the summary and the failure taxonomy.
+        #[arg(long)]
+        corpus: bool,
+        /// Corpus: worker threads (default: the available cores).
+        #[arg(long)]
+        jobs: Option<usize>,
+        /// Corpus: each case's deadline in milliseconds (the service's default).
+        #[arg(long, default_value_t = 60_000)]
+        deadline_ms: u64,
     },
 }
 
@@ -177,8 +186,16 @@ fn main() -> ExitCode {
             repeat,
             seamless,
             deform,
+            corpus,
+            jobs,
+            deadline_ms,
         } => match if seamless {
             Ok(quadmesh::bench::seamless::bench_seamless(&dir))
+        } else if corpus {
+            let workers = jobs.unwrap_or_else(|| {
+                std::thread::available_parallelism().map_or(2, |n| n.get())
+            });
+            quadmesh::bench::corpus::run(&dir, workers, Duration::from_millis(deadline_ms))
         } else if deform {
             quadmesh::bench::run_deform(&dir, repeat.max(1))
         } else {

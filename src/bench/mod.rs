@@ -3,6 +3,7 @@
 //! the repetitions), then the summary table (valid meshes without fallback, median min scaled
 //! Jacobian, median irregular vertices, median time).
 
+pub mod corpus;
 pub mod seamless;
 
 use crate::budget::Budget;

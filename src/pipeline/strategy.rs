@@ -137,6 +137,8 @@ pub struct Fallback {
 /// The search's state between runs.
 struct Search {
     policy: Policy,
+    /// Runs made so far.
+    runs: usize,
     variant: usize,
     retries: usize,
     boundary_runs: usize,
@@ -155,6 +157,7 @@ impl Search {
     fn new(policy: Policy) -> Self {
         Search {
             policy,
+            runs: 0,
             variant: 0,
             retries: 0,
             boundary_runs: 0,
@@ -218,6 +221,27 @@ impl Search {
         })
     }
 
+    /// A problem outside a run's stages (preparing a refined triangulation, validating, finishing): at the
+    /// deadline the best mesh so far; a cancellation ends the job; otherwise the best mesh or the fallback, which
+    /// says what stopped the search.
+    fn end_early(&mut self, e: crate::problem::Problem) -> Result<Ending> {
+        let stops = matches!(e.kind, ProblemKind::DeadlineExceeded | ProblemKind::Cancelled);
+        match self.best.take() {
+            Some(b) if e.kind != ProblemKind::Cancelled => Ok(Ending::Answer(Box::new(b.answer))),
+            _ if stops => Err(e),
+            _ => Ok(Ending::Fallback(Box::new(Fallback {
+                reason: Some(format!("quadcover stopped: {}", e.detail)),
+                report: self.partial.take(),
+                overlay: self.overlay.take(),
+                failure: Some(FailureDiagnostics {
+                    stage: Stage::Triangulate.as_str().into(),
+                    cause: FailureCause::Error,
+                    at: Vec::new(),
+                }),
+            }))),
+        }
+    }
+
     fn keep(&mut self, run: Best) {
         let target = self.policy.boundary_target;
         if self
@@ -235,7 +259,13 @@ pub fn run(job: &Job<'_>, budget: &Budget, timer: &mut Timer) -> Result<Ending> 
     let mut s = Search::new(POLICY);
     while s.variant < s.policy.variants.len() {
         let started = Instant::now();
-        let a = attempt(job, &s, budget, timer)?;
+        let a = match attempt(job, &s, budget, timer) {
+            Ok(a) => a,
+            // the first preparation is the input's: its refusal is the answer
+            Err(e) if s.runs == 0 => return Err(e),
+            Err(e) => return Ok(s.end_early(e)?),
+        };
+        s.runs += 1;
         let stop = matches!(&a.result, Err(f) if f.failure.ends_the_job());
         let time_for_more = budget
             .deadline()
@@ -248,7 +278,10 @@ pub fn run(job: &Job<'_>, budget: &Budget, timer: &mut Timer) -> Result<Ending> 
         }
         let mut next = !stop && time_for_more && s.variant + 1 < s.policy.variants.len();
         match a.result {
-            Ok(run) => next &= s.judge(job, &a.p, run, (a.optimize, a.cap), timer, budget)?,
+            Ok(run) => match s.judge(job, &a.p, run, (a.optimize, a.cap), timer, budget) {
+                Ok(more) => next &= more,
+                Err(e) => return Ok(s.end_early(e)?),
+            },
             Err(f) => {
                 if let Some(end) = s.failed(*f, &a.p) {
                     return end;
