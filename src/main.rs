@@ -192,9 +192,8 @@ fn main() -> ExitCode {
         } => match if seamless {
             Ok(quadmesh::bench::seamless::bench_seamless(&dir))
         } else if corpus {
-            let workers = jobs.unwrap_or_else(|| {
-                std::thread::available_parallelism().map_or(2, |n| n.get())
-            });
+            let workers =
+                jobs.unwrap_or_else(|| std::thread::available_parallelism().map_or(2, |n| n.get()));
             quadmesh::bench::corpus::run(&dir, workers, Duration::from_millis(deadline_ms))
         } else if deform {
             quadmesh::bench::run_deform(&dir, repeat.max(1))

@@ -398,7 +398,10 @@ fn report(out: &[Outcome], workers: usize, wall: f64) -> String {
     }
     let mut rows: Vec<(&str, Vec<&str>)> = classes.into_iter().collect();
     rows.sort_by(|a, b| b.1.len().cmp(&a.1.len()).then(a.0.cmp(b.0)));
-    let _ = writeln!(s, "\nfailure taxonomy (not a valid quadcover mesh on the boundary):");
+    let _ = writeln!(
+        s,
+        "\nfailure taxonomy (not a valid quadcover mesh on the boundary):"
+    );
     let _ = writeln!(s, "{:>5}  {:<44} examples", "cases", "stage: cause");
     for (class, names) in rows {
         let _ = writeln!(

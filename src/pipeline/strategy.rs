@@ -225,7 +225,10 @@ impl Search {
     /// deadline the best mesh so far; a cancellation ends the job; otherwise the best mesh or the fallback, which
     /// says what stopped the search.
     fn end_early(&mut self, e: crate::problem::Problem) -> Result<Ending> {
-        let stops = matches!(e.kind, ProblemKind::DeadlineExceeded | ProblemKind::Cancelled);
+        let stops = matches!(
+            e.kind,
+            ProblemKind::DeadlineExceeded | ProblemKind::Cancelled
+        );
         match self.best.take() {
             Some(b) if e.kind != ProblemKind::Cancelled => Ok(Ending::Answer(Box::new(b.answer))),
             _ if stops => Err(e),

@@ -55,7 +55,7 @@ pub fn snap_singularities(
     let h = tm.h;
     let plain = plain_boundary(tm, topo);
     let sing = near_singularities(tm, topo, keep, &plain.verts);
-    let depth = boundary_depth(tm, topo);
+    let depth = topo.boundary_depth(tm);
     let mut out = Vec::new();
     let mut pushed = Vec::new();
     for (_, s, val) in sing {
@@ -255,48 +255,6 @@ fn snap_onto(tm: &mut TriMesh, topo: &mut Topology, mv: &Move, b: u32, n_new: i3
         valence: mv.val,
         boundary: b,
         count: n_new,
-    }
-}
-
-/// Per vertex: the length of the shortest edge path to the boundary (an upper bound of the distance).
-fn boundary_depth(tm: &TriMesh, topo: &Topology) -> Vec<f64> {
-    use std::cmp::Reverse;
-    use std::collections::BinaryHeap;
-    let mut d = vec![f64::INFINITY; tm.n_verts()];
-    let mut heap = BinaryHeap::new();
-    for v in 0..tm.n_verts() {
-        if topo.fans.boundary[v] {
-            d[v] = 0.0;
-            heap.push(Reverse((OrdF(0.0), v as u32)));
-        }
-    }
-    while let Some(Reverse((OrdF(dv), v))) = heap.pop() {
-        if dv > d[v as usize] {
-            continue;
-        }
-        for h in topo.fans.fan(tm, v) {
-            let w = tm.to(h);
-            let nd = dv + geom::dist(tm.verts[v as usize], tm.verts[w as usize]);
-            if nd < d[w as usize] {
-                d[w as usize] = nd;
-                heap.push(Reverse((OrdF(nd), w)));
-            }
-        }
-    }
-    d
-}
-
-#[derive(PartialEq, Clone, Copy)]
-struct OrdF(f64);
-impl Eq for OrdF {}
-impl PartialOrd for OrdF {
-    fn partial_cmp(&self, o: &Self) -> Option<std::cmp::Ordering> {
-        Some(self.cmp(o))
-    }
-}
-impl Ord for OrdF {
-    fn cmp(&self, o: &Self) -> std::cmp::Ordering {
-        self.0.total_cmp(&o.0)
     }
 }
 

@@ -212,6 +212,34 @@ impl Topology {
         }
     }
 
+    /// Per vertex: the length of the shortest edge path to the boundary (an upper bound of the distance).
+    pub fn boundary_depth(&self, tm: &TriMesh) -> Vec<f64> {
+        use std::cmp::Reverse;
+        use std::collections::BinaryHeap;
+        let mut d = vec![f64::INFINITY; tm.n_verts()];
+        let mut heap = BinaryHeap::new();
+        for v in 0..tm.n_verts() {
+            if self.fans.boundary[v] {
+                d[v] = 0.0;
+                heap.push(Reverse((OrdF(0.0), v as u32)));
+            }
+        }
+        while let Some(Reverse((OrdF(dv), v))) = heap.pop() {
+            if dv > d[v as usize] {
+                continue;
+            }
+            for h in self.fans.fan(tm, v) {
+                let w = tm.to(h);
+                let nd = dv + geom::dist(tm.verts[v as usize], tm.verts[w as usize]);
+                if nd < d[w as usize] {
+                    d[w as usize] = nd;
+                    heap.push(Reverse((OrdF(nd), w)));
+                }
+            }
+        }
+        d
+    }
+
     fn interior_free(&self, x: u32) -> bool {
         !self.fans.boundary[x as usize] && self.fans.n_constrained[x as usize] == 0
     }
@@ -760,6 +788,20 @@ impl ThetaSystem {
 /// Seeded RNG of the random topology choices.
 pub fn rng(seed: u64) -> ChaCha8Rng {
     ChaCha8Rng::seed_from_u64(seed)
+}
+
+#[derive(PartialEq, Clone, Copy)]
+struct OrdF(f64);
+impl Eq for OrdF {}
+impl PartialOrd for OrdF {
+    fn partial_cmp(&self, o: &Self) -> Option<std::cmp::Ordering> {
+        Some(self.cmp(o))
+    }
+}
+impl Ord for OrdF {
+    fn cmp(&self, o: &Self) -> std::cmp::Ordering {
+        self.0.total_cmp(&o.0)
+    }
 }
 
 #[cfg(test)]
