@@ -383,6 +383,7 @@ impl Topology {
             .iter()
             .map(|&(s, _)| tm.verts[s as usize])
             .collect();
+        let depth = self.boundary_depth(tm);
         let mut choice: Option<(u32, bool)> = None;
         let mut radius = 10.0 * h;
         let mut par = Vec::new();
@@ -392,6 +393,8 @@ impl Topology {
             // valence-5 end within 3h
             let mut best5: Option<(f64, u32)> = None;
             let mut best4: Option<(f64, u32)> = None;
+            // the best regular end with room for the valence-3 vertex it becomes
+            let mut best4_deep: Option<(f64, u32)> = None;
             for x in 0..tm.n_verts() as u32 {
                 let d = dist[x as usize];
                 if !d.is_finite() || x == v || !self.interior_free(x) {
@@ -418,11 +421,20 @@ impl Topology {
                     if best4.is_none_or(|(bs, _)| score < bs) {
                         best4 = Some((score, x));
                     }
+                    if depth[x as usize] >= END_DEPTH * h
+                        && best4_deep.is_none_or(|(bs, _)| score < bs)
+                    {
+                        best4_deep = Some((score, x));
+                    }
                 }
             }
             choice = best5
                 .map(|(_, x)| (x, true))
-                .or(best4.map(|(_, x)| (x, false)));
+                .or(best4_deep.map(|(_, x)| (x, false)));
+            // a shallow end only when no end with room is within DEEP_SEARCH·h
+            if choice.is_none() && radius >= DEEP_SEARCH * h {
+                choice = best4.map(|(_, x)| (x, false));
+            }
             if choice.is_some() || radius > 1e3 {
                 break;
             }
@@ -784,6 +796,13 @@ impl ThetaSystem {
         rhs
     }
 }
+
+/// A low-angle corner fix ends on a regular vertex at least this many h from the boundary when one is reachable:
+/// the valence-3 vertex it becomes needs room for its quads, which a thin part (a seal lip near its tip) does not
+/// have, so the path runs along the thin part to where it has.
+const END_DEPTH: f64 = 0.5;
+/// How far (path length, in h) a corner fix looks for an end with room before it takes a shallow one.
+const DEEP_SEARCH: f64 = 40.0;
 
 /// Seeded RNG of the random topology choices.
 pub fn rng(seed: u64) -> ChaCha8Rng {
