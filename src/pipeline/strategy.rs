@@ -266,7 +266,7 @@ pub fn run(job: &Job<'_>, budget: &Budget, timer: &mut Timer) -> Result<Ending> 
             Ok(a) => a,
             // the first preparation is the input's: its refusal is the answer
             Err(e) if s.runs == 0 => return Err(e),
-            Err(e) => return Ok(s.end_early(e)?),
+            Err(e) => return s.end_early(e),
         };
         s.runs += 1;
         let stop = matches!(&a.result, Err(f) if f.failure.ends_the_job());
@@ -283,7 +283,7 @@ pub fn run(job: &Job<'_>, budget: &Budget, timer: &mut Timer) -> Result<Ending> 
         match a.result {
             Ok(run) => match s.judge(job, &a.p, run, (a.optimize, a.cap), timer, budget) {
                 Ok(more) => next &= more,
-                Err(e) => return Ok(s.end_early(e)?),
+                Err(e) => return s.end_early(e),
             },
             Err(f) => {
                 if let Some(end) = s.failed(*f, &a.p) {
