@@ -3,7 +3,9 @@
 //! - small holes: a loop shorter than SMALL_LOOP·h gets L ≤ perimeter/SMALL_LOOP at its vertices;
 //! - short chains: two corners less than h apart along the boundary get L ≤ that length;
 //! - thickness: a boundary point whose inward normal meets the boundary again at distance t < THIN·h gets
-//!   L ≤ t/THIN, so that the part has at least THIN quads across before rounding (and one after).
+//!   L ≤ t/THIN, so that the part has at least THIN quads across before rounding (and one after);
+//! - curvature: a polyline vertex on a curve of radius R gets L ≤ √(8·SAGITTA·h·R), so that a quad edge there cuts
+//!   the curve by at most SAGITTA·h.
 //!
 //! The field is graded, L(x) = min_s (L_s + GRADE·|x − x_s|) ≤ h, and bounded below by MIN_FRACTION·h. It is
 //! evaluated through a grid of cells of size h, each listing the sources whose influence reaches it.
@@ -19,6 +21,8 @@ const THIN: f64 = 1.6;
 const GRADE: f64 = 0.3;
 /// Smallest size, in h.
 pub const MIN_FRACTION: f64 = 0.05;
+/// Largest sagitta (in h) of a quad edge along a curved boundary, below the 0.05 h a mesh on the boundary keeps.
+const SAGITTA: f64 = 0.04;
 /// Quads around a small hole.
 const SMALL_LOOP: f64 = 6.0;
 /// Boundary samples per h for the thickness rays.
@@ -58,6 +62,7 @@ impl SizeField {
         small_loop_sources(rings, h, &mut sources);
         short_chain_sources(rings, h, &mut sources);
         thickness_sources(rings, h, budget, &mut sources)?;
+        curvature_sources(rings, h, &mut sources);
         let mut f = SizeField {
             h,
             sources,
@@ -172,6 +177,31 @@ impl SizeField {
         } else {
             tm.verts.iter().map(|&p| f.at(p)).collect()
         })
+    }
+}
+
+/// Curved boundaries: a polyline vertex (not a corner) that turns by φ between segments of mean length l lies on
+/// a curve of radius R ≈ l/φ; a quad edge of length L there cuts the curve by its sagitta L²/(8R), so L ≤
+/// √(8·SAGITTA·h·R) keeps it within SAGITTA·h of the input.
+fn curvature_sources(rings: &[Ring<'_>], h: f64, out: &mut Vec<(P2, f64)>) {
+    for r in rings {
+        let n = r.points.len();
+        for i in 0..n {
+            if r.corner[i] {
+                continue;
+            }
+            let (a, b, c) = (r.points[(i + n - 1) % n], r.points[i], r.points[(i + 1) % n]);
+            let (u, v) = (geom::sub(b, a), geom::sub(c, b));
+            let phi = geom::cross(u, v).atan2(geom::dot(u, v)).abs();
+            if phi <= 1e-9 {
+                continue;
+            }
+            let radius = 0.5 * (geom::norm(u) + geom::norm(v)) / phi;
+            let l = (8.0 * SAGITTA * h * radius).sqrt();
+            if l < h {
+                out.push((b, clamp(l, h)));
+            }
+        }
     }
 }
 
