@@ -4,6 +4,7 @@
 //! flipped triangles where they are: at a sharp tip, in a thin part, at stacked singularities or elsewhere.
 
 use crate::budget::Budget;
+use crate::mesh::geom::{dist, loop_area as signed_area};
 use crate::pipeline::{self, Limits};
 use crate::problem::ProblemKind;
 use crate::request::diagnostics::FailureCause;
@@ -224,20 +225,6 @@ fn place_class(req: &MeshRequest, at: &[Pt], singularities: &[Pt], h: f64) -> &'
         return "at stacked singularities";
     }
     "elsewhere"
-}
-
-fn dist(a: Pt, b: Pt) -> f64 {
-    (a[0] - b[0]).hypot(a[1] - b[1])
-}
-
-fn signed_area(r: &[Pt]) -> f64 {
-    (0..r.len())
-        .map(|i| {
-            let (a, b) = (r[i], r[(i + 1) % r.len()]);
-            a[0] * b[1] - a[1] * b[0]
-        })
-        .sum::<f64>()
-        / 2.0
 }
 
 /// The domain-side angle at vertex i of a ring with the domain on its left.

@@ -190,7 +190,11 @@ fn curvature_sources(rings: &[Ring<'_>], h: f64, out: &mut Vec<(P2, f64)>) {
             if r.corner[i] {
                 continue;
             }
-            let (a, b, c) = (r.points[(i + n - 1) % n], r.points[i], r.points[(i + 1) % n]);
+            let (a, b, c) = (
+                r.points[(i + n - 1) % n],
+                r.points[i],
+                r.points[(i + 1) % n],
+            );
             let (u, v) = (geom::sub(b, a), geom::sub(c, b));
             let phi = geom::cross(u, v).atan2(geom::dot(u, v)).abs();
             if phi <= 1e-9 {
