@@ -41,6 +41,20 @@ pub struct Ring<'a> {
     pub corner: &'a [bool],
 }
 
+impl Ring<'_> {
+    /// Point i and the signed angle the ring turns by there (left turns positive).
+    fn turn(&self, i: usize) -> (P2, f64) {
+        let n = self.points.len();
+        let (a, b, c) = (
+            self.points[(i + n - 1) % n],
+            self.points[i],
+            self.points[(i + 1) % n],
+        );
+        let (u, v) = (geom::sub(b, a), geom::sub(c, b));
+        (b, geom::cross(u, v).atan2(geom::dot(u, v)))
+    }
+}
+
 impl SizeField {
     /// The uniform field L = h.
     pub fn uniform(h: f64) -> SizeField {
@@ -190,17 +204,13 @@ fn curvature_sources(rings: &[Ring<'_>], h: f64, out: &mut Vec<(P2, f64)>) {
             if r.corner[i] {
                 continue;
             }
-            let (a, b, c) = (
-                r.points[(i + n - 1) % n],
-                r.points[i],
-                r.points[(i + 1) % n],
-            );
-            let (u, v) = (geom::sub(b, a), geom::sub(c, b));
-            let phi = geom::cross(u, v).atan2(geom::dot(u, v)).abs();
+            let (b, turn) = r.turn(i);
+            let phi = turn.abs();
             if phi <= 1e-9 {
                 continue;
             }
-            let radius = 0.5 * (geom::norm(u) + geom::norm(v)) / phi;
+            let (a, c) = (r.points[(i + n - 1) % n], r.points[(i + 1) % n]);
+            let radius = 0.5 * (geom::dist(a, b) + geom::dist(b, c)) / phi;
             let l = (8.0 * SAGITTA * h * radius).sqrt();
             if l < h {
                 out.push((b, clamp(l, h)));
@@ -297,13 +307,8 @@ fn thickness_sources(
             if !r.corner[i] || n < 3 {
                 continue;
             }
-            let (a, b, c) = (
-                r.points[(i + n - 1) % n],
-                r.points[i],
-                r.points[(i + 1) % n],
-            );
-            let (u, v) = (geom::sub(b, a), geom::sub(c, b));
-            let beta = std::f64::consts::PI - geom::cross(u, v).atan2(geom::dot(u, v));
+            let (b, turn) = r.turn(i);
+            let beta = std::f64::consts::PI - turn;
             if beta < std::f64::consts::FRAC_PI_2 {
                 wedges.push((ri, i, b, (0.5 * beta).sin()));
             }
