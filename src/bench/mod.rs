@@ -13,7 +13,7 @@ use std::fmt::Write;
 use std::path::Path;
 use std::time::{Duration, Instant};
 
-fn median(v: &mut [f64]) -> f64 {
+pub(crate) fn median(v: &mut [f64]) -> f64 {
     if v.is_empty() {
         return f64::NAN;
     }
@@ -290,13 +290,10 @@ pub fn run_deform(dir: &Path, repeat: usize) -> Result<String, String> {
             };
             let a = &m.answer;
             let per = a.quality.per_step.clone().unwrap_or_default();
+            // the quality report names the worst step
             let worst = per
                 .iter()
-                .min_by(|x, y| {
-                    x.figures
-                        .min_scaled_jacobian
-                        .total_cmp(&y.figures.min_scaled_jacobian)
-                })
+                .find(|s| Some(s.step) == a.quality.worst_step)
                 .map(|s| (s.figures.min_scaled_jacobian, s.step));
             let flat = per
                 .iter()

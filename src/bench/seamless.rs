@@ -53,19 +53,6 @@ pub fn load_shape(path: &Path) -> Result<(PolygonDomain, TriMesh)> {
     Ok((d, tm))
 }
 
-fn median(mut v: Vec<f64>) -> f64 {
-    if v.is_empty() {
-        return f64::NAN;
-    }
-    v.sort_by(|a, b| a.partial_cmp(b).unwrap_or(std::cmp::Ordering::Equal));
-    let n = v.len();
-    if n % 2 == 1 {
-        v[n / 2]
-    } else {
-        0.5 * (v[n / 2 - 1] + v[n / 2])
-    }
-}
-
 /// Runs the seamless stage on every shape of a directory (seed 0); one line per shape and the medians.
 pub fn bench_seamless(shapes_dir: &Path) -> String {
     use std::fmt::Write;
@@ -155,11 +142,11 @@ pub fn bench_seamless(shapes_dir: &Path) -> String {
         "",
         "",
         "",
-        median(tf),
-        median(tt),
-        median(ti),
-        median(tot),
-        median(tcpu)
+        super::median(&mut tf),
+        super::median(&mut tt),
+        super::median(&mut ti),
+        super::median(&mut tot),
+        super::median(&mut tcpu)
     );
     let _ = writeln!(
         out,

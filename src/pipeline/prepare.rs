@@ -10,7 +10,7 @@ use crate::input::triangulate::triangulate;
 use crate::mesh::geom::{self, P2};
 use crate::mesh::trimesh::TriMesh;
 use crate::problem::{Problem, ProblemKind, Result};
-use crate::request::{Geometry, MeshSettings, Pt};
+use crate::request::{Geometry, Pt};
 
 /// Which mesher the triangulation is for: it sets the triangle size and whether a size field is built.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -67,7 +67,7 @@ pub fn prepare(
     purpose: Purpose,
     extra: &[(P2, f64)],
 ) -> Result<Prepared> {
-    let (steps_in, s, limits) = (job.steps, job.settings, job.limits);
+    let (s, limits) = (job.settings, job.limits);
     match job.geometry {
         Geometry::Polygon {
             outer,
@@ -77,7 +77,7 @@ pub fn prepare(
             let n = domain::polygon_point_count(outer, holes, features);
             check_vertex_count(n, limits, "/geometry")?;
             let d = domain::validate_polygon(outer, holes, features, s.corner_angle_deg)?;
-            let p = prepare_polygon(&d, steps_in, s, budget, purpose, extra)?;
+            let p = prepare_polygon(&d, job, budget, purpose, extra)?;
             Ok(Prepared {
                 chains: polygon_chains(outer, holes, features),
                 ..p
@@ -85,7 +85,7 @@ pub fn prepare(
         }
         Geometry::Triangles { vertices, .. } | Geometry::Quads { vertices, .. } => {
             check_vertex_count(vertices.len(), limits, "/geometry/vertices")?;
-            prepare_mesh(job.geometry, steps_in, s, budget, purpose, extra)
+            prepare_mesh(job, budget, purpose, extra)
         }
     }
 }
@@ -106,12 +106,12 @@ fn check_vertex_count(n: usize, limits: &Limits, pointer: &str) -> Result<()> {
 
 fn prepare_polygon(
     d: &PolygonDomain,
-    steps_in: &[Vec<Pt>],
-    s: &MeshSettings,
+    job: &Job<'_>,
     budget: &Budget,
     purpose: Purpose,
     extra: &[(P2, f64)],
 ) -> Result<Prepared> {
+    let (steps_in, s) = (job.steps, job.settings);
     // polygon steps: positions of the input points per step (multi-geometry)
     let steps_pts = crate::input::steps::check_steps(steps_in, d.points.len(), &d.transform)?;
     // sizes in internal units: area_user = area·s² overflows near 1e300 and underflows near 1e-300
@@ -173,13 +173,12 @@ fn polygon_chains(outer: &[Pt], holes: &[Vec<Pt>], features: &[Vec<Pt>]) -> Vec<
 }
 
 fn prepare_mesh(
-    g: &Geometry,
-    steps_in: &[Vec<Pt>],
-    s: &MeshSettings,
+    job: &Job<'_>,
     budget: &Budget,
     purpose: Purpose,
     extra: &[(P2, f64)],
 ) -> Result<Prepared> {
+    let (g, steps_in, s) = (job.geometry, job.steps, job.settings);
     let corner_deg = s.corner_angle_deg;
     let (mut tm, transform, steps_int) = match g {
         Geometry::Triangles {
