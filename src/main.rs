@@ -101,6 +101,15 @@ enum Cmd {
         /// Corpus: each case's deadline in milliseconds (the service's default).
         #[arg(long, default_value_t = 60_000)]
         deadline_ms: u64,
+        /// Cost against size: cases (--cases) meshed at h/k for each --ks, with stage times, peak RSS and Gmsh.
+        #[arg(long)]
+        scale: bool,
+        /// Scale: the case names in DIR (default gear,plate_holes).
+        #[arg(long, value_delimiter = ',')]
+        cases: Vec<String>,
+        /// Scale: the refinement factors k (default 1,2,4,8,10).
+        #[arg(long, value_delimiter = ',')]
+        ks: Vec<f64>,
     },
 }
 
@@ -189,7 +198,24 @@ fn main() -> ExitCode {
             corpus,
             jobs,
             deadline_ms,
-        } => match if seamless {
+            scale,
+            cases,
+            ks,
+        } => match if scale {
+            let cases = if cases.is_empty() {
+                quadmesh::bench::scale::DEFAULT_CASES
+                    .map(String::from)
+                    .to_vec()
+            } else {
+                cases
+            };
+            let ks = if ks.is_empty() {
+                quadmesh::bench::scale::DEFAULT_KS.to_vec()
+            } else {
+                ks
+            };
+            quadmesh::bench::scale::run(&dir, &cases, &ks)
+        } else if seamless {
             Ok(quadmesh::bench::seamless::bench_seamless(&dir))
         } else if corpus {
             let workers =

@@ -4,6 +4,7 @@
 //! Jacobian, median irregular vertices, median time).
 
 pub mod corpus;
+pub mod scale;
 pub mod seamless;
 
 use crate::budget::Budget;
