@@ -20,7 +20,7 @@ pub fn triangulate_uniform(
     h: f64,
     budget: &Budget,
 ) -> Result<TriMesh> {
-    triangulate(d, h_tri, h, &SizeField::uniform(h), budget)
+    triangulate(d, h_tri, h_tri, h, &SizeField::uniform(h), budget)
 }
 
 /// Boundary and feature segments split to the local triangle size: the vertices so far and the constraint edges
@@ -67,14 +67,16 @@ struct Chains {
     features: Vec<Vec<u32>>,
 }
 
-/// Triangulates the domain with triangles of edge length about `h_tri` (internal units); `h` is recorded as the
-/// quad size of the result.
+/// Triangulates the domain with boundary and feature segments of length about `h_tri` (internal units) and
+/// interior triangles up to about `h_interior` (≥ h_tri; the angle limit grades between them); `h` is recorded as
+/// the quad size of the result.
 ///
 /// `size` (`input::sizing`) refines the boundary split where the local quad size is below h (triangles of about
 /// h_tri·L/h there; the angle limit grades the interior), and becomes the mesh's per-vertex `size`.
 pub fn triangulate(
     d: &PolygonDomain,
     h_tri: f64,
+    h_interior: f64,
     h: f64,
     size: &SizeField,
     budget: &Budget,
@@ -95,7 +97,7 @@ pub fn triangulate(
     let n_fixed = verts.len();
     budget.check(crate::budget::Stage::Triangulate)?;
 
-    let (cdt, excluded) = refined_cdt(d, &verts, &constraints, h_tri, budget)?;
+    let (cdt, excluded) = refined_cdt(d, &verts, &constraints, h_interior, budget)?;
     let ring_pts: Vec<Vec<P2>> = chains
         .rings
         .iter()
@@ -212,7 +214,7 @@ fn refined_cdt(
     d: &PolygonDomain,
     verts: &[P2],
     constraints: &[[usize; 2]],
-    h_tri: f64,
+    h_interior: f64,
     budget: &Budget,
 ) -> Result<(
     ConstrainedDelaunayTriangulation<Point2<f64>>,
@@ -240,8 +242,8 @@ fn refined_cdt(
         ));
     }
     let has_features = !d.features.is_empty();
-    let max_area = 0.5 * h_tri * h_tri;
-    let expect = (d.area / (0.4 * h_tri * h_tri)) as usize;
+    let max_area = 0.5 * h_interior * h_interior;
+    let expect = (d.area / (0.4 * h_interior * h_interior)) as usize;
     let params = RefinementParameters::<f64>::new()
         .with_max_allowed_area(max_area)
         .with_min_required_area(max_area * 1e-4)

@@ -15,7 +15,8 @@ use crate::request::{Geometry, Pt};
 /// Which mesher the triangulation is for: it sets the triangle size and whether a size field is built.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Purpose {
-    /// Triangles of about 0.9 h, graded by the size field (`input::sizing`).
+    /// Boundary triangles of about 0.9 h, graded by the size field (`input::sizing`); interior ones grow on large
+    /// meshes (`interior_factor`).
     Quadcover,
     /// Triangles of about 3 h, uniform: three quads per triangle give about area/h² quads.
     TriSplit,
@@ -30,6 +31,26 @@ impl Purpose {
             Purpose::Quadcover => 0.9,
             Purpose::TriSplit => 3.0,
         }
+    }
+}
+
+/// Up to this many quads (area / h²) the interior triangles are as small as the boundary's (h_tri): what a
+/// default request (about 1000 quads) and its first refinements were tuned on.
+const FINE_QUADS: f64 = 4000.0;
+/// The interior triangles grow with √(quads / FINE_QUADS) up to this multiple of h_tri: the field and the map
+/// need the geometry resolved, not h, and the quads inside one triangle are exact affine copies (3 keeps the
+/// min scaled Jacobian of gear and plate_holes at h/8 within 0.01 of the fine triangulation's).
+const MAX_INTERIOR_FACTOR: f64 = 3.0;
+
+/// The interior triangle size over h_tri for a domain of `area` meshed at quad size `h`; the boundary split keeps
+/// h_tri and the angle limit grades between the two.
+fn interior_factor(area: f64, h: f64) -> f64 {
+    let (qf, fmax) = (FINE_QUADS, MAX_INTERIOR_FACTOR);
+    let q = area / (h * h);
+    if q.is_finite() {
+        (q / qf).sqrt().clamp(1.0, fmax)
+    } else {
+        1.0
     }
 }
 
@@ -127,7 +148,12 @@ fn prepare_polygon(
         Purpose::Quadcover => SizeField::for_domain(d, h, extra, budget)?,
         Purpose::TriSplit => SizeField::uniform(h),
     };
-    let tm = triangulate(d, h * purpose.tri_size(), h, &size, budget)?;
+    let h_tri = h * purpose.tri_size();
+    let h_interior = match purpose {
+        Purpose::Quadcover => h_tri * interior_factor(d.area, h),
+        Purpose::TriSplit => h_tri,
+    };
+    let tm = triangulate(d, h_tri, h_interior, h, &size, budget)?;
     let steps = crate::input::steps::harmonic_steps(d, &tm, &steps_pts)?;
     let steps_motion =
         (!steps.is_empty()).then(|| crate::input::steps::HARMONIC_MOTION.to_string());

@@ -9,6 +9,7 @@ use crate::problem::{Problem, Result};
 use crate::quadcover::seamless::constraints::Relation;
 use crate::quadcover::seamless::integrate::{
     corner_uv, flipped, integrate, rot_matrix, uv_det, Integrator, Layout, PenalizedIntegrator,
+    MAX_REWEIGHT,
 };
 use crate::quadcover::seamless::SeamlessOutcome;
 use crate::request::diagnostics::QuantDiagnostics;
@@ -702,6 +703,10 @@ impl<'a> Rounding<'a> {
     }
 }
 
+/// Reweighting passes of the all-at-once rounding (`at_once`): the ones that succeed need a few (4 at most on the
+/// 30 shared shapes); a failure then costs no more than a few greedy batches.
+const AT_ONCE_REWEIGHTS: usize = 8;
+
 /// The final solve with every integer of `fixed` held, reweighting against flips, then the foldover-free
 /// optimiser around the flips left; returns x and its flipped triangle count.
 fn hold_integers(
@@ -712,7 +717,7 @@ fn hold_integers(
     diag: &mut QuantDiagnostics,
 ) -> Result<(Vec<f64>, usize)> {
     let mut integ = Integrator::new(tm, lay, fixed)?;
-    let res = integrate(tm, lay, &mut integ, budget)?;
+    let res = integrate(tm, lay, &mut integ, MAX_REWEIGHT, budget)?;
     let (mut xf, mut nflip) = (res.x, res.flipped);
     // backstop: the foldover-free optimiser with every integer held, on 3 then 8 vertex rings around the flips
     // (the whole mesh is too slow for a request: 50 s on seal_ucup in the dev profile)
@@ -753,6 +758,14 @@ pub fn quantize(so: &SeamlessOutcome, budget: &Budget, soft: bool) -> Result<Qua
     let mut scaled = tm.clone();
     scaled.h = tm.h / scale;
     let tm = &scaled;
+    // every candidate at its nearest integer at once, the flips left to reweighting: one elimination and a few
+    // solves whatever the mesh size; the greedy batches below only when that leaves a flip
+    if let Some(xf) = at_once(tm, lay, &cands, &free, &x0, budget)? {
+        diag.rounded_at_once = true;
+        diag.soft_vertices = free.iter().filter(|&&i| cands.forms[i].soft()).count();
+        diag.soft_vertices_held = diag.soft_vertices;
+        return finish(tm, lay, &cands, xf, 0, diag);
+    }
     // greedy rounding in batches
     let mut r = Rounding::new(tm, so, &cands, &free, x0, &mut diag)?;
     let is_soft: Vec<bool> = free.iter().map(|&i| cands.forms[i].soft()).collect();
@@ -791,6 +804,40 @@ pub fn quantize(so: &SeamlessOutcome, budget: &Budget, soft: bool) -> Result<Qua
     // final solve with every integer held, reweighting against flips
     diag.flips_after_rounding = flips_now;
     let (xf, nflip) = hold_integers(tm, lay, &fixed, budget, &mut diag)?;
+    finish(tm, lay, &cands, xf, nflip, diag)
+}
+
+/// Every free candidate held at its nearest integer (soft vertices included) as exact relations, reweighting
+/// against flips for up to `AT_ONCE_REWEIGHTS` passes; the map when no triangle is flipped.
+fn at_once(
+    tm: &TriMesh,
+    lay: &Layout,
+    cands: &Candidates,
+    free: &[usize],
+    x0: &[f64],
+    budget: &Budget,
+) -> Result<Option<Vec<f64>>> {
+    let fixed: Vec<Relation> = free
+        .iter()
+        .map(|&i| {
+            let f = &cands.forms[i];
+            Relation::new(f.terms.clone(), cands.round_to(i, f.eval(x0)))
+        })
+        .collect();
+    let mut integ = Integrator::new(tm, lay, &fixed)?;
+    let res = integrate(tm, lay, &mut integ, AT_ONCE_REWEIGHTS, budget)?;
+    Ok((res.flipped == 0).then_some(res.x))
+}
+
+/// The quantized map x (flipped triangle count `nflip`) with its integer error, uv area and flip places.
+fn finish(
+    tm: &TriMesh,
+    lay: &Layout,
+    cands: &Candidates,
+    xf: Vec<f64>,
+    nflip: usize,
+    mut diag: QuantDiagnostics,
+) -> Result<Quantized> {
     let uv = corner_uv(lay, &xf);
     diag.max_integer_error = cands
         .forms

@@ -94,6 +94,8 @@ pub struct QuantDiagnostics {
     pub soft_vertices_held: usize,
     /// Factor applied to the seamless map so that its uv area is area/h².
     pub scale: f64,
+    /// Every integer was rounded at once (a few solves); false: the greedy batches ran.
+    pub rounded_at_once: bool,
 }
 
 /// A singularity next to the boundary moved onto a boundary vertex.

@@ -566,12 +566,14 @@ pub fn vertex_triangles(tm: &TriMesh) -> Vec<Vec<u32>> {
     vt
 }
 
-/// Solves (boundary triangles at `lay.boundary_weight`), then raises the weights of flipped triangles (×2.5) and their vertex ring (×1.25), capped, until none
-/// is flipped or the iterations run out; keeps the solve with fewest flips.
+/// Solves (boundary triangles at `lay.boundary_weight`), then raises the weights of flipped triangles and their
+/// vertex ring (`REWEIGHT_FLIPPED`, `REWEIGHT_RING`, capped) for up to `max_reweight` passes, until none is
+/// flipped; keeps the solve with fewest flips.
 pub fn integrate(
     tm: &TriMesh,
     lay: &Layout,
     integ: &mut Integrator,
+    max_reweight: usize,
     budget: &Budget,
 ) -> Result<Integration> {
     let vt = vertex_triangles(tm);
@@ -585,7 +587,7 @@ pub fn integrate(
         })
         .collect();
     let mut best: Option<Integration> = None;
-    for it in 0..=MAX_REWEIGHT {
+    for it in 0..=max_reweight {
         budget.check(crate::budget::Stage::Integration)?;
         let x = integ.solve(&w)?;
         let uv = corner_uv(lay, &x);

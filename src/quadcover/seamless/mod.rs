@@ -76,7 +76,7 @@ fn attempt(
     let mut lay = layout(tm, topo)?;
     lay.boundary_weight = boundary_weight;
     let mut integ = Integrator::new(tm, &lay, &[])?;
-    let res = integrate(tm, &lay, &mut integ, budget)?;
+    let res = integrate(tm, &lay, &mut integ, integrate::MAX_REWEIGHT, budget)?;
     Ok((lay, integ, res))
 }
 
