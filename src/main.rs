@@ -270,15 +270,13 @@ fn mesh_file(input: &std::path::Path, output: Option<&std::path::Path>, layers: 
     };
     let fmt = match output.and_then(|p| p.extension()).and_then(|e| e.to_str()) {
         None => Format::Json,
-        Some(ext) => {
-            match Format::parse(ext) {
-                Some(f) => f,
-                None => {
-                    eprintln!("quadmesh mesh: unknown output extension '.{ext}' (json, msh, vtu, vtk, svg)");
-                    return ExitCode::FAILURE;
-                }
+        Some(ext) => match Format::parse(ext) {
+            Some(f) => f,
+            None => {
+                eprintln!("quadmesh mesh: unknown output extension '.{ext}' (json, msh, vtu, vtk, svg, inp)");
+                return ExitCode::FAILURE;
             }
-        }
+        },
     };
     let res = pipeline::parse_request(&body).and_then(|req| {
         let deadline = req

@@ -123,6 +123,146 @@ async fn formats_by_query_option_and_accept() {
     assert!(e.get("pointer").is_none(), "{}", a.json());
 }
 
+/// `format=inp`: the deck's nodes and elements are the answer's; `order: 2` gives 8-node quads in JSON, MSH and the
+/// deck, mid-side nodes after the corners, curved on the hole (a 24-gon), and the quality of the corner mesh.
+#[tokio::test]
+async fn abaqus_deck_and_second_order() {
+    let app = app();
+    let hole: Vec<Value> = (0..24)
+        .map(|k| {
+            let t = -(k as f64) * std::f64::consts::TAU / 24.0;
+            json!([5.0 + 2.0 * t.cos(), 5.0 + 2.0 * t.sin()])
+        })
+        .collect();
+    let req = json!({"name": "ring", "geometry": {"type": "polygon", "outer": [[0,0],[10,0],[10,10],[0,10]],
+        "holes": [hole]}, "options": {"target_edge_length": 1.5}});
+    let j1 = post(&app, "/quadmesh", req.to_string()).await.ok_json();
+    let a = post(&app, "/quadmesh?format=inp", req.to_string()).await;
+    a.assert_ok();
+    assert_eq!(
+        a.header("content-type").as_deref(),
+        Some("text/x-abaqus-inp")
+    );
+    let deck = String::from_utf8_lossy(&a.body).to_string();
+    let nq = j1["quads"].as_array().map_or(0, Vec::len);
+    let nv = j1["vertices"].as_array().map_or(0, Vec::len);
+    assert!(deck.contains("*ELEMENT, TYPE=CPE4, ELSET=all\n"));
+    for key in [
+        "*NSET, NSET=outer",
+        "*NSET, NSET=hole_1",
+        "*ELSET, ELSET=corner_4",
+        "*SURFACE, NAME=hole_1_surf, TYPE=ELEMENT",
+    ] {
+        assert!(deck.contains(key), "{key}");
+    }
+    let data_lines = |d: &str, key: &str| -> Vec<String> {
+        d.lines()
+            .skip_while(|l| !l.starts_with(key))
+            .skip(1)
+            .take_while(|l| !l.starts_with('*'))
+            .map(str::to_string)
+            .collect()
+    };
+    assert_eq!(data_lines(&deck, "*NODE").len(), nv);
+    let elems = data_lines(&deck, "*ELEMENT");
+    assert_eq!(elems.len(), nq);
+    let q0: Vec<u64> = elems[0]
+        .split(", ")
+        .skip(1)
+        .map(|t| t.parse().unwrap())
+        .collect();
+    let want: Vec<u64> = (0..4)
+        .map(|i| j1["quads"][0][i].as_u64().unwrap() + 1)
+        .collect();
+    assert_eq!(q0, want);
+
+    let mut r2 = req.clone();
+    r2["options"]["order"] = json!(2);
+    r2["options"]["element"] = json!("plane-stress");
+    let j2 = post(&app, "/quadmesh", r2.to_string()).await.ok_json();
+    let so = &j2["diagnostics"]["second_order"];
+    let mids = so["mid_nodes"].as_u64().unwrap() as usize;
+    assert_eq!(j2["vertices"].as_array().unwrap().len(), nv + mids);
+    assert_eq!(j2["quality"], j1["quality"], "quality on the corner mesh");
+    assert!(so["curved"].as_u64().unwrap() > 0, "{so}");
+    assert!(so["min_gauss_jacobian_rel"].as_f64().unwrap() > 0.0, "{so}");
+    let q = j2["quads"].as_array().unwrap();
+    assert_eq!(q.len(), nq);
+    assert!(q.iter().all(|q| q.as_array().unwrap().len() == 8));
+    assert_eq!(
+        q[0].as_array().unwrap()[..4],
+        j1["quads"][0].as_array().unwrap()[..]
+    );
+    assert!(q.iter().all(|q| q[4].as_u64().unwrap() as usize >= nv));
+    // a mid node on the hole lies on the 24-gon (radius between the inscribed and the circumscribed circle)
+    let v = |i: u64| {
+        let p = &j2["vertices"][i as usize];
+        (p[0].as_f64().unwrap() - 5.0).hypot(p[1].as_f64().unwrap() - 5.0)
+    };
+    let inner = 2.0 * (std::f64::consts::PI / 24.0).cos();
+    let on_hole = j2["boundary"][1].as_array().unwrap();
+    let (a0, b0) = (on_hole[0].as_u64().unwrap(), on_hole[1].as_u64().unwrap());
+    let quad = q
+        .iter()
+        .find(|q| {
+            (0..4).any(|f| {
+                let (u, w) = (q[f].as_u64().unwrap(), q[(f + 1) % 4].as_u64().unwrap());
+                (u, w) == (a0, b0) || (u, w) == (b0, a0)
+            })
+        })
+        .unwrap();
+    let f = (0..4)
+        .find(|&f| {
+            let (u, w) = (
+                quad[f].as_u64().unwrap(),
+                quad[(f + 1) % 4].as_u64().unwrap(),
+            );
+            (u, w) == (a0, b0) || (u, w) == (b0, a0)
+        })
+        .unwrap();
+    let r = v(quad[4 + f].as_u64().unwrap());
+    assert!((inner - 1e-9..=2.0 + 1e-9).contains(&r), "{r}");
+    let chord_mid = {
+        let (p, w) = (&j2["vertices"][a0 as usize], &j2["vertices"][b0 as usize]);
+        let m = [
+            (p[0].as_f64().unwrap() + w[0].as_f64().unwrap()) / 2.0,
+            (p[1].as_f64().unwrap() + w[1].as_f64().unwrap()) / 2.0,
+        ];
+        (m[0] - 5.0).hypot(m[1] - 5.0)
+    };
+    assert!(r >= chord_mid - 1e-12, "{r} {chord_mid}");
+
+    let d2 = post(&app, "/quadmesh?format=inp", r2.to_string()).await;
+    let deck2 = String::from_utf8_lossy(&d2.body).to_string();
+    assert!(deck2.contains("*ELEMENT, TYPE=CPS8, ELSET=all\n"));
+    let e2 = data_lines(&deck2, "*ELEMENT");
+    assert_eq!(e2[0].split(", ").count(), 9);
+    let msh = post(&app, "/quadmesh?format=gmsh", r2.to_string()).await;
+    let msh = String::from_utf8_lossy(&msh.body).to_string();
+    assert!(
+        msh.contains(&format!("\n2 1 16 {nq}\n")),
+        "8-node quad block"
+    );
+}
+
+/// `options.order` must be 1 or 2; axisymmetric elements need x >= 0.
+#[tokio::test]
+async fn fem_options_are_checked() {
+    let app = app();
+    let req = square_req();
+    let mut bad = req.clone();
+    bad["options"]["order"] = json!(3);
+    let a = post(&app, "/quadmesh", bad.to_string()).await;
+    assert_eq!(a.status, StatusCode::UNPROCESSABLE_ENTITY);
+    assert_eq!(a.json()["errors"][0]["pointer"], "/options/order");
+    let mut axi = req.clone();
+    axi["options"]["element"] = json!("axisymmetric");
+    axi["geometry"]["outer"] = json!([[-1, 0], [10, 0], [10, 10], [-1, 10]]);
+    let a = post(&app, "/quadmesh?format=inp", axi.to_string()).await;
+    assert_eq!(a.status, StatusCode::UNPROCESSABLE_ENTITY);
+    assert_eq!(a.json()["errors"][0]["pointer"], "/options/element");
+}
+
 #[tokio::test]
 async fn reversed_loop_keeps_user_order_in_boundary() {
     let app = app();

@@ -6,7 +6,8 @@
 //! - entities: point i per corner, curve j per chain, surface 1; each carries the physical tag of the same number;
 //! - nodes: every vertex, in the surface entity, node tag = vertex index + 1, z = 0;
 //! - elements: the quads first (type 3, element tag = quad index + 1), then per chain its edges (type 1, closed
-//!   chains with their closing edge), then per corner a 1-node point (type 15). Quads come first so that readers
+//!   chains with their closing edge), then per corner a 1-node point (type 15). Order 2: 8-node quads (type 16)
+//!   and 3-node lines (type 8), mid-side nodes after the corners (every edge of a chain is a quad edge). Quads come first so that readers
 //!   which map `$ElementData` onto the element blocks positionally (meshio) give the scaled Jacobian to the quads;
 //! - `$ElementData` "scaled_jacobian" (time 0): each quad's own value, and for each line / point element the
 //!   minimum over its adjacent quads, because meshio refuses element data that does not cover every element; one `$NodeData` "displacement" per step k = 1..K
@@ -162,28 +163,41 @@ fn write_elements(out: &mut String, e: &Export) -> Elements {
     count += e.corners.len();
     let _ = writeln!(out, "$Elements\n{blocks} {count} {} {count}", count.min(1));
     let mut tag = 0usize;
+    // order 2: 8-node quads (type 16) and 3-node lines (type 8), the mid-side node after the corners
+    let quads8 = a.quads8();
+    let mids = super::edge_mids(a);
     if !a.quads.is_empty() {
-        let _ = writeln!(out, "2 1 3 {}", a.quads.len());
-        for q in &a.quads {
+        let kind = if quads8.is_some() { 16 } else { 3 };
+        let _ = writeln!(out, "2 1 {kind} {}", a.quads.len());
+        for (qi, q) in a.quads.iter().enumerate() {
             tag += 1;
-            let _ = writeln!(
-                out,
-                "{tag} {} {} {} {}",
-                q[0] + 1,
-                q[1] + 1,
-                q[2] + 1,
-                q[3] + 1
-            );
+            let nodes = match &quads8 {
+                Some(q8) => &q8[qi][..],
+                None => &q[..],
+            };
+            let _ = write!(out, "{tag}");
+            for v in nodes {
+                let _ = write!(out, " {}", v + 1);
+            }
+            out.push('\n');
         }
     }
     for (j, ed) in edges.iter().enumerate() {
         if ed.is_empty() {
             continue;
         }
-        let _ = writeln!(out, "1 {} 1 {}", j + 1, ed.len());
+        let kind = if quads8.is_some() { 8 } else { 1 };
+        let _ = writeln!(out, "1 {} {kind} {}", j + 1, ed.len());
         for [u, v] in ed {
             tag += 1;
-            let _ = writeln!(out, "{tag} {} {}", u + 1, v + 1);
+            match mids.get(&((*u).min(*v), (*u).max(*v))) {
+                Some(m) if quads8.is_some() => {
+                    let _ = writeln!(out, "{tag} {} {} {}", u + 1, v + 1, m + 1);
+                }
+                _ => {
+                    let _ = writeln!(out, "{tag} {} {}", u + 1, v + 1);
+                }
+            }
         }
     }
     for (i, &v) in e.corners.iter().enumerate() {

@@ -3,10 +3,11 @@
 //! formats carry.
 
 pub mod gmsh;
+pub mod inp;
 pub mod svg;
 pub mod vtk;
 
-use crate::request::{MeshAnswer, Pt};
+use crate::request::{Element, MeshAnswer, Pt};
 
 /// One input loop or feature, as the writers name and draw it.
 #[derive(Debug, Clone)]
@@ -33,6 +34,8 @@ pub struct Export<'a> {
     pub scaled_jacobian: Vec<f64>,
     /// Irregular vertices (interior valence != 4 or boundary count != ideal), with their valence / count.
     pub irregular: Vec<(u32, u32)>,
+    /// The element an Abaqus / CalculiX deck names.
+    pub element: Element,
 }
 
 /// Appends `x` so that it parses back to exactly the same `f64` (Rust's shortest round-trip digits): plain
@@ -96,6 +99,18 @@ pub fn bbox<'p>(pts: impl IntoIterator<Item = &'p Pt>) -> Option<[f64; 4]> {
     b
 }
 
+/// Order 2: the mid-side node of each quad edge, by its end vertices (smaller first); empty for order 1.
+pub fn edge_mids(a: &MeshAnswer) -> std::collections::HashMap<(u32, u32), u32> {
+    let mut m = std::collections::HashMap::new();
+    for (q, mids) in a.quads.iter().zip(&a.mid_nodes) {
+        for f in 0..4 {
+            let (u, v) = (q[f], q[(f + 1) % 4]);
+            m.insert((u.min(v), u.max(v)), mids[f]);
+        }
+    }
+    m
+}
+
 /// Displacement of vertex `i` at step index `k` (0-based) from its initial position; zero where the step
 /// does not have the vertex.
 pub fn displacement(a: &MeshAnswer, k: usize, i: usize) -> [f64; 2] {
@@ -135,6 +150,7 @@ pub(crate) mod testutil {
             boundary,
             steps,
             timings_ms: Default::default(),
+            mid_nodes: Vec::new(),
         }
     }
 
@@ -182,6 +198,7 @@ pub(crate) mod testutil {
             corners: vec![0],
             scaled_jacobian: vec![1.0, 0.1 + 0.2],
             irregular: vec![(1, 3)],
+            element: Element::PlaneStrain,
         }
     }
 
@@ -248,6 +265,7 @@ pub(crate) mod testutil {
                 .map(|q| 1.0 - q as f64 / a.quads.len() as f64)
                 .collect(),
             irregular: vec![(w + 1, 3), (2 * w + 2, 5)],
+            element: Element::PlaneStrain,
         }
     }
 }

@@ -612,6 +612,7 @@ mod tests {
             corners: vec![],
             scaled_jacobian: vec![],
             irregular: vec![],
+            element: Default::default(),
         };
         let s = write_svg(&e, &Layers::mesh_only());
         assert!(s.ends_with("</svg>\n") && !s.contains("NaN") && !s.contains("inf"));

@@ -1,4 +1,5 @@
-//! VTK writers: XML UnstructuredGrid (.vtu) and legacy ASCII (.vtk), quads only (VTK_QUAD = 9), z = 0.
+//! VTK writers: XML UnstructuredGrid (.vtu) and legacy ASCII (.vtk), quads only (VTK_QUAD = 9, or
+//! VTK_QUADRATIC_QUAD = 23 for order 2), z = 0.
 //!
 //! Data: CellData "scaled_jacobian"; PointData "displacement_step_k" (dx, dy, 0) for each step k = 1..K.
 //!
@@ -14,6 +15,24 @@ use super::{displacement, push_f64, Export};
 use std::fmt::Write;
 
 const VTK_QUAD: u8 = 9;
+/// Order 2: 8-node quad, corners then the mids of edges 0-1, 1-2, 2-3, 3-0.
+const VTK_QUADRATIC_QUAD: u8 = 23;
+
+/// The cells' node lists and VTK type (order 1 or 2).
+fn cells(e: &Export) -> (Vec<Vec<u32>>, u8) {
+    let a = e.answer;
+    match a.quads8() {
+        Some(q8) => (q8.iter().map(|q| q.to_vec()).collect(), VTK_QUADRATIC_QUAD),
+        None => (a.quads.iter().map(|q| q.to_vec()).collect(), VTK_QUAD),
+    }
+}
+
+fn join(ids: &[u32]) -> String {
+    ids.iter()
+        .map(|i| i.to_string())
+        .collect::<Vec<_>>()
+        .join(" ")
+}
 
 fn push_point(out: &mut String, p: [f64; 2]) {
     push_f64(out, p[0]);
@@ -108,16 +127,18 @@ pub fn write_vtu(e: &Export) -> String {
     out.push_str("        </DataArray>\n      </Points>\n");
 
     out.push_str("      <Cells>\n        <DataArray type=\"Int64\" Name=\"connectivity\" format=\"ascii\">\n");
-    for q in &a.quads {
-        let _ = writeln!(out, "          {} {} {} {}", q[0], q[1], q[2], q[3]);
+    let (cells, kind) = cells(e);
+    for c in &cells {
+        let _ = writeln!(out, "          {}", join(c));
     }
     out.push_str("        </DataArray>\n        <DataArray type=\"Int64\" Name=\"offsets\" format=\"ascii\">\n");
+    let per = cells.first().map_or(4, Vec::len);
     for c in 0..nq {
-        let _ = writeln!(out, "          {}", 4 * (c + 1));
+        let _ = writeln!(out, "          {}", per * (c + 1));
     }
     out.push_str("        </DataArray>\n        <DataArray type=\"UInt8\" Name=\"types\" format=\"ascii\">\n");
     for _ in 0..nq {
-        let _ = writeln!(out, "          {VTK_QUAD}");
+        let _ = writeln!(out, "          {kind}");
     }
     out.push_str("        </DataArray>\n      </Cells>\n");
     out.push_str("    </Piece>\n  </UnstructuredGrid>\n</VTKFile>\n");
@@ -161,13 +182,15 @@ pub fn write_vtk(e: &Export) -> String {
         push_point(&mut out, *p);
         out.push('\n');
     }
-    let _ = writeln!(out, "CELLS {nq} {}", 5 * nq);
-    for q in &a.quads {
-        let _ = writeln!(out, "4 {} {} {} {}", q[0], q[1], q[2], q[3]);
+    let (cells, kind) = cells(e);
+    let per = cells.first().map_or(4, Vec::len);
+    let _ = writeln!(out, "CELLS {nq} {}", (per + 1) * nq);
+    for c in &cells {
+        let _ = writeln!(out, "{per} {}", join(c));
     }
     let _ = writeln!(out, "CELL_TYPES {nq}");
     for _ in 0..nq {
-        let _ = writeln!(out, "{VTK_QUAD}");
+        let _ = writeln!(out, "{kind}");
     }
     if nq > 0 && e.scaled_jacobian.len() == nq {
         let _ = writeln!(

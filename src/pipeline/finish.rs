@@ -100,6 +100,7 @@ pub fn diagnostics(p: &Prepared, prov: Provenance<'_>) -> Diagnostics {
         post_processing: r.and_then(|r| r.post_processing.clone()),
         attempts: prov.attempts,
         quadcover_failure: prov.failure,
+        second_order: None,
     }
 }
 
@@ -191,6 +192,7 @@ pub fn finish(
         quality: qual,
         diagnostics,
         timings_ms: timer.into_map(),
+        mid_nodes: Vec::new(),
     };
     Ok(Meshed {
         overlays: None,
@@ -199,5 +201,6 @@ pub fn finish(
         corners: q.corners.clone(),
         scaled_jacobian: sj,
         irregular,
+        element: Default::default(),
     })
 }

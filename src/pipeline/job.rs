@@ -1,7 +1,7 @@
 //! What the pipeline's stages share about one request: the job, the server's limits, the meshed answer.
 
 use crate::io::{Export, NamedChain};
-use crate::request::{Geometry, MeshSettings, Pt};
+use crate::request::{Element, Geometry, MeshSettings, Pt};
 
 /// Server-side limits applied before any work.
 #[derive(Debug, Clone)]
@@ -29,6 +29,8 @@ pub struct Meshed {
     pub corners: Vec<u32>,
     pub scaled_jacobian: Vec<f64>,
     pub irregular: Vec<(u32, u32)>,
+    /// The element an `inp` deck names.
+    pub element: Element,
 }
 
 impl Meshed {
@@ -39,6 +41,7 @@ impl Meshed {
             corners: self.corners.clone(),
             scaled_jacobian: self.scaled_jacobian.clone(),
             irregular: self.irregular.clone(),
+            element: self.element,
         }
     }
 }

@@ -7,6 +7,7 @@
 pub mod finish;
 pub mod job;
 pub mod prepare;
+pub mod second_order;
 pub mod strategy;
 pub mod timer;
 
@@ -16,7 +17,7 @@ pub use job::{Job, Limits, Meshed};
 use crate::baseline::tri_split::tri_split;
 use crate::budget::{Budget, Stage};
 use crate::problem::{Problem, ProblemKind, Result};
-use crate::request::{Algorithm, MeshRequest, MeshSettings};
+use crate::request::{Algorithm, Element, MeshRequest, MeshSettings};
 use finish::{Origin, Provenance};
 use prepare::{prepare, Purpose};
 use strategy::Ending;
@@ -48,10 +49,38 @@ pub fn mesh_with(
         Algorithm::Quadcover => strategy::run(&job, budget, &mut timer)?,
         Algorithm::TriSplit => Ending::Fallback(Box::default()),
     };
-    match ending {
-        Ending::Answer(m) => Ok(*m),
-        Ending::Fallback(f) => baseline(&job, *f, timer, budget),
+    let mut m = match ending {
+        Ending::Answer(m) => *m,
+        Ending::Fallback(f) => baseline(&job, *f, timer, budget)?,
+    };
+    fem_extras(&mut m, &settings)?;
+    Ok(m)
+}
+
+/// The finite-element options: the element an `inp` deck names (axisymmetric needs x >= 0: x is the radius) and
+/// order 2's mid-side nodes.
+fn fem_extras(m: &mut Meshed, settings: &MeshSettings) -> Result<()> {
+    m.element = settings.element;
+    if settings.element == Element::Axisymmetric {
+        let min_x = m
+            .answer
+            .vertices
+            .iter()
+            .map(|p| p[0])
+            .fold(f64::INFINITY, f64::min);
+        // the tolerance: rounding of a vertex that lies on the axis
+        if min_x < -1e-9 * m.answer.diagnostics.target_edge_length {
+            return Err(Problem::at(
+                ProblemKind::InvalidGeometry,
+                "/options/element",
+                format!("axisymmetric elements need x >= 0 (x is the radius); the mesh reaches x = {min_x}"),
+            ));
+        }
     }
+    if settings.order == 2 {
+        second_order::elevate(m);
+    }
+    Ok(())
 }
 
 /// The tri-split baseline (asked for, or the last resort after the quadcover search).

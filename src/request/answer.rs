@@ -2,7 +2,7 @@
 
 use super::diagnostics::{
     AttemptDiagnostics, ExtractionDiagnostics, FailureDiagnostics, FieldDiagnostics,
-    PostDiagnostics, QuantDiagnostics, SeamlessDiagnostics,
+    PostDiagnostics, QuantDiagnostics, SeamlessDiagnostics, SecondOrderDiagnostics,
 };
 use super::types::{Algorithm, Pt};
 use serde::{Deserialize, Serialize};
@@ -114,6 +114,9 @@ pub struct Diagnostics {
     /// Why quadcover gave no mesh (a fallback answer).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub quadcover_failure: Option<FailureDiagnostics>,
+    /// The mid-side nodes of an order-2 mesh.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub second_order: Option<SecondOrderDiagnostics>,
 }
 
 /// The meshing answer (JSON format).
@@ -123,8 +126,9 @@ pub struct MeshAnswer {
     pub name: Option<String>,
     #[schema(value_type = Vec<[f64; 2]>, example = json!([[0.0, 0.0], [1.0, 0.0], [1.0, 1.0], [0.0, 1.0]]))]
     pub vertices: Vec<Pt>,
-    /// Quads as counter-clockwise vertex indices.
-    #[schema(example = json!([[0, 1, 2, 3]]))]
+    /// Quads as counter-clockwise vertex indices: the 4 corners, and with `options.order` 2 then the 4 mid-side
+    /// nodes of the edges 0-1, 1-2, 2-3, 3-0 (8 indices, the MSH / VTK / Abaqus 8-node order).
+    #[schema(value_type = Vec<Vec<u32>>, example = json!([[0, 1, 2, 3]]))]
     pub quads: Vec<[u32; 4]>,
     /// For each input loop (outer, then holes, in input order) the closed chain of quad-mesh vertices on it (first
     /// vertex not repeated), then for each feature the open chain.
@@ -138,4 +142,36 @@ pub struct MeshAnswer {
     /// Wall time per stage, milliseconds.
     #[schema(example = json!({"triangulate": 2.1, "tri_split": 0.3, "quality": 0.2}))]
     pub timings_ms: BTreeMap<String, f64>,
+    /// Order 2: each quad's mid-side nodes (edges 0-1, 1-2, 2-3, 3-0), indices into `vertices`; empty for
+    /// order 1. `quads` keeps the corners (the quality figures' view); `to_json` writes the 8 indices.
+    #[serde(skip)]
+    pub mid_nodes: Vec<[u32; 4]>,
+}
+
+impl MeshAnswer {
+    /// The quads with their mid-side nodes (corners, then the mids of edges 0-1, 1-2, 2-3, 3-0); None for order 1.
+    pub fn quads8(&self) -> Option<Vec<[u32; 8]>> {
+        if self.mid_nodes.len() != self.quads.len() || self.quads.is_empty() {
+            return None;
+        }
+        Some(
+            self.quads
+                .iter()
+                .zip(&self.mid_nodes)
+                .map(|(q, m)| [q[0], q[1], q[2], q[3], m[0], m[1], m[2], m[3]])
+                .collect(),
+        )
+    }
+
+    /// The JSON answer: `quads` with 8 indices each for an order-2 mesh.
+    pub fn to_json(&self) -> serde_json::Result<Vec<u8>> {
+        match self.quads8() {
+            None => serde_json::to_vec(self),
+            Some(q8) => {
+                let mut v = serde_json::to_value(self)?;
+                v["quads"] = serde_json::to_value(q8)?;
+                serde_json::to_vec(&v)
+            }
+        }
+    }
 }

@@ -183,3 +183,21 @@ impl FieldDiagnostics {
         }
     }
 }
+
+/// What the order-2 step did: one mid-side node per unique quad edge.
+#[derive(Debug, Clone, Serialize, Deserialize, ToSchema, PartialEq, Default)]
+pub struct SecondOrderDiagnostics {
+    /// Mid-side nodes added (vertices after the corner vertices).
+    #[schema(example = 2100)]
+    pub mid_nodes: usize,
+    /// Mid-side nodes of boundary and feature edges moved onto the input polyline (off the chord).
+    #[schema(example = 40)]
+    pub curved: usize,
+    /// Of those, the ones put back on the chord because an element's Jacobian at a Gauss point was <= 0 there.
+    #[schema(example = 0)]
+    pub straightened: usize,
+    /// Smallest Jacobian determinant over the Gauss points (2x2 and 3x3) of every 8-node quad, relative to the
+    /// quad's area / 4 (1 for a parallelogram).
+    #[schema(example = 0.8)]
+    pub min_gauss_jacobian_rel: f64,
+}

@@ -1,7 +1,7 @@
 //! The options of a request resolved once: every default in one place, every value checked, the server's caps
 //! applied. The stages read `MeshSettings`, never `Options`.
 
-use super::types::{Algorithm, Format, MeshRequest, StepsMode};
+use super::types::{Algorithm, Element, Format, MeshRequest, StepsMode};
 use crate::problem::{Problem, ProblemKind, Result};
 
 /// A vertex turning by more than this many degrees (+ `CORNER_SLACK_DEG`) is a corner.
@@ -30,6 +30,10 @@ pub struct MeshSettings {
     pub deadline_ms: Option<u64>,
     /// The output format the options name (a query parameter or Accept header may choose instead).
     pub format: Option<Format>,
+    /// The element of an `inp` deck.
+    pub element: Element,
+    /// 1 (4-node quads) or 2 (8-node quads).
+    pub order: u8,
 }
 
 impl MeshSettings {
@@ -68,6 +72,13 @@ impl MeshSettings {
                 "must be at least 1",
             ));
         }
+        if !matches!(o.order, None | Some(1 | 2)) {
+            return Err(Problem::at(
+                ProblemKind::InvalidRequest,
+                "/options/order",
+                "must be 1 or 2",
+            ));
+        }
         Ok(MeshSettings {
             target_edge_length: o.target_edge_length,
             corner_angle_deg,
@@ -79,6 +90,8 @@ impl MeshSettings {
                 .map_or(server_max_quads, |m| m.min(server_max_quads)),
             deadline_ms: o.deadline_ms,
             format: o.format,
+            element: o.element.unwrap_or_default(),
+            order: o.order.unwrap_or(1),
         })
     }
 }
@@ -105,6 +118,7 @@ mod tests {
         assert_eq!(s.steps_mode, StepsMode::Optimize);
         assert_eq!(s.max_quads, 250_000);
         assert_eq!(s.target_edge_length, None);
+        assert_eq!((s.element, s.order), (Element::PlaneStrain, 1));
     }
 
     #[test]
@@ -123,6 +137,7 @@ mod tests {
                 "/options/deadline_ms",
             ),
             (serde_json::json!({"max_quads": 0}), "/options/max_quads"),
+            (serde_json::json!({"order": 3}), "/options/order"),
         ] {
             let e = MeshSettings::resolve(&req(o), 100).expect_err("refused");
             assert_eq!(e.errors[0].pointer, pointer);

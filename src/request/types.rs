@@ -88,6 +88,8 @@ pub enum Format {
     Vtu,
     Vtk,
     Svg,
+    /// Abaqus / CalculiX input deck (`*NODE`, `*ELEMENT`, `*NSET`, `*ELSET`, `*SURFACE`).
+    Inp,
 }
 
 impl Format {
@@ -98,6 +100,7 @@ impl Format {
             "vtu" => Some(Format::Vtu),
             "vtk" => Some(Format::Vtk),
             "svg" => Some(Format::Svg),
+            "inp" | "abaqus" | "calculix" => Some(Format::Inp),
             _ => None,
         }
     }
@@ -108,6 +111,7 @@ impl Format {
             Format::Vtu => "application/vnd.vtk.vtu+xml",
             Format::Vtk => "application/vnd.vtk",
             Format::Svg => "image/svg+xml",
+            Format::Inp => "text/x-abaqus-inp",
         }
     }
     pub fn extension(self) -> &'static str {
@@ -117,6 +121,7 @@ impl Format {
             Format::Vtu => "vtu",
             Format::Vtk => "vtk",
             Format::Svg => "svg",
+            Format::Inp => "inp",
         }
     }
 }
@@ -155,6 +160,39 @@ pub struct Options {
     pub max_quads: Option<u64>,
     /// With steps: `optimize` (default) or `evaluate`.
     pub steps_mode: Option<StepsMode>,
+    /// The finite element the `inp` deck names (CPE4 / CPS4 / CAX4, CPE8 / CPS8 / CAX8 with order 2). Default
+    /// plane-strain.
+    pub element: Option<Element>,
+    /// Element order: 1 (4-node quads, default) or 2 (8-node serendipity quads in every format).
+    #[schema(example = 1, minimum = 1, maximum = 2)]
+    pub order: Option<u8>,
+}
+
+/// The 2D solid element of an Abaqus / CalculiX deck.
+#[derive(Debug, Clone, Copy, Deserialize, Serialize, ToSchema, PartialEq, Eq, Default)]
+#[serde(rename_all = "kebab-case")]
+pub enum Element {
+    /// CPE4 / CPE8.
+    #[default]
+    PlaneStrain,
+    /// CPS4 / CPS8.
+    PlaneStress,
+    /// CAX4 / CAX8: x is the radius (must not be negative), y the axis.
+    Axisymmetric,
+}
+
+impl Element {
+    /// The Abaqus element type name for an element order (1 or 2).
+    pub fn abaqus_type(self, order: u8) -> &'static str {
+        match (self, order >= 2) {
+            (Element::PlaneStrain, false) => "CPE4",
+            (Element::PlaneStrain, true) => "CPE8",
+            (Element::PlaneStress, false) => "CPS4",
+            (Element::PlaneStress, true) => "CPS8",
+            (Element::Axisymmetric, false) => "CAX4",
+            (Element::Axisymmetric, true) => "CAX8",
+        }
+    }
 }
 
 impl std::fmt::Display for Algorithm {

@@ -198,7 +198,7 @@ fn problem_response(p: &Problem) -> Response {
 
 #[derive(Debug, Deserialize, utoipa::IntoParams)]
 pub struct MeshQuery {
-    /// Output format: json, gmsh, vtu, vtk or svg (overrides options.format and Accept).
+    /// Output format: json, gmsh, vtu, vtk, svg or inp (overrides options.format and Accept).
     format: Option<String>,
     /// SVG layers, comma-separated: mesh (default), field, uv.
     layers: Option<String>,
@@ -221,6 +221,7 @@ fn format_from_accept(h: &HeaderMap) -> Option<Format> {
             }
             "application/vnd.vtk" | "application/x-vtk" => Some(Format::Vtk),
             "image/svg+xml" => Some(Format::Svg),
+            "text/x-abaqus-inp" | "application/x-abaqus-inp" => Some(Format::Inp),
             _ => None,
         };
         if f.is_some() {
@@ -269,7 +270,8 @@ pub fn file_name(name: Option<&str>, ext: &str) -> String {
 pub fn render(m: &Meshed, fmt: Format, layers: &Layers) -> (String, Vec<u8>) {
     let e = m.export();
     let body = match fmt {
-        Format::Json => serde_json::to_vec(&m.answer).unwrap_or_default(),
+        Format::Json => m.answer.to_json().unwrap_or_default(),
+        Format::Inp => crate::io::inp::write_inp(&e).into_bytes(),
         Format::Gmsh => crate::io::gmsh::write_msh(&e).into_bytes(),
         Format::Vtu => crate::io::vtk::write_vtu(&e).into_bytes(),
         Format::Vtk => crate::io::vtk::write_vtk(&e).into_bytes(),
@@ -323,7 +325,7 @@ impl Drop for CancelOnDrop {
     request_body(content = MeshRequest, content_type = "application/json"),
     params(MeshQuery),
     responses(
-        (status = 200, description = "A validated all-quad mesh. JSON by default; Gmsh MSH 4.1, VTK (.vtu XML, legacy .vtk) or SVG by `?format=`, `options.format` or Accept.",
+        (status = 200, description = "A validated all-quad mesh. JSON by default; Gmsh MSH 4.1, VTK (.vtu XML, legacy .vtk), SVG or an Abaqus / CalculiX deck (inp) by `?format=`, `options.format` or Accept.",
             body = MeshAnswer,
             headers(("X-Quadmesh-Algorithm" = String, description = "The algorithm that produced the mesh"),
                     ("X-Quadmesh-Fallback" = String, description = "Why the requested algorithm was not used, when it was not"),
@@ -391,7 +393,7 @@ async fn mesh_request(
             Problem::in_query(
                 ProblemKind::InvalidRequest,
                 "format",
-                format!("unknown format '{s}' (json, gmsh, vtu, vtk, svg)"),
+                format!("unknown format '{s}' (json, gmsh, vtu, vtk, svg, inp)"),
             )
         })?,
         None => req
