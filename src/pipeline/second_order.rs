@@ -397,6 +397,58 @@ mod tests {
         assert_eq!(mids[2], ((2, 0), [0.0, 0.25]));
     }
 
+    /// One unit quad whose outer polyline bends below the bottom edge (kept) or far above it (folds the quad:
+    /// straightened), with one step (a translation).
+    fn unit_quad(bend: Pt) -> Meshed {
+        let vertices = vec![[0.0, 0.0], [1.0, 0.0], [1.0, 1.0], [0.0, 1.0]];
+        let step = vertices.iter().map(|p| [p[0] + 2.0, p[1]]).collect();
+        let mut answer = crate::io::testutil::answer(
+            "q",
+            vertices,
+            vec![[0, 1, 2, 3]],
+            vec![vec![0, 1, 2, 3]],
+            vec![step],
+        );
+        answer.diagnostics.target_edge_length = 1.0;
+        Meshed {
+            answer,
+            overlays: None,
+            chains: vec![NamedChain {
+                name: "outer".into(),
+                closed: true,
+                vertices: vec![0, 1, 2, 3],
+                input: vec![[0.0, 0.0], bend, [1.0, 0.0], [1.0, 1.0], [0.0, 1.0]],
+            }],
+            corners: vec![0, 1, 2, 3],
+            scaled_jacobian: vec![1.0],
+            irregular: vec![],
+            element: Default::default(),
+        }
+    }
+
+    #[test]
+    fn boundary_mids_follow_the_polyline_unless_the_quad_folds() {
+        let mut m = unit_quad([0.5, -0.2]);
+        elevate(&mut m);
+        let a = &m.answer;
+        assert_eq!(a.mid_nodes, vec![[4, 5, 6, 7]]);
+        assert_eq!(a.vertices.len(), 8);
+        assert_eq!(a.vertices[4], [0.5, -0.2]);
+        assert_eq!(a.vertices[5], [1.0, 0.5]);
+        assert_eq!(a.steps[0][4], [2.5, -0.2]);
+        let d = a.diagnostics.second_order.clone().unwrap();
+        assert_eq!((d.mid_nodes, d.curved, d.straightened), (4, 1, 0));
+        assert!(d.min_gauss_jacobian_rel > 0.0);
+        assert_eq!(a.quads8(), Some(vec![[0, 1, 2, 3, 4, 5, 6, 7]]));
+
+        let mut m = unit_quad([0.5, 1.25]);
+        elevate(&mut m);
+        let d = m.answer.diagnostics.second_order.clone().unwrap();
+        assert_eq!((d.curved, d.straightened), (1, 1));
+        assert_eq!(m.answer.vertices[4], [0.5, 0.0]);
+        assert!((d.min_gauss_jacobian_rel - 1.0).abs() < 1e-12);
+    }
+
     #[test]
     fn step_offsets_turn_with_the_edge() {
         let initial = vec![[0.0, 0.0], [2.0, 0.0]];
