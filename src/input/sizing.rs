@@ -7,8 +7,12 @@
 //! - curvature: a polyline vertex on a curve of radius R gets L ≤ √(8·SAGITTA·h·R), so that a quad edge there cuts
 //!   the curve by at most SAGITTA·h.
 //!
-//! The field is graded, L(x) = min_s (L_s + GRADE·|x − x_s|) ≤ h, and bounded below by MIN_FRACTION·h. It is
-//! evaluated through a grid of cells of size h, each listing the sources whose influence reaches it.
+//! - requested sizes (`options.sizes`): a point with a radius, or a curve sampled every half size (each sample a
+//!   point source whose radius adds half the spacing, so the whole curve is covered), each with its own grading.
+//!
+//! The field is graded, L(x) = min_s (L_s + g_s·max(0, |x − x_s| − r_s)) ≤ h (g_s = GRADE and r_s = 0 for the
+//! sources above), and bounded below by MIN_FRACTION·h. It is evaluated through a grid of cells of size h, each
+//! listing the sources whose influence reaches it.
 
 use crate::budget::Budget;
 use crate::mesh::geom::{self, P2};
@@ -31,8 +35,83 @@ const SAMPLES_PER_H: f64 = 3.0;
 #[derive(Debug, Clone)]
 pub struct SizeField {
     h: f64,
-    sources: Vec<(P2, f64)>,
+    sources: Vec<Source>,
     cells: HashMap<(i64, i64), Vec<u32>>,
+    /// Whether requested sizes are among the sources (the triangulation then refines its interior to the field).
+    requested: bool,
+}
+
+/// A size source: L = size within `radius` of `at`, growing by `grade` per unit distance beyond.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Source {
+    pub at: P2,
+    pub size: f64,
+    pub radius: f64,
+    pub grade: f64,
+}
+
+impl Source {
+    /// A point source of the field's own rules (radius 0, GRADE).
+    fn auto((at, size): (P2, f64)) -> Source {
+        Source {
+            at,
+            size,
+            radius: 0.0,
+            grade: GRADE,
+        }
+    }
+
+    fn at(&self, p: P2) -> f64 {
+        self.size + self.grade * (geom::dist(p, self.at) - self.radius).max(0.0)
+    }
+}
+
+/// A requested size in internal units: a point (with its radius) or a polyline (closed when a loop).
+pub enum Requested<'a> {
+    Point(P2),
+    Curve { points: &'a [P2], closed: bool },
+}
+
+/// The point sources of requested sizes (internal units), `size` clamped to [MIN_FRACTION·h, h]: a curve is
+/// sampled every half size, each sample covering half the spacing more than the radius.
+pub fn requested_sources(
+    place: &Requested<'_>,
+    size: f64,
+    radius: f64,
+    grade: f64,
+    h: f64,
+) -> Vec<Source> {
+    let size = clamp(size, h);
+    let src = |at: P2, radius: f64| Source {
+        at,
+        size,
+        radius,
+        grade,
+    };
+    match *place {
+        Requested::Point(p) => vec![src(p, radius)],
+        Requested::Curve { points, closed } => {
+            let spacing = 0.5 * size;
+            let n = points.len();
+            let segs = if closed { n } else { n.saturating_sub(1) };
+            let mut out = Vec::new();
+            if n == 1 || segs == 0 {
+                out.extend(points.iter().map(|&p| src(p, radius)));
+            }
+            for i in 0..segs {
+                let (a, b) = (points[i], points[(i + 1) % n]);
+                let k = ((geom::dist(a, b) / spacing).ceil() as usize).max(1);
+                let last = if !closed && i + 1 == segs { k } else { k - 1 };
+                for j in 0..=last {
+                    out.push(src(
+                        geom::lerp(a, b, j as f64 / k as f64),
+                        radius + 0.5 * spacing,
+                    ));
+                }
+            }
+            out
+        }
+    }
 }
 
 /// One closed boundary loop: its points in order and which of them are corners.
@@ -62,14 +141,17 @@ impl SizeField {
             h,
             sources: Vec::new(),
             cells: HashMap::new(),
+            requested: false,
         }
     }
 
-    /// The field of closed boundary rings (domain on the left of each), with `extra` sources (point, size).
+    /// The field of closed boundary rings (domain on the left of each), with `extra` sources (point, size) and the
+    /// `requested` sources (`requested_sources`).
     pub fn from_rings(
         rings: &[Ring<'_>],
         h: f64,
         extra: &[(P2, f64)],
+        requested: &[Source],
         budget: &Budget,
     ) -> Result<SizeField> {
         let mut sources: Vec<(P2, f64)> = extra.iter().map(|&(p, l)| (p, clamp(l, h))).collect();
@@ -77,13 +159,17 @@ impl SizeField {
         short_chain_sources(rings, h, &mut sources);
         thickness_sources(rings, h, budget, &mut sources)?;
         curvature_sources(rings, h, &mut sources);
+        let mut sources: Vec<Source> = sources.into_iter().map(Source::auto).collect();
+        sources.extend(requested.iter().filter(|s| s.size < h).copied());
         let mut f = SizeField {
             h,
+            requested: requested.iter().any(|s| s.size < h),
             sources,
             cells: HashMap::new(),
         };
-        for (i, &(p, l)) in f.sources.iter().enumerate() {
-            let reach = (h - l) / GRADE;
+        for (i, s) in f.sources.iter().enumerate() {
+            let (p, l) = (s.at, s.size);
+            let reach = (h - l) / s.grade + s.radius;
             let (lo, hi) = (
                 f.cell([p[0] - reach, p[1] - reach]),
                 f.cell([p[0] + reach, p[1] + reach]),
@@ -109,8 +195,7 @@ impl SizeField {
         let mut l = self.h;
         if let Some(list) = self.cells.get(&self.cell(p)) {
             for &i in list {
-                let (q, ls) = self.sources[i as usize];
-                l = l.min(ls + GRADE * geom::dist(p, q));
+                l = l.min(self.sources[i as usize].at(p));
             }
         }
         l
@@ -125,11 +210,22 @@ impl SizeField {
         self.sources.len()
     }
 
+    /// Whether requested sizes (`options.sizes`) shape the field.
+    pub fn has_requested(&self) -> bool {
+        self.requested
+    }
+
+    /// The quad size h the field is bounded by.
+    pub fn h(&self) -> f64 {
+        self.h
+    }
+
     /// `from_rings` of (points, corner flags) pairs.
     fn from_owned_rings(
         rings: &[(Vec<P2>, Vec<bool>)],
         h: f64,
         extra: &[(P2, f64)],
+        requested: &[Source],
         budget: &Budget,
     ) -> Result<SizeField> {
         let rs: Vec<Ring<'_>> = rings
@@ -139,7 +235,7 @@ impl SizeField {
                 corner: c,
             })
             .collect();
-        SizeField::from_rings(&rs, h, extra, budget)
+        SizeField::from_rings(&rs, h, extra, requested, budget)
     }
 
     /// The field of a polygon domain's rings (corners as the domain defines them).
@@ -147,6 +243,7 @@ impl SizeField {
         d: &crate::input::domain::PolygonDomain,
         h: f64,
         extra: &[(P2, f64)],
+        requested: &[Source],
         budget: &Budget,
     ) -> Result<SizeField> {
         let rings: Vec<(Vec<P2>, Vec<bool>)> = d
@@ -161,13 +258,14 @@ impl SizeField {
                 )
             })
             .collect();
-        SizeField::from_owned_rings(&rings, h, extra, budget)
+        SizeField::from_owned_rings(&rings, h, extra, requested, budget)
     }
 
     /// The field of a mesh's boundary loops, as per-vertex sizes (empty when uniform).
     pub fn for_mesh(
         tm: &crate::mesh::trimesh::TriMesh,
         extra: &[(P2, f64)],
+        requested: &[Source],
         budget: &Budget,
     ) -> Result<Vec<f64>> {
         let rings: Vec<(Vec<P2>, Vec<bool>)> = tm
@@ -185,7 +283,7 @@ impl SizeField {
                 )
             })
             .collect();
-        let f = SizeField::from_owned_rings(&rings, tm.h, extra, budget)?;
+        let f = SizeField::from_owned_rings(&rings, tm.h, extra, requested, budget)?;
         Ok(if f.is_uniform() {
             Vec::new()
         } else {
@@ -411,7 +509,7 @@ mod tests {
             .iter()
             .map(|&(points, corner)| Ring { points, corner })
             .collect();
-        SizeField::from_rings(&rs, 1.0, &[], &Budget::unlimited()).expect("field")
+        SizeField::from_rings(&rs, 1.0, &[], &[], &Budget::unlimited()).expect("field")
     }
 
     #[test]

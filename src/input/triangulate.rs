@@ -95,12 +95,21 @@ pub fn triangulate(
     let n_fixed = verts.len();
     budget.check(crate::budget::Stage::Triangulate)?;
 
-    let (cdt, excluded) = refined_cdt(d, &verts, &constraints, h_tri, budget)?;
     let ring_pts: Vec<Vec<P2>> = chains
         .rings
         .iter()
         .map(|c| c.iter().map(|&v| verts[v as usize]).collect())
         .collect();
+    let (mut cdt, mut excluded, params) = refined_cdt(d, &verts, &constraints, h_tri, budget)?;
+    if size.has_requested() {
+        let field = FieldRefinement {
+            size,
+            h_tri,
+            ring_pts: &ring_pts,
+            has_features: !d.features.is_empty(),
+        };
+        excluded = field.refine(&mut cdt, excluded, &params, budget)?;
+    }
     let all_verts: Vec<P2> = cdt
         .vertices()
         .map(|v| [v.position().x, v.position().y])
@@ -206,18 +215,17 @@ fn split_chains(d: &PolygonDomain, vert_of_point: &[u32], splitter: &mut Splitte
     }
 }
 
+type Cdt = ConstrainedDelaunayTriangulation<Point2<f64>>;
+
 /// The constrained Delaunay triangulation of the split segments, refined to the area bound and the angle limit,
-/// with the faces spade excluded (outside the domain when there are no features).
+/// with the faces spade excluded (outside the domain when there are no features) and the refinement's parameters.
 fn refined_cdt(
     d: &PolygonDomain,
     verts: &[P2],
     constraints: &[[usize; 2]],
     h_tri: f64,
     budget: &Budget,
-) -> Result<(
-    ConstrainedDelaunayTriangulation<Point2<f64>>,
-    HashSet<usize>,
-)> {
+) -> Result<(Cdt, HashSet<usize>, RefinementParameters<f64>)> {
     let n_fixed = verts.len();
     let pts: Vec<Point2<f64>> = verts.iter().map(|p| Point2::new(p[0], p[1])).collect();
     let mut conflict = false;
@@ -249,10 +257,85 @@ fn refined_cdt(
         .with_max_additional_vertices(expect * 3 + 10 * n_fixed + 1000)
         .keep_constraint_edges()
         .exclude_outer_faces(!has_features);
-    let result = cdt.refine(params);
+    let result = cdt.refine(params.clone());
     budget.check(crate::budget::Stage::Triangulate)?;
     let excluded: HashSet<usize> = result.excluded_faces.iter().map(|f| f.index()).collect();
-    Ok((cdt, excluded))
+    Ok((cdt, excluded, params))
+}
+
+/// Interior refinement to a size field with requested sizes (`options.sizes`): spade's area bound is one global
+/// value, and the boundary split alone does not reach a point source inside the domain. Each pass inserts the
+/// centroid (inside its triangle, so off every constraint) of every domain triangle larger than the area bound
+/// at its local size, 0.5·(h_tri·L/h)² with L the smallest of its corners' sizes, then re-runs spade's refinement
+/// for the angle limit. Fields without requested sizes never come here (their triangulations are unchanged).
+struct FieldRefinement<'a> {
+    size: &'a SizeField,
+    h_tri: f64,
+    ring_pts: &'a [Vec<P2>],
+    has_features: bool,
+}
+
+impl FieldRefinement<'_> {
+    /// Passes at most: each divides a triangle's edge by about √3, and L ≥ MIN_FRACTION·h needs log_√3(20) ≈ 6.
+    const PASSES: usize = 10;
+
+    fn refine(
+        &self,
+        cdt: &mut Cdt,
+        mut excluded: HashSet<usize>,
+        params: &RefinementParameters<f64>,
+        budget: &Budget,
+    ) -> Result<HashSet<usize>> {
+        let h = self.size.h();
+        for _ in 0..Self::PASSES {
+            let (mut add, mut expect) = (Vec::new(), 0.0);
+            for f in cdt.inner_faces() {
+                if excluded.contains(&f.fix().index()) {
+                    continue;
+                }
+                let ps = f.positions().map(|p| [p.x, p.y]);
+                let c = [
+                    (ps[0][0] + ps[1][0] + ps[2][0]) / 3.0,
+                    (ps[0][1] + ps[1][1] + ps[2][1]) / 3.0,
+                ];
+                if self.has_features
+                    && self
+                        .ring_pts
+                        .iter()
+                        .filter(|r| geom::point_in_loop(c, r))
+                        .count()
+                        % 2
+                        == 0
+                {
+                    continue;
+                }
+                let l = ps.iter().map(|&p| self.size.at(p)).fold(h, f64::min);
+                let local = self.h_tri * l / h;
+                let area = f.area().abs();
+                expect += area / (0.4 * local * local);
+                if area > 0.5 * local * local {
+                    add.push(c);
+                }
+            }
+            // at most the triangles the field asks for (the quad estimate bounded the field before)
+            if add.is_empty() || cdt.num_vertices() as f64 > 3.0 * expect + 1000.0 {
+                break;
+            }
+            for c in add {
+                cdt.insert(Point2::new(c[0], c[1])).map_err(|e| {
+                    Problem::new(
+                        ProblemKind::Internal,
+                        format!("refinement to the local sizes: {e:?}"),
+                    )
+                })?;
+            }
+            budget.check(crate::budget::Stage::Triangulate)?;
+            let result = cdt.refine(params.clone());
+            budget.check(crate::budget::Stage::Triangulate)?;
+            excluded = result.excluded_faces.iter().map(|f| f.index()).collect();
+        }
+        Ok(excluded)
+    }
 }
 
 /// The triangles kept, counter-clockwise: not excluded, not flat and, with features, centroid inside the rings.

@@ -7,6 +7,7 @@
 pub mod finish;
 pub mod job;
 pub mod prepare;
+pub mod sizes;
 pub mod strategy;
 pub mod timer;
 

@@ -122,9 +122,12 @@ fn prepare_polygon(
     );
     too_large(d.area, h, scale, s.max_quads)?;
     boundary_too_long(d, h, purpose.tri_size(), scale, s.max_quads)?;
-    // quadcover refines where one size h cannot follow the boundary (input::sizing); tri-split keeps h
+    let curves = super::sizes::domain_curves(d);
+    let requested = super::sizes::requested(s, &curves, &d.transform, h, d.area / (h * h))?;
+    // quadcover refines where one size h cannot follow the boundary or the request asks (input::sizing);
+    // tri-split keeps h
     let size = match purpose {
-        Purpose::Quadcover => SizeField::for_domain(d, h, extra, budget)?,
+        Purpose::Quadcover => SizeField::for_domain(d, h, extra, &requested, budget)?,
         Purpose::TriSplit => SizeField::uniform(h),
     };
     let tm = triangulate(d, h * purpose.tri_size(), h, &size, budget)?;
@@ -225,8 +228,10 @@ fn prepare_mesh(
         ));
     }
     tm.h = h_user / scale;
+    let curves = super::sizes::mesh_curves(&tm);
+    let requested = super::sizes::requested(s, &curves, &transform, tm.h, est_quads as f64)?;
     if purpose == Purpose::Quadcover {
-        tm.size = SizeField::for_mesh(&tm, extra, budget)?;
+        tm.size = SizeField::for_mesh(&tm, extra, &requested, budget)?;
     }
     // steps per TriMesh vertex
     let mut inv = vec![u32::MAX; tm.n_verts()];
@@ -289,7 +294,7 @@ fn mesh_chains(tm: &TriMesh, transform: &Transform) -> (Vec<InputChain>, Vec<(P2
 }
 
 /// An estimate as a whole number for messages (`1e20`, not `99999999999999983616`).
-fn count_estimate(x: f64) -> String {
+pub(super) fn count_estimate(x: f64) -> String {
     if x.is_finite() && x < 1e15 {
         format!("{x:.0}")
     } else {

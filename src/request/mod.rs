@@ -5,6 +5,7 @@ pub mod answer;
 pub mod diagnostics;
 pub mod parse;
 pub mod settings;
+pub mod sizes;
 pub mod types;
 
 pub use answer::*;

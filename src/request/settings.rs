@@ -1,6 +1,7 @@
 //! The options of a request resolved once: every default in one place, every value checked, the server's caps
 //! applied. The stages read `MeshSettings`, never `Options`.
 
+use super::sizes::{size_request, SizeRequest};
 use super::types::{Algorithm, Format, MeshRequest, StepsMode};
 use crate::problem::{Problem, ProblemKind, Result};
 
@@ -10,7 +11,6 @@ pub const DEFAULT_CORNER_ANGLE_DEG: f64 = 30.0;
 pub const DEFAULT_QUADS: f64 = 1000.0;
 /// The seed of the random choices (dipoles) when the request names none.
 pub const DEFAULT_SEED: u64 = 0;
-
 /// The resolved options of one request.
 #[derive(Debug, Clone, PartialEq)]
 pub struct MeshSettings {
@@ -30,6 +30,8 @@ pub struct MeshSettings {
     pub deadline_ms: Option<u64>,
     /// The output format the options name (a query parameter or Accept header may choose instead).
     pub format: Option<Format>,
+    /// `options.sizes`, checked (values in user units; curve names are checked against the geometry later).
+    pub sizes: Vec<SizeRequest>,
 }
 
 impl MeshSettings {
@@ -68,7 +70,15 @@ impl MeshSettings {
                 "must be at least 1",
             ));
         }
+        let sizes = o
+            .sizes
+            .iter()
+            .flatten()
+            .enumerate()
+            .map(|(i, e)| size_request(i, e))
+            .collect::<Result<Vec<_>>>()?;
         Ok(MeshSettings {
+            sizes,
             target_edge_length: o.target_edge_length,
             corner_angle_deg,
             seed: o.seed.unwrap_or(DEFAULT_SEED),
@@ -123,6 +133,26 @@ mod tests {
                 "/options/deadline_ms",
             ),
             (serde_json::json!({"max_quads": 0}), "/options/max_quads"),
+            (
+                serde_json::json!({"sizes": [{"at": [0, 0], "size": 1}, {"curve": "outer", "size": 0}]}),
+                "/options/sizes/1/size",
+            ),
+            (
+                serde_json::json!({"sizes": [{"at": [0, 0], "curve": "outer", "size": 1}]}),
+                "/options/sizes/0",
+            ),
+            (
+                serde_json::json!({"sizes": [{"size": 1}]}),
+                "/options/sizes/0",
+            ),
+            (
+                serde_json::json!({"sizes": [{"at": [0, 0], "size": 1, "radius": -1}]}),
+                "/options/sizes/0/radius",
+            ),
+            (
+                serde_json::json!({"sizes": [{"at": [0, 0], "size": 1, "grading": 0.01}]}),
+                "/options/sizes/0/grading",
+            ),
         ] {
             let e = MeshSettings::resolve(&req(o), 100).expect_err("refused");
             assert_eq!(e.errors[0].pointer, pointer);

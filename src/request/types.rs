@@ -155,6 +155,36 @@ pub struct Options {
     pub max_quads: Option<u64>,
     /// With steps: `optimize` (default) or `evaluate`.
     pub steps_mode: Option<StepsMode>,
+    /// Local sizes (quadcover): at points or along named curves, graded into the size field.
+    #[serde(default)]
+    pub sizes: Option<Vec<LocalSize>>,
+}
+
+/// A local size: within `radius` of a point (`at`) or of an input curve (`curve`, named as in the answer's
+/// physical groups: `outer`, `hole_k`, `feature_k`), quads of about `size`; farther away the size grows by
+/// `grading` per unit distance up to h. Exactly one of `at` and `curve`.
+#[derive(Debug, Clone, Deserialize, Serialize, ToSchema)]
+#[serde(deny_unknown_fields)]
+pub struct LocalSize {
+    /// A point `[x, y]` (it may lie outside the domain: the size still grades inside).
+    #[schema(value_type = Option<[f64; 2]>, example = json!([30.0, 30.0]))]
+    #[serde(default)]
+    pub at: Option<Pt>,
+    /// An input loop or feature: `outer`, `hole_1`, …, `feature_1`, ….
+    #[schema(example = "hole_1")]
+    #[serde(default)]
+    pub curve: Option<String>,
+    /// The quad edge length asked for, in input units (> 0; sizes ≥ h change nothing).
+    #[schema(example = 0.75)]
+    pub size: f64,
+    /// Distance from the point or curve within which the size holds. Default 0.
+    #[schema(example = 0.0)]
+    #[serde(default)]
+    pub radius: Option<f64>,
+    /// Growth of the size per unit distance beyond `radius`, in [0.1, 1]. Default 0.3 (the size field's own).
+    #[schema(example = 0.3)]
+    #[serde(default)]
+    pub grading: Option<f64>,
 }
 
 impl std::fmt::Display for Algorithm {
