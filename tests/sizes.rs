@@ -97,9 +97,10 @@ fn within(name: &str, what: &str, got: f64, want: f64) {
     );
 }
 
-/// Largest edge length ratio of neighbouring quads the graded meshes below may have (the default grading 0.3 asks
-/// for neighbours about 1.3 apart; rounding to the integer grid adds the rest; the figures are printed).
-const MAX_NEIGHBOUR_RATIO: f64 = 3.5;
+/// Largest ratio of mean edge lengths of two quads sharing an edge in the refined meshes below (measured: 1.66 for
+/// plate_holes, whose unrefined mesh has 1.68, and 1.54 for the seal lip, unrefined 1.31; the default grading 0.3
+/// asks for neighbours about 1.3 apart).
+const MAX_NEIGHBOUR_RATIO: f64 = 2.0;
 
 /// One refined case: the request without and with its sizes, the refined place, the size asked for.
 struct Case {
@@ -145,8 +146,9 @@ async fn measure(c: &Case) -> (f64, f64, f64, f64, f64) {
     (near0, near, far, h, ratio)
 }
 
-/// plate_holes with its first hole (r = 12 at (30, 30)) refined to h/4: quads on the hole's boundary chain.
-fn plate_holes_case() -> Case {
+/// plate_holes with its first hole (r = 12 at (30, 30)) refined to h/4 within `radius`·h of it: quads on the hole's
+/// boundary chain.
+fn plate_holes_case(radius: f64) -> Case {
     let request: Value = serde_json::from_str(&shape("plate_holes")).expect("json");
     let h = request["options"]["target_edge_length"]
         .as_f64()
@@ -160,14 +162,15 @@ fn plate_holes_case() -> Case {
         let holes: Vec<Vec<[f64; 2]>> =
             serde_json::from_value(r["geometry"]["holes"].clone()).expect("holes");
         let (h, c) = (3.0, q.centroid(k));
-        // beyond the graded ring (h − s)/0.3 and one h more, 2 h from the other holes' own refinement
-        dist_to_polyline(c, &holes[0]) > (h - h / 4.0) / 0.3 + h
+        // beyond the radius (at most h), the graded ring (h − s)/0.3 and one h more, 2 h from the other holes' own
+        // refinement
+        dist_to_polyline(c, &holes[0]) > h + (h - h / 4.0) / 0.3 + h
             && holes[1..].iter().all(|o| dist_to_polyline(c, o) > 2.0 * h)
     }
     Case {
         name: "plate_holes",
         request,
-        sizes: json!([{"curve": "hole_1", "size": h / 4.0}]),
+        sizes: json!([{"curve": "hole_1", "size": h / 4.0, "radius": radius * h}]),
         size: h / 4.0,
         near,
         far,
@@ -202,17 +205,19 @@ fn seal_case() -> Case {
     }
 }
 
-/// What this build reaches: valid quadcover meshes on the boundary, quads at the refined place clearly finer than
-/// without the sizes (at most 0.75 times their mean edge), far away within ±30 % of h, neighbours graded.
+/// plate_holes at h/4 within h of hole_1, and the seal lip at h/4 within 0.3 of its tip: valid quadcover meshes on
+/// the boundary, the quads at the refined place within ±30 % of the size asked for, far away within ±30 % of h,
+/// neighbours graded.
 #[tokio::test]
-async fn refined_curve_and_point_give_finer_valid_quadcover_meshes() {
-    for c in [plate_holes_case(), seal_case()] {
+async fn refined_curve_and_point_follow_the_size_asked() {
+    for c in [plate_holes_case(1.0), seal_case()] {
         let (near0, near, far, h, ratio) = measure(&c).await;
         assert!(
-            near <= 0.75 * near0,
+            near < near0,
             "{}: near {near:.4}, without sizes {near0:.4}",
             c.name
         );
+        within(c.name, "near", near, c.size);
         within(c.name, "far away", far, h);
         assert!(
             ratio <= MAX_NEIGHBOUR_RATIO,
@@ -222,16 +227,15 @@ async fn refined_curve_and_point_give_finer_valid_quadcover_meshes() {
     }
 }
 
-/// The target, not reached yet: the quads at the refined place within ±30 % of the size asked for. The
-/// seamless integration fits the scaled frame in least squares and, with no singularities placed for the size
-/// change, spreads a local refinement out (plate_holes at h/4 around hole_1: 1.64 instead of 0.75).
+/// Known gap: a curve size with radius 0 on a boundary loop is spread out on the loop itself (plate_holes at h/4
+/// on hole_1: 1.21 instead of 0.75). The size grows right from the loop, so the connection's holonomy (the
+/// singularities the size change needs) falls on the held boundary triangles instead of inside the domain.
 #[tokio::test]
-#[ignore = "known gap: quadcover does not yet place the singularities a local size change needs"]
-async fn refined_quads_are_within_30_percent_of_the_size_asked() {
-    for c in [plate_holes_case(), seal_case()] {
-        let (_, near, _, _, _) = measure(&c).await;
-        within(c.name, "near", near, c.size);
-    }
+#[ignore = "known gap: a curve size without a radius is followed at about 1.6 times the size asked"]
+async fn a_boundary_curve_size_without_radius_is_within_30_percent() {
+    let c = plate_holes_case(0.0);
+    let (_, near, _, _, _) = measure(&c).await;
+    within(c.name, "near", near, c.size);
 }
 
 fn square(sizes: Value) -> Value {

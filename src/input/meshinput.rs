@@ -113,6 +113,7 @@ fn build(
         corners,
         h: 0.0,
         size: Vec::new(),
+        sized: false,
     };
     m.check()
         .map_err(|e| Problem::new(ProblemKind::Internal, format!("mesh invariant: {e}")))?;

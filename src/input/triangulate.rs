@@ -156,6 +156,7 @@ pub fn triangulate(
         corners,
         h,
         size: new_verts_size,
+        sized: size.has_requested(),
     };
     m.check().map_err(|e| {
         Problem::new(

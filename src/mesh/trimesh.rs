@@ -33,6 +33,9 @@ pub struct TriMesh {
     pub h: f64,
     /// Per vertex: the local quad size L ≤ h (`input::sizing`); empty where the size is h everywhere.
     pub size: Vec<f64>,
+    /// The size field holds requested sizes (`options.sizes`): the cross field follows the size's conformal
+    /// connection (`quadcover::field::cross::size_connection`) so that its singularities carry the size change.
+    pub sized: bool,
 }
 
 impl TriMesh {

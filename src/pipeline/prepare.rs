@@ -232,6 +232,7 @@ fn prepare_mesh(
     let requested = super::sizes::requested(s, &curves, &transform, tm.h, est_quads as f64)?;
     if purpose == Purpose::Quadcover {
         tm.size = SizeField::for_mesh(&tm, extra, &requested, budget)?;
+        tm.sized = requested.iter().any(|r| r.size < tm.h) && !tm.size.is_empty();
     }
     // steps per TriMesh vertex
     let mut inv = vec![u32::MAX; tm.n_verts()];

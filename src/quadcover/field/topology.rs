@@ -729,6 +729,8 @@ struct ThetaSystem {
     /// (halfedge, t, u, w) per dual edge with at least one free side
     edges: Vec<(u32, usize, usize, f64)>,
     solver: SpdSolver,
+    /// Per halfedge, the rotation the size connection expects (`cross::size_connection`), with requested sizes.
+    omega: Option<Vec<f64>>,
 }
 
 impl ThetaSystem {
@@ -770,15 +772,21 @@ impl ThetaSystem {
             idx,
             edges,
             solver,
+            omega: crate::quadcover::field::cross::size_connection(tm),
         }))
     }
 
-    /// Right-hand side with the held triangles at `theta` and the period jumps `p` (None: all 0).
+    /// Right-hand side with the held triangles at `theta` and the period jumps `p` (None: all 0, and no size
+    /// connection: the step rotations are differences of fields that both follow it).
     fn rhs(&self, held: &[bool], theta: &[f64], p: Option<&[i32]>) -> Vec<f64> {
         let idx = &self.idx;
         let mut rhs = vec![0.0; self.free.len()];
         for &(h, t, u, w) in &self.edges {
-            let q = p.map_or(0.0, |p| p[h as usize] as f64 * FRAC_PI_2);
+            let mut q = p.map_or(0.0, |p| p[h as usize] as f64 * FRAC_PI_2);
+            if let (Some(om), Some(_)) = (&self.omega, p) {
+                // θ_u − θ_t + p π/2 ≈ ω
+                q -= om[h as usize];
+            }
             // stationarity in θ_t: w(θ_t − θ_u) = w q; in θ_u: w(θ_u − θ_t) = −w q
             if !held[t] {
                 rhs[idx[t]] += w * q;
