@@ -531,6 +531,43 @@ mod tests {
     }
 
     #[test]
+    fn a_requested_curve_holds_its_size_along_it_and_grades_by_its_rate() {
+        let (o, oc) = ring(&[[0.0, 0.0], [10.0, 0.0], [10.0, 10.0], [0.0, 10.0]]);
+        let rs = [Ring {
+            points: &o,
+            corner: &oc,
+        }];
+        let line = [[2.0, 5.0], [8.0, 5.0]];
+        let curve = Requested::Curve {
+            points: &line,
+            closed: false,
+        };
+        let req = requested_sources(&curve, 0.2, 0.5, 0.4, 1.0);
+        let f = SizeField::from_rings(&rs, 1.0, &[], &req, &Budget::unlimited()).expect("field");
+        assert!(f.has_requested());
+        // anywhere on the curve and within the radius: the size asked for
+        for x in [2.0, 3.33, 5.0, 7.9] {
+            assert!((f.at([x, 5.0]) - 0.2).abs() < 1e-12, "on the curve at {x}");
+            assert!(
+                (f.at([x, 5.5]) - 0.2).abs() < 1e-12,
+                "within the radius at {x}"
+            );
+        }
+        // beyond: s + g·(d − r), at most a quarter of the sample spacing less
+        let l = f.at([5.0, 6.5]);
+        let want = 0.2 + 0.4 * 1.0;
+        assert!(
+            l <= want + 1e-12 && l >= want - 0.4 * 0.25 * 0.2,
+            "graded {l}"
+        );
+        assert_eq!(f.at([5.0, 9.9]), 1.0);
+        // a point source outside the rings reaches inside
+        let p = requested_sources(&Requested::Point([-1.0, 5.0]), 0.2, 0.0, 0.3, 1.0);
+        let f = SizeField::from_rings(&rs, 1.0, &[], &p, &Budget::unlimited()).expect("field");
+        assert!((f.at([0.5, 5.0]) - (0.2 + 0.3 * 1.5)).abs() < 1e-12);
+    }
+
+    #[test]
     fn a_small_hole_is_refined_and_the_field_grades() {
         let (o, oc) = ring(&[[0.0, 0.0], [10.0, 0.0], [10.0, 10.0], [0.0, 10.0]]);
         // a hole of perimeter 1.2 at h = 1 (clockwise: domain on the left)
