@@ -146,9 +146,9 @@ async fn measure(c: &Case) -> (f64, f64, f64, f64, f64) {
     (near0, near, far, h, ratio)
 }
 
-/// plate_holes with its first hole (r = 12 at (30, 30)) refined to h/4 within `radius`·h of it: quads on the hole's
-/// boundary chain.
-fn plate_holes_case(radius: f64) -> Case {
+/// plate_holes with its first hole (r = 12 at (30, 30)) refined to h/4 (`radius`: None for the default, h along a
+/// curve): quads on the hole's boundary chain.
+fn plate_holes_case(radius: Option<f64>) -> Case {
     let request: Value = serde_json::from_str(&shape("plate_holes")).expect("json");
     let h = request["options"]["target_edge_length"]
         .as_f64()
@@ -170,7 +170,10 @@ fn plate_holes_case(radius: f64) -> Case {
     Case {
         name: "plate_holes",
         request,
-        sizes: json!([{"curve": "hole_1", "size": h / 4.0, "radius": radius * h}]),
+        sizes: match radius {
+            None => json!([{"curve": "hole_1", "size": h / 4.0}]),
+            Some(r) => json!([{"curve": "hole_1", "size": h / 4.0, "radius": r}]),
+        },
         size: h / 4.0,
         near,
         far,
@@ -205,12 +208,12 @@ fn seal_case() -> Case {
     }
 }
 
-/// plate_holes at h/4 within h of hole_1, and the seal lip at h/4 within 0.3 of its tip: valid quadcover meshes on
+/// plate_holes at h/4 on hole_1 (the default radius h), and the seal lip at h/4 within 0.3 of its tip: valid quadcover meshes on
 /// the boundary, the quads at the refined place within ±30 % of the size asked for, far away within ±30 % of h,
 /// neighbours graded.
 #[tokio::test]
 async fn refined_curve_and_point_follow_the_size_asked() {
-    for c in [plate_holes_case(1.0), seal_case()] {
+    for c in [plate_holes_case(None), seal_case()] {
         let (near0, near, far, h, ratio) = measure(&c).await;
         assert!(
             near < near0,
@@ -227,13 +230,14 @@ async fn refined_curve_and_point_follow_the_size_asked() {
     }
 }
 
-/// Known gap: a curve size with radius 0 on a boundary loop is spread out on the loop itself (plate_holes at h/4
-/// on hole_1: 1.21 instead of 0.75). The size grows right from the loop, so the connection's holonomy (the
-/// singularities the size change needs) falls on the held boundary triangles instead of inside the domain.
+/// Known gap: a curve size with an explicit radius 0 on a boundary loop is spread out on the loop itself
+/// (plate_holes at h/4 on hole_1: 1.21 instead of 0.75; hence the default radius h along curves). The size grows
+/// right from the loop, so the connection's holonomy (the singularities the size change needs) falls on the held
+/// boundary triangles instead of inside the domain.
 #[tokio::test]
-#[ignore = "known gap: a curve size without a radius is followed at about 1.6 times the size asked"]
-async fn a_boundary_curve_size_without_radius_is_within_30_percent() {
-    let c = plate_holes_case(0.0);
+#[ignore = "known gap: a curve size with radius 0 is followed at about 1.6 times the size asked"]
+async fn a_boundary_curve_size_with_radius_0_is_within_30_percent() {
+    let c = plate_holes_case(Some(0.0));
     let (_, near, _, _, _) = measure(&c).await;
     within(c.name, "near", near, c.size);
 }

@@ -2,6 +2,7 @@
 //! size its mesher wants, its steps carried to every triangulation vertex, its polylines named.
 
 use super::job::{Job, Limits};
+use super::sizes::count_estimate;
 use crate::budget::Budget;
 use crate::input::domain::{self, PolygonDomain, Transform};
 use crate::input::meshinput;
@@ -294,15 +295,6 @@ fn mesh_chains(tm: &TriMesh, transform: &Transform) -> (Vec<InputChain>, Vec<(P2
     (chains, input_boundary)
 }
 
-/// An estimate as a whole number for messages (`1e20`, not `99999999999999983616`).
-pub(super) fn count_estimate(x: f64) -> String {
-    if x.is_finite() && x < 1e15 {
-        format!("{x:.0}")
-    } else {
-        format!("{x:.1e}")
-    }
-}
-
 /// Refuses when area/h² (both internal) exceeds max_quads; `scale` turns the smallest h back to user units.
 fn too_large(area: f64, h: f64, scale: f64, max_quads: u64) -> Result<()> {
     let est = area / (h * h);
@@ -356,16 +348,4 @@ fn boundary_too_long(
         ));
     }
     Ok(())
-}
-
-#[cfg(test)]
-mod tests {
-    use super::count_estimate;
-
-    #[test]
-    fn estimates_print_as_counts_or_in_exponent_form() {
-        assert_eq!(count_estimate(1234.4), "1234");
-        assert_eq!(count_estimate(99999999999999983616.0), "1.0e20");
-        assert_eq!(count_estimate(f64::INFINITY), "inf");
-    }
 }

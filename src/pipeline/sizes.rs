@@ -96,8 +96,11 @@ pub fn requested(
             SizePlace::Point(p) => Place::Point(transform.to_internal(*p)),
             SizePlace::Curve(name) => Place::Curve(curve(curves, name, i)?),
         };
-        extra_quads += estimate(&place, e, size, e.radius / scale, h);
-        places.push(place);
+        let radius = e
+            .radius
+            .map_or_else(|| default_radius(&place, h), |r| r / scale);
+        extra_quads += estimate(&place, e, size, radius, h);
+        places.push((place, radius));
     }
     let est = base_quads + extra_quads;
     if est.is_nan() || est > s.max_quads as f64 {
@@ -106,15 +109,15 @@ pub fn requested(
             "/options/sizes",
             format!(
                 "the estimated output with the local sizes (≈ {} quads: {} from area/h², {} from options.sizes) exceeds max_quads = {}; use larger sizes, radii or gradings",
-                super::prepare::count_estimate(est),
-                super::prepare::count_estimate(base_quads),
-                super::prepare::count_estimate(extra_quads),
+                count_estimate(est),
+                count_estimate(base_quads),
+                count_estimate(extra_quads),
                 s.max_quads
             ),
         ));
     }
     let mut out = Vec::new();
-    for (e, place) in s.sizes.iter().zip(&places) {
+    for (e, (place, radius)) in s.sizes.iter().zip(&places) {
         let r = match place {
             Place::Point(p) => Requested::Point(*p),
             Place::Curve(c) => Requested::Curve {
@@ -125,12 +128,23 @@ pub fn requested(
         out.extend(sizing::requested_sources(
             &r,
             e.size / scale,
-            e.radius / scale,
+            *radius,
             e.grading,
             h,
         ));
     }
     Ok(out)
+}
+
+/// Radius of an entry without one: 0 at a point; h along a curve, so that the size changes inside the domain: the
+/// curve's triangles are held to its direction, and a size growing right from the curve puts the holonomy of the
+/// size connection (`quadcover::field::cross`) on them instead of into singularities (plate_holes at h/4 on hole_1:
+/// 1.61 × the size with radius 0, 1.18 × with h).
+fn default_radius(place: &Place<'_>, h: f64) -> f64 {
+    match place {
+        Place::Point(_) => 0.0,
+        Place::Curve(_) => h,
+    }
 }
 
 enum Place<'a> {
@@ -177,5 +191,26 @@ fn estimate(place: &Place<'_>, e: &SizeRequest, size: f64, r: f64, h: f64) -> f6
             let (sides, ends) = if c.closed { (1.0, 0.0) } else { (2.0, 1.0) };
             sides * per_side * length + ends * point
         }
+    }
+}
+
+/// An estimate as a whole number for messages (`1e20`, not `99999999999999983616`).
+pub(super) fn count_estimate(x: f64) -> String {
+    if x.is_finite() && x < 1e15 {
+        format!("{x:.0}")
+    } else {
+        format!("{x:.1e}")
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::count_estimate;
+
+    #[test]
+    fn estimates_print_as_counts_or_in_exponent_form() {
+        assert_eq!(count_estimate(1234.4), "1234");
+        assert_eq!(count_estimate(99999999999999983616.0), "1.0e20");
+        assert_eq!(count_estimate(f64::INFINITY), "inf");
     }
 }

@@ -16,7 +16,8 @@ pub const SIZE_GRADING_RANGE: (f64, f64) = (0.1, 1.0);
 pub struct SizeRequest {
     pub place: SizePlace,
     pub size: f64,
-    pub radius: f64,
+    /// None: the default (`pipeline::sizes::default_radius`: 0 at a point, h along a curve).
+    pub radius: Option<f64>,
     pub grading: f64,
 }
 
@@ -51,8 +52,8 @@ pub(super) fn size_request(i: usize, e: &LocalSize) -> Result<SizeRequest> {
     if !(e.size.is_finite() && e.size > 0.0) {
         return bad("/size", "must be a positive number");
     }
-    let radius = e.radius.unwrap_or(0.0);
-    if !(radius.is_finite() && radius >= 0.0) {
+    let radius = e.radius;
+    if radius.is_some_and(|r| !(r.is_finite() && r >= 0.0)) {
         return bad("/radius", "must be a finite number ≥ 0");
     }
     let grading = e.grading.unwrap_or(DEFAULT_SIZE_GRADING);

@@ -177,7 +177,7 @@ pub struct LocalSize {
     /// The quad edge length asked for, in input units (> 0; sizes ≥ h change nothing).
     #[schema(example = 0.75)]
     pub size: f64,
-    /// Distance from the point or curve within which the size holds. Default 0.
+    /// Distance from the point or curve within which the size holds. Default 0 at a point, h along a curve.
     #[schema(example = 0.0)]
     #[serde(default)]
     pub radius: Option<f64>,
