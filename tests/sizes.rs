@@ -250,7 +250,7 @@ fn square(sizes: Value) -> Value {
 }
 
 /// Bad entries are 422 with the pointer of the entry's field; an unknown curve names the curves that exist; sizes
-/// the quad limit cannot hold are `output-too-large` at `/options/sizes`.
+/// the quad limit cannot hold are `output-too-large` at `/options/sizes` (the estimate counts them).
 #[tokio::test]
 async fn bad_sizes_are_named() {
     let app = app();
@@ -280,13 +280,16 @@ async fn bad_sizes_are_named() {
             "bogus",
         ),
         (
-            json!([{"at": [5, 5], "size": 0.5}, {"curve": "outer", "size": 0.06, "radius": 100}]),
+            json!([{"at": [5, 5], "size": 0.5}, {"at": [5, 5], "size": 0.1, "radius": 3}]),
             "/options/sizes",
             "output-too-large",
             "max_quads",
         ),
     ] {
-        let a = post(&app, "/quadmesh", square(sizes.clone()).to_string()).await;
+        // max_quads 1000: the square alone is 100 quads, the second point about 3000 more
+        let mut r = square(sizes.clone());
+        r["options"]["max_quads"] = json!(1000);
+        let a = post(&app, "/quadmesh", r.to_string()).await;
         assert_eq!(a.status.as_u16(), 422, "{sizes}");
         let p = a.json();
         assert_eq!(p["type"], format!("/problems/{kind}"), "{sizes}: {p}");

@@ -16,7 +16,7 @@
 
 use crate::budget::Budget;
 use crate::mesh::geom::{self, P2};
-use crate::problem::Result;
+use crate::problem::{Problem, ProblemKind, Result};
 use std::collections::HashMap;
 
 /// Quads across a thin part before rounding.
@@ -31,6 +31,9 @@ const SAGITTA: f64 = 0.04;
 const SMALL_LOOP: f64 = 6.0;
 /// Boundary samples per h for the thickness rays.
 const SAMPLES_PER_H: f64 = 3.0;
+/// Cell entries the requested sources may make at most (about 80 MB of indices): bounds the memory of sizes whose
+/// radius covers the part many times over, which the quad estimate allows when the size is close to h.
+const MAX_REQUESTED_CELL_ENTRIES: u64 = 20_000_000;
 
 #[derive(Debug, Clone)]
 pub struct SizeField {
@@ -160,6 +163,7 @@ impl SizeField {
         thickness_sources(rings, h, budget, &mut sources)?;
         curvature_sources(rings, h, &mut sources);
         let mut sources: Vec<Source> = sources.into_iter().map(Source::auto).collect();
+        let n_auto = sources.len();
         sources.extend(requested.iter().filter(|s| s.size < h).copied());
         let mut f = SizeField {
             h,
@@ -167,13 +171,38 @@ impl SizeField {
             sources,
             cells: HashMap::new(),
         };
+        // cells outside the rings' box (one cell of margin) are never asked for: a requested source far away or
+        // with a large radius lists only the cells it can matter in (the automatic sources stay as they were)
+        let (blo, bhi) = geom::bbox(rings.iter().flat_map(|r| r.points.iter().copied()));
+        let (blo, bhi) = (f.cell(blo), f.cell(bhi));
+        let mut ranges = Vec::with_capacity(f.sources.len());
+        let mut requested_entries = 0u64;
         for (i, s) in f.sources.iter().enumerate() {
             let (p, l) = (s.at, s.size);
             let reach = (h - l) / s.grade + s.radius;
-            let (lo, hi) = (
+            let (mut lo, mut hi) = (
                 f.cell([p[0] - reach, p[1] - reach]),
                 f.cell([p[0] + reach, p[1] + reach]),
             );
+            if i >= n_auto {
+                if blo.0 <= bhi.0 {
+                    lo = (lo.0.max(blo.0 - 1), lo.1.max(blo.1 - 1));
+                    hi = (hi.0.min(bhi.0 + 1), hi.1.min(bhi.1 + 1));
+                }
+                let n = ((hi.0 - lo.0 + 1).max(0) as u64)
+                    .saturating_mul((hi.1 - lo.1 + 1).max(0) as u64);
+                requested_entries = requested_entries.saturating_add(n);
+            }
+            ranges.push((lo, hi));
+        }
+        if requested_entries > MAX_REQUESTED_CELL_ENTRIES {
+            return Err(Problem::at(
+                ProblemKind::TooLarge,
+                "/options/sizes",
+                "the local sizes reach too far for their count (radii or gradings that cover the part many times over); use fewer entries, smaller radii or sizes further below h",
+            ));
+        }
+        for (i, &(lo, hi)) in ranges.iter().enumerate() {
             for cx in lo.0..=hi.0 {
                 for cy in lo.1..=hi.1 {
                     f.cells.entry((cx, cy)).or_default().push(i as u32);
@@ -565,6 +594,28 @@ mod tests {
         let p = requested_sources(&Requested::Point([-1.0, 5.0]), 0.2, 0.0, 0.3, 1.0);
         let f = SizeField::from_rings(&rs, 1.0, &[], &p, &Budget::unlimited()).expect("field");
         assert!((f.at([0.5, 5.0]) - (0.2 + 0.3 * 1.5)).abs() < 1e-12);
+    }
+
+    #[test]
+    fn requested_sizes_covering_the_part_many_times_over_are_refused() {
+        let (o, oc) = ring(&[[0.0, 0.0], [200.0, 0.0], [200.0, 200.0], [0.0, 200.0]]);
+        let rs = [Ring {
+            points: &o,
+            corner: &oc,
+        }];
+        let curve = Requested::Curve {
+            points: &o,
+            closed: true,
+        };
+        // 3200 samples, each listing the 40,000 cells of the part
+        let req = requested_sources(&curve, 0.5, 1e9, 0.3, 1.0);
+        let e =
+            SizeField::from_rings(&rs, 1.0, &[], &req, &Budget::unlimited()).expect_err("refused");
+        assert_eq!(e.errors[0].pointer, "/options/sizes");
+        // one point with the same radius lists each cell once
+        let p = requested_sources(&Requested::Point([1e6, 0.0]), 0.5, 1e9, 0.3, 1.0);
+        let f = SizeField::from_rings(&rs, 1.0, &[], &p, &Budget::unlimited()).expect("field");
+        assert_eq!(f.at([100.0, 100.0]), 0.5);
     }
 
     #[test]

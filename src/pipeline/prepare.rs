@@ -124,7 +124,8 @@ fn prepare_polygon(
     too_large(d.area, h, scale, s.max_quads)?;
     boundary_too_long(d, h, purpose.tri_size(), scale, s.max_quads)?;
     let curves = super::sizes::domain_curves(d);
-    let requested = super::sizes::requested(s, &curves, &d.transform, h, d.area / (h * h))?;
+    let requested =
+        super::sizes::requested(s, &curves, &d.transform, (h, d.area), d.area / (h * h))?;
     // quadcover refines where one size h cannot follow the boundary or the request asks (input::sizing);
     // tri-split keeps h
     let size = match purpose {
@@ -230,7 +231,8 @@ fn prepare_mesh(
     }
     tm.h = h_user / scale;
     let curves = super::sizes::mesh_curves(&tm);
-    let requested = super::sizes::requested(s, &curves, &transform, tm.h, est_quads as f64)?;
+    let requested =
+        super::sizes::requested(s, &curves, &transform, (tm.h, tm.area()), est_quads as f64)?;
     if purpose == Purpose::Quadcover {
         tm.size = SizeField::for_mesh(&tm, extra, &requested, budget)?;
         tm.sized = requested.iter().any(|r| r.size < tm.h) && !tm.size.is_empty();

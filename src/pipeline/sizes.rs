@@ -6,7 +6,8 @@
 //! L = s within r and s + g·t at distance t beyond, up to t = (h − s)/g. Per unit length of a curve (each side of it
 //! that lies in the domain: one for a loop, two for a feature) that is r(1/s² − 1/h²) + (1/s − 1/h)/g − (h − s)/(g h²);
 //! around a point (or a feature's two ends together) 2π[(ln(h/s) + s/h − 1)/g² + r(1/s − 1/h)/g] + πr²/s² − π(r + R)²/h².
-//! Overlaps are counted twice and sources outside the domain fully, so the estimate errs high.
+//! Overlaps are counted twice and sources outside the domain fully, so the estimate errs high; no source counts
+//! more than area·(1/s² − 1/h²), the whole domain at its size.
 
 use crate::input::domain::{PolygonDomain, Transform};
 use crate::input::sizing::{self, Requested, Source};
@@ -63,12 +64,12 @@ fn loop_name(k: usize) -> String {
 }
 
 /// The sources of `options.sizes` at quad size h (internal units), after checking every curve name and size and
-/// the quad estimate (`base_quads`: the input's own estimate) against `max_quads`.
+/// the quad estimate (`base_quads`: the input's own estimate; `area`: the domain's, internal) against `max_quads`.
 pub fn requested(
     s: &MeshSettings,
     curves: &[NamedCurve],
     transform: &Transform,
-    h: f64,
+    (h, area): (f64, f64),
     base_quads: f64,
 ) -> Result<Vec<Source>> {
     if s.sizes.is_empty() {
@@ -99,7 +100,9 @@ pub fn requested(
         let radius = e
             .radius
             .map_or_else(|| default_radius(&place, h), |r| r / scale);
-        extra_quads += estimate(&place, e, size, radius, h);
+        // no source adds more than the whole domain refined to its size
+        let whole = area * (1.0 / (size * size) - 1.0 / (h * h)).max(0.0);
+        extra_quads += estimate(&place, e, size, radius, h).min(whole);
         places.push((place, radius));
     }
     let est = base_quads + extra_quads;
