@@ -11,6 +11,7 @@ pub const DEFAULT_CORNER_ANGLE_DEG: f64 = 30.0;
 pub const DEFAULT_QUADS: f64 = 1000.0;
 /// The seed of the random choices (dipoles) when the request names none.
 pub const DEFAULT_SEED: u64 = 0;
+
 /// The resolved options of one request.
 #[derive(Debug, Clone, PartialEq)]
 pub struct MeshSettings {
