@@ -8,6 +8,7 @@ pub mod finish;
 pub mod job;
 pub mod prepare;
 pub mod second_order;
+pub mod sizes;
 pub mod strategy;
 pub mod timer;
 

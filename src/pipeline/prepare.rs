@@ -2,6 +2,7 @@
 //! size its mesher wants, its steps carried to every triangulation vertex, its polylines named.
 
 use super::job::{Job, Limits};
+use super::sizes::count_estimate;
 use crate::budget::Budget;
 use crate::input::domain::{self, PolygonDomain, Transform};
 use crate::input::meshinput;
@@ -143,9 +144,13 @@ fn prepare_polygon(
     );
     too_large(d.area, h, scale, s.max_quads)?;
     boundary_too_long(d, h, purpose.tri_size(), scale, s.max_quads)?;
-    // quadcover refines where one size h cannot follow the boundary (input::sizing); tri-split keeps h
+    let curves = super::sizes::domain_curves(d);
+    let requested =
+        super::sizes::requested(s, &curves, &d.transform, (h, d.area), d.area / (h * h))?;
+    // quadcover refines where one size h cannot follow the boundary or the request asks (input::sizing);
+    // tri-split keeps h
     let size = match purpose {
-        Purpose::Quadcover => SizeField::for_domain(d, h, extra, budget)?,
+        Purpose::Quadcover => SizeField::for_domain(d, h, extra, &requested, budget)?,
         Purpose::TriSplit => SizeField::uniform(h),
     };
     let h_tri = h * purpose.tri_size();
@@ -251,8 +256,12 @@ fn prepare_mesh(
         ));
     }
     tm.h = h_user / scale;
+    let curves = super::sizes::mesh_curves(&tm);
+    let requested =
+        super::sizes::requested(s, &curves, &transform, (tm.h, tm.area()), est_quads as f64)?;
     if purpose == Purpose::Quadcover {
-        tm.size = SizeField::for_mesh(&tm, extra, budget)?;
+        tm.size = SizeField::for_mesh(&tm, extra, &requested, budget)?;
+        tm.sized = requested.iter().any(|r| r.size < tm.h) && !tm.size.is_empty();
     }
     // steps per TriMesh vertex
     let mut inv = vec![u32::MAX; tm.n_verts()];
@@ -314,15 +323,6 @@ fn mesh_chains(tm: &TriMesh, transform: &Transform) -> (Vec<InputChain>, Vec<(P2
     (chains, input_boundary)
 }
 
-/// An estimate as a whole number for messages (`1e20`, not `99999999999999983616`).
-fn count_estimate(x: f64) -> String {
-    if x.is_finite() && x < 1e15 {
-        format!("{x:.0}")
-    } else {
-        format!("{x:.1e}")
-    }
-}
-
 /// Refuses when area/h² (both internal) exceeds max_quads; `scale` turns the smallest h back to user units.
 fn too_large(area: f64, h: f64, scale: f64, max_quads: u64) -> Result<()> {
     let est = area / (h * h);
@@ -376,16 +376,4 @@ fn boundary_too_long(
         ));
     }
     Ok(())
-}
-
-#[cfg(test)]
-mod tests {
-    use super::count_estimate;
-
-    #[test]
-    fn estimates_print_as_counts_or_in_exponent_form() {
-        assert_eq!(count_estimate(1234.4), "1234");
-        assert_eq!(count_estimate(99999999999999983616.0), "1.0e20");
-        assert_eq!(count_estimate(f64::INFINITY), "inf");
-    }
 }

@@ -1,6 +1,7 @@
 //! The options of a request resolved once: every default in one place, every value checked, the server's caps
 //! applied. The stages read `MeshSettings`, never `Options`.
 
+use super::sizes::{size_request, SizeRequest};
 use super::types::{Algorithm, Element, Format, MeshRequest, StepsMode};
 use crate::problem::{Problem, ProblemKind, Result};
 
@@ -34,6 +35,8 @@ pub struct MeshSettings {
     pub element: Element,
     /// 1 (4-node quads) or 2 (8-node quads).
     pub order: u8,
+    /// `options.sizes`, checked (values in user units; curve names are checked against the geometry later).
+    pub sizes: Vec<SizeRequest>,
 }
 
 impl MeshSettings {
@@ -79,7 +82,15 @@ impl MeshSettings {
                 "must be 1 or 2",
             ));
         }
+        let sizes = o
+            .sizes
+            .iter()
+            .flatten()
+            .enumerate()
+            .map(|(i, e)| size_request(i, e))
+            .collect::<Result<Vec<_>>>()?;
         Ok(MeshSettings {
+            sizes,
             target_edge_length: o.target_edge_length,
             corner_angle_deg,
             seed: o.seed.unwrap_or(DEFAULT_SEED),
@@ -138,6 +149,26 @@ mod tests {
             ),
             (serde_json::json!({"max_quads": 0}), "/options/max_quads"),
             (serde_json::json!({"order": 3}), "/options/order"),
+            (
+                serde_json::json!({"sizes": [{"at": [0, 0], "size": 1}, {"curve": "outer", "size": 0}]}),
+                "/options/sizes/1/size",
+            ),
+            (
+                serde_json::json!({"sizes": [{"at": [0, 0], "curve": "outer", "size": 1}]}),
+                "/options/sizes/0",
+            ),
+            (
+                serde_json::json!({"sizes": [{"size": 1}]}),
+                "/options/sizes/0",
+            ),
+            (
+                serde_json::json!({"sizes": [{"at": [0, 0], "size": 1, "radius": -1}]}),
+                "/options/sizes/0/radius",
+            ),
+            (
+                serde_json::json!({"sizes": [{"at": [0, 0], "size": 1, "grading": 0.01}]}),
+                "/options/sizes/0/grading",
+            ),
         ] {
             let e = MeshSettings::resolve(&req(o), 100).expect_err("refused");
             assert_eq!(e.errors[0].pointer, pointer);
