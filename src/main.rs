@@ -59,9 +59,18 @@ enum Cmd {
         #[arg(long, env = "QUADMESH_MAX_QUADS", default_value_t = 250_000)]
         max_quads: u64,
     },
-    /// Mesh a request file (the POST /quadmesh body) with the same library call as the service.
+    /// Mesh a request file (the POST /quadmesh body) or a .dxf drawing with the same library call as the service.
     Mesh {
         input: PathBuf,
+        /// .dxf input: mesh only this layer's entities.
+        #[arg(long)]
+        layer: Option<String>,
+        /// .dxf input: the region to mesh when the drawing holds several (0 = the largest).
+        #[arg(long)]
+        region: Option<u32>,
+        /// .dxf input: the target edge length h (default: from the area, about 1000 quads).
+        #[arg(long)]
+        target_edge_length: Option<f64>,
         /// Output file; the format follows the extension (.json .msh .vtu .vtk .svg). Default: JSON on stdout.
         #[arg(short, long)]
         output: Option<PathBuf>,
@@ -161,9 +170,19 @@ fn main() -> ExitCode {
         }
         Cmd::Mesh {
             input,
+            layer,
+            region,
+            target_edge_length,
             output,
             layers,
-        } => mesh_file(&input, output.as_deref(), &layers),
+        } => {
+            let dxf = DxfFlags {
+                layer,
+                region,
+                target_edge_length,
+            };
+            mesh_file(&input, &dxf, output.as_deref(), &layers)
+        }
         Cmd::Openapi { out } => {
             let s = service::openapi_json();
             match out {
@@ -253,7 +272,36 @@ async fn shutdown_signal() {
     tokio::select! { _ = ctrl_c => {}, _ = term => {} }
 }
 
-fn mesh_file(input: &std::path::Path, output: Option<&std::path::Path>, layers: &str) -> ExitCode {
+/// The `mesh` flags that turn a .dxf file into a request.
+struct DxfFlags {
+    layer: Option<String>,
+    region: Option<u32>,
+    target_edge_length: Option<f64>,
+}
+
+/// A .dxf file as the request body the service would get: its text as `geometry.content` (a file that is not
+/// UTF-8 is read as Windows-1252, the code page of older CAD programs), the file stem as the name.
+fn dxf_request(input: &std::path::Path, bytes: &[u8], f: &DxfFlags) -> Vec<u8> {
+    let content = match std::str::from_utf8(bytes) {
+        Ok(s) => s.to_string(),
+        Err(_) => encoding_rs::WINDOWS_1252.decode(bytes).0.into_owned(),
+    };
+    let mut req = serde_json::json!({
+        "name": input.file_stem().map(|s| s.to_string_lossy().into_owned()),
+        "geometry": {"type": "dxf", "content": content, "layer": f.layer, "region": f.region},
+    });
+    if let Some(h) = f.target_edge_length {
+        req["options"] = serde_json::json!({ "target_edge_length": h });
+    }
+    serde_json::to_vec(&req).unwrap_or_default()
+}
+
+fn mesh_file(
+    input: &std::path::Path,
+    dxf: &DxfFlags,
+    output: Option<&std::path::Path>,
+    layers: &str,
+) -> ExitCode {
     let layers = match service::parse_layers(layers) {
         Ok(l) => l,
         Err(e) => {
@@ -267,6 +315,17 @@ fn mesh_file(input: &std::path::Path, output: Option<&std::path::Path>, layers: 
             eprintln!("quadmesh mesh: {}: {e}", input.display());
             return ExitCode::FAILURE;
         }
+    };
+    let is_dxf = input
+        .extension()
+        .is_some_and(|e| e.eq_ignore_ascii_case("dxf"));
+    let body = if is_dxf {
+        dxf_request(input, &body, dxf)
+    } else if dxf.layer.is_some() || dxf.region.is_some() || dxf.target_edge_length.is_some() {
+        eprintln!("quadmesh mesh: --layer, --region and --target-edge-length are for .dxf input (a request file has options)");
+        return ExitCode::FAILURE;
+    } else {
+        body
     };
     let fmt = match output.and_then(|p| p.extension()).and_then(|e| e.to_str()) {
         None => Format::Json,

@@ -1,7 +1,8 @@
 //! From a request's geometry to a triangulation: polygon validation, mesh input, the size field, the constrained
-//! Delaunay triangulation.
+//! Delaunay triangulation, DXF drawings read into polygons.
 
 pub mod domain;
+pub mod dxf;
 pub mod meshinput;
 pub mod sizing;
 pub mod steps;

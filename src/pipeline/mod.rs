@@ -15,8 +15,9 @@ pub use job::{Job, Limits, Meshed};
 
 use crate::baseline::tri_split::tri_split;
 use crate::budget::{Budget, Stage};
+use crate::input::dxf;
 use crate::problem::{Problem, ProblemKind, Result};
-use crate::request::{Algorithm, MeshRequest, MeshSettings};
+use crate::request::{Algorithm, Geometry, MeshRequest, MeshSettings};
 use finish::{Origin, Provenance};
 use prepare::{prepare, Purpose};
 use strategy::Ending;
@@ -35,23 +36,71 @@ pub fn mesh_with(
     overlays: bool,
 ) -> Result<Meshed> {
     let settings = MeshSettings::resolve(req, limits.max_quads)?;
+    let drawing = from_dxf(req, &settings, limits)?;
     let job = Job {
         name: req.name.clone(),
-        geometry: &req.geometry,
+        geometry: drawing.as_ref().map_or(&req.geometry, |d| &d.1),
         steps: req.steps.as_deref().unwrap_or(&[]),
         settings: &settings,
         limits,
         overlays,
     };
     let mut timer = Timer::new();
-    let ending = match settings.algorithm {
-        Algorithm::Quadcover => strategy::run(&job, budget, &mut timer)?,
-        Algorithm::TriSplit => Ending::Fallback(Box::default()),
+    let meshed = (|| -> Result<Meshed> {
+        let ending = match settings.algorithm {
+            Algorithm::Quadcover => strategy::run(&job, budget, &mut timer)?,
+            Algorithm::TriSplit => Ending::Fallback(Box::default()),
+        };
+        match ending {
+            Ending::Answer(m) => Ok(*m),
+            Ending::Fallback(f) => baseline(&job, *f, timer, budget),
+        }
+    })();
+    // the polygon's problems point into fields a DXF request does not have
+    meshed.map_err(|p| match &drawing {
+        Some((s, _)) => dxf::relocate(p, s),
+        None => p,
+    })
+}
+
+/// A DXF drawing as the polygon of its chosen region, flattened for the h the mesh will use (None: not DXF).
+fn from_dxf(
+    req: &MeshRequest,
+    settings: &MeshSettings,
+    limits: &Limits,
+) -> Result<Option<(dxf::DxfSection, Geometry)>> {
+    let Geometry::Dxf {
+        content,
+        layer,
+        region,
+    } = &req.geometry
+    else {
+        return Ok(None);
     };
-    match ending {
-        Ending::Answer(m) => Ok(*m),
-        Ending::Fallback(f) => baseline(&job, *f, timer, budget),
+    if req.steps.as_ref().is_some_and(|s| !s.is_empty()) {
+        return Err(Problem::at(
+            ProblemKind::InvalidSteps,
+            "/steps",
+            "steps need a fixed vertex order, and a DXF drawing's flattened vertices depend on h: send the \
+             polygon (geometry type polygon) with steps instead",
+        ));
     }
+    let s = dxf::section(
+        content,
+        &dxf::Choice {
+            layer: layer.as_deref(),
+            region: *region,
+            target_edge_length: settings.target_edge_length,
+            corner_angle_deg: settings.corner_angle_deg,
+            max_points: limits.max_vertices,
+        },
+    )?;
+    let g = Geometry::Polygon {
+        outer: s.outer.clone(),
+        holes: s.holes.clone(),
+        features: Vec::new(),
+    };
+    Ok(Some((s, g)))
 }
 
 /// The tri-split baseline (asked for, or the last resort after the quadcover search).

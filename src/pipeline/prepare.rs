@@ -87,6 +87,9 @@ pub fn prepare(
             check_vertex_count(vertices.len(), limits, "/geometry/vertices")?;
             prepare_mesh(job, budget, purpose, extra)
         }
+        Geometry::Dxf { .. } => Err(Problem::internal(
+            "a DXF drawing reached the preparation unconverted",
+        )),
     }
 }
 
@@ -191,7 +194,7 @@ fn prepare_mesh(
             quads,
             features,
         } => meshinput::from_quads(vertices, quads, features, corner_deg, steps_in)?,
-        Geometry::Polygon { .. } => {
+        Geometry::Polygon { .. } | Geometry::Dxf { .. } => {
             return Err(Problem::new(
                 ProblemKind::Internal,
                 "a polygon reached the mesh-input preparation",

@@ -73,6 +73,18 @@ fn locate_geometry_error(body: &[u8]) -> Option<(String, String)> {
         #[serde(default)]
         features: Vec<[i64; 2]>,
     }
+    #[derive(serde::Deserialize)]
+    #[serde(deny_unknown_fields)]
+    #[allow(dead_code)]
+    struct DxfG {
+        #[serde(rename = "type")]
+        t: String,
+        content: String,
+        #[serde(default)]
+        layer: Option<String>,
+        #[serde(default)]
+        region: Option<u32>,
+    }
     let v: serde_json::Value = serde_json::from_slice(body).ok()?;
     let g = v.get("geometry")?;
     let t = g.get("type").and_then(|t| t.as_str());
@@ -80,16 +92,17 @@ fn locate_geometry_error(body: &[u8]) -> Option<(String, String)> {
         Some("polygon") => serde_path_to_error::deserialize::<_, PolygonG>(g).err(),
         Some("triangles") => serde_path_to_error::deserialize::<_, TrianglesG>(g).err(),
         Some("quads") => serde_path_to_error::deserialize::<_, QuadsG>(g).err(),
+        Some("dxf") => serde_path_to_error::deserialize::<_, DxfG>(g).err(),
         Some(other) => {
             return Some((
                 "/geometry/type".into(),
-                format!("unknown geometry type '{other}' (polygon, triangles, quads)"),
+                format!("unknown geometry type '{other}' (polygon, triangles, quads, dxf)"),
             ))
         }
         None => {
             return Some((
                 "/geometry/type".into(),
-                "missing geometry type (polygon, triangles, quads)".into(),
+                "missing geometry type (polygon, triangles, quads, dxf)".into(),
             ))
         }
     }?;

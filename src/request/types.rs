@@ -24,7 +24,7 @@ pub struct MeshRequest {
     pub options: Option<Options>,
 }
 
-/// The input geometry: a polygon with holes and features, a triangle mesh, or a quad mesh.
+/// The input geometry: a polygon with holes and features, a triangle mesh, a quad mesh, or a DXF drawing.
 #[derive(Debug, Clone, Deserialize, Serialize, ToSchema)]
 #[serde(tag = "type", rename_all = "lowercase", deny_unknown_fields)]
 pub enum Geometry {
@@ -58,6 +58,24 @@ pub enum Geometry {
         #[serde(default)]
         #[schema(example = json!([]))]
         features: Vec<[i64; 2]>,
+    },
+    /// A DXF drawing (ASCII, R12 to R2018): the closed loops of its LINE, ARC, CIRCLE, LWPOLYLINE, POLYLINE,
+    /// ELLIPSE and SPLINE entities; a loop's enclosed loops are its holes. Curves are flattened for the mesh size h
+    /// (chords at most h/2 long, within 0.01 h of the curve). Not with `steps`.
+    Dxf {
+        /// The DXF file's text.
+        #[schema(
+            example = "0\nSECTION\n2\nENTITIES\n0\nCIRCLE\n8\n0\n10\n0\n20\n0\n40\n5\n0\nENDSEC\n0\nEOF\n"
+        )]
+        content: String,
+        /// Only the entities of this layer (case-insensitive).
+        #[serde(default)]
+        #[schema(example = json!(null))]
+        layer: Option<String>,
+        /// When the drawing holds several disjoint regions: which one, by area, 0 = the largest.
+        #[serde(default)]
+        #[schema(example = json!(null))]
+        region: Option<u32>,
     },
 }
 

@@ -1,0 +1,347 @@
+//! DXF input: a CAD drawing's section → the outer loop and holes of one region, flattened for a mesh size h.
+//!
+//! Stages, each pure: `read` parses the file with the `dxf` crate and turns the model-space entities into exact
+//! curves (`curve::Shape`: segments, circular arcs, elliptic arcs, NURBS), one per line, arc or polyline segment;
+//! `loops` joins their ends within `JOIN_TOL_REL` of the drawing's extent into closed loops, refuses free ends,
+//! branches and loops that cross or touch (each located by its coordinates and entity handle), and nests the loops
+//! into regions; one region is chosen (the only one, or the `region`-th largest; `layer` restricts the entities
+//! first); its loops are flattened under the h the mesh will use (`options.target_edge_length`, or √(area /
+//! `DEFAULT_QUADS`) of the region as for a polygon): chords at most h / 2 long, within 0.01 h of the curve
+//! (`SAGITTA_REL`), turning at most `MAX_TURN_DEG` or half the corner angle. Every entity end stays a polyline
+//! vertex, so the pipeline's corner rule sees the drawing's real turn where entities meet: a tangent join turns by
+//! half a chord's angle, a sharp one by its angle.
+//! Invariants of a `DxfSection`: loops closed, closing point not repeated, no two loops crossing at the fine
+//! flattening (the mesher's polygon validation checks the final one), at most `Choice::max_points` points.
+
+pub mod curve;
+pub mod loops;
+pub mod read;
+
+#[cfg(test)]
+mod tests;
+
+use crate::mesh::geom::{self, P2};
+use crate::problem::{Problem, ProblemKind, Result};
+use curve::Tol;
+use loops::{FineLoop, Gap, Region};
+use read::{Piece, Read};
+
+/// Ends closer than this fraction of the drawing's extent are joined: CAD files written with 6 to 16 digits keep
+/// joined ends far closer, while a gap a user drew is far larger.
+pub const JOIN_TOL_REL: f64 = 1e-6;
+/// Sagitta of the fine flattening used to nest loops and find crossings, as a fraction of the extent.
+const FINE_SAGITTA_REL: f64 = 1e-5;
+/// Chords of the final flattening stay within this fraction of h of the curve.
+pub const SAGITTA_REL: f64 = 0.01;
+/// Chords of the final flattening are at most this fraction of h long.
+pub const CHORD_REL: f64 = 0.5;
+/// Largest turn of a curve along one chord (degrees): below the default corner angle (30°), so a flattened curve
+/// never looks like a row of corners.
+pub const MAX_TURN_DEG: f64 = 10.0;
+/// Located reasons listed in one problem at most (the detail names how many there are).
+const MAX_REASONS: usize = 20;
+
+/// Where the DXF fields sit in a request.
+const CONTENT: &str = "/geometry/content";
+const LAYER: &str = "/geometry/layer";
+const REGION: &str = "/geometry/region";
+
+/// What the request chooses about a drawing.
+#[derive(Debug, Clone)]
+pub struct Choice<'a> {
+    /// Only the entities of this layer (compared without case).
+    pub layer: Option<&'a str>,
+    /// The index of the region, largest area first, when the drawing holds several.
+    pub region: Option<u32>,
+    /// The mesh size h; None: from the region's area.
+    pub target_edge_length: Option<f64>,
+    pub corner_angle_deg: f64,
+    /// The most points the flattened loops may have (the request's vertex limit).
+    pub max_points: usize,
+}
+
+/// One region of a drawing as a polygon.
+#[derive(Debug, Clone, PartialEq)]
+pub struct DxfSection {
+    pub outer: Vec<P2>,
+    pub holes: Vec<Vec<P2>>,
+    /// The h the curves were flattened for.
+    pub h: f64,
+}
+
+/// The section of a DXF drawing: parse, read, assemble, nest, choose, flatten.
+pub fn section(content: &str, choice: &Choice<'_>) -> Result<DxfSection> {
+    let drawing = parse(content)?;
+    let read = read_checked(&drawing, choice.layer)?;
+    let (lo, hi) = geom::bbox(read.pieces.iter().flat_map(|p| p.shape.samples()));
+    let extent = (hi[0] - lo[0]).max(hi[1] - lo[1]);
+    if !(extent.is_finite() && extent > 0.0) {
+        return Err(geometry("the drawing's curves have no extent".into()));
+    }
+    let tol = JOIN_TOL_REL * extent;
+    // pieces shorter than the join tolerance are gaps of zero width, not boundary
+    let pieces: Vec<Piece> = read
+        .pieces
+        .iter()
+        .filter(|p| {
+            let s = p.shape.start();
+            p.shape.samples().iter().any(|&q| geom::dist(q, s) > tol)
+        })
+        .cloned()
+        .collect();
+    let loops = loops::assemble(&pieces, tol).map_err(|g| gap_problem(&g, &pieces, &read))?;
+    let fine_tol = Tol {
+        chord: f64::INFINITY,
+        sagitta: FINE_SAGITTA_REL * extent,
+        turn: MAX_TURN_DEG.to_radians(),
+    };
+    let mut budget = choice.max_points.saturating_mul(4);
+    let fine = loops
+        .iter()
+        .map(|l| loops::flatten_loop(l, &pieces, &fine_tol, &mut budget))
+        .collect::<std::result::Result<Vec<FineLoop>, _>>()
+        .map_err(|_| too_many(choice.max_points, "the drawing's curves"))?;
+    if let Some(c) = loops::first_crossing(&fine) {
+        let (a, b) = (
+            read.sources[pieces[c.pieces.0].source].label(),
+            read.sources[pieces[c.pieces.1].source].label(),
+        );
+        let what = if c.loops.0 == c.loops.1 {
+            "a loop crosses or touches itself"
+        } else {
+            "two loops cross or touch"
+        };
+        return Err(geometry(format!("{what} at {} ({a} and {b})", at(c.at))));
+    }
+    let regions = loops::regions(&fine);
+    let r = choose(&regions, &fine, &loops, &pieces, &read, choice)?;
+    let h = match choice.target_edge_length {
+        Some(h) => h,
+        None => (r.area / crate::request::settings::DEFAULT_QUADS).sqrt(),
+    };
+    let tol = Tol {
+        chord: CHORD_REL * h,
+        sagitta: SAGITTA_REL * h,
+        turn: MAX_TURN_DEG.min(0.5 * choice.corner_angle_deg).to_radians(),
+    };
+    let mut budget = choice.max_points;
+    let mut flat = |i: usize| {
+        loops::flatten_loop(&loops[i], &pieces, &tol, &mut budget)
+            .map(|f| f.points)
+            .map_err(|_| too_many(choice.max_points, &format!("flattening at h = {h}")))
+    };
+    let outer = flat(r.outer)?;
+    let holes = r
+        .holes
+        .iter()
+        .map(|&i| flat(i))
+        .collect::<Result<Vec<_>>>()?;
+    Ok(DxfSection { outer, holes, h })
+}
+
+/// The drawing, or a 422 naming the parser's reason. The parser is third-party code on untrusted text: a panic in
+/// it is caught and answered as an unreadable file.
+fn parse(content: &str) -> Result<dxf::Drawing> {
+    let loaded = std::panic::catch_unwind(|| {
+        dxf::Drawing::load_with_encoding(&mut content.as_bytes(), encoding_rs::UTF_8)
+    });
+    match loaded {
+        Ok(Ok(d)) => Ok(d),
+        Ok(Err(e)) => Err(geometry(format!("not a readable DXF file: {e}"))),
+        Err(_) => Err(geometry(
+            "not a readable DXF file (the reader failed)".into(),
+        )),
+    }
+}
+
+/// The pieces, or a problem listing the entities that cannot be read.
+fn read_checked(drawing: &dxf::Drawing, layer: Option<&str>) -> Result<Read> {
+    let read = read::read_entities(drawing, layer).map_err(|errs| {
+        let kind = if errs.iter().any(|e| e.unsupported) {
+            ProblemKind::Unsupported
+        } else {
+            ProblemKind::InvalidGeometry
+        };
+        listed(kind, errs.into_iter().map(|e| e.reason).collect())
+    })?;
+    if read.pieces.is_empty() {
+        let layers = layer_list(&read.layers);
+        return Err(match layer {
+            Some(l) => Problem::at(
+                ProblemKind::InvalidGeometry,
+                LAYER,
+                format!("no LINE, ARC, CIRCLE, LWPOLYLINE, POLYLINE, ELLIPSE or SPLINE on layer '{l}' (layers: {layers})"),
+            ),
+            None => geometry(format!(
+                "no LINE, ARC, CIRCLE, LWPOLYLINE, POLYLINE, ELLIPSE or SPLINE in the model space (layers: {layers})"
+            )),
+        });
+    }
+    Ok(read)
+}
+
+fn layer_list(layers: &[String]) -> String {
+    if layers.is_empty() {
+        "none".into()
+    } else {
+        layers.join(", ")
+    }
+}
+
+/// The region the request asks for.
+fn choose<'r>(
+    regions: &'r [Region],
+    fine: &[FineLoop],
+    loops: &[loops::Loop],
+    pieces: &[Piece],
+    read: &Read,
+    choice: &Choice<'_>,
+) -> Result<&'r Region> {
+    let describe = |k: usize, r: &Region| {
+        let (lo, hi) = geom::bbox(fine[r.outer].points.iter().copied());
+        let mut layers: Vec<&str> = loops[r.outer]
+            .pieces
+            .iter()
+            .map(|&(i, _)| read.sources[pieces[i].source].layer.as_str())
+            .collect();
+        layers.sort_unstable();
+        layers.dedup();
+        format!(
+            "region {k}: area {}, from {} to {}, {} hole(s), layer {}",
+            num(r.area),
+            at(lo),
+            at(hi),
+            r.holes.len(),
+            layers.join(", ")
+        )
+    };
+    match (choice.region, regions.len()) {
+        (_, 0) => Err(geometry("the drawing encloses no region".into())),
+        (Some(k), n) => regions.get(k as usize).ok_or_else(|| {
+            Problem::at(
+                ProblemKind::InvalidGeometry,
+                REGION,
+                format!("the drawing has {n} region(s): 0 to {}", n - 1),
+            )
+        }),
+        (None, 1) => Ok(&regions[0]),
+        (None, n) => {
+            let mut p = Problem::at(
+                ProblemKind::InvalidGeometry,
+                CONTENT,
+                format!(
+                    "the drawing holds {n} disjoint regions: choose one with geometry.region (0 = the largest) or \
+                     geometry.layer"
+                ),
+            );
+            for (k, r) in regions.iter().enumerate().take(MAX_REASONS) {
+                p = p.with_error(REGION, describe(k, r));
+            }
+            Err(p)
+        }
+    }
+}
+
+fn gap_problem(gaps: &[Gap], pieces: &[Piece], read: &Read) -> Problem {
+    let label = |i: usize| read.sources[pieces[i].source].label();
+    let reasons = gaps
+        .iter()
+        .map(|g| match g {
+            Gap::Open { at: p, piece } => {
+                format!("open loop: free end at {} ({})", at(*p), label(*piece))
+            }
+            Gap::Branch { at: p, pieces } => {
+                let mut names: Vec<String> = pieces.iter().map(|&i| label(i)).collect();
+                names.dedup();
+                format!(
+                    "{} entity ends meet at {} ({}): a loop must continue through exactly one other",
+                    pieces.len(),
+                    at(*p),
+                    names.join(", ")
+                )
+            }
+        })
+        .collect();
+    listed(ProblemKind::InvalidGeometry, reasons)
+}
+
+/// A problem with one reason per item (at most `MAX_REASONS`), all about the file's content.
+fn listed(kind: ProblemKind, reasons: Vec<String>) -> Problem {
+    let n = reasons.len();
+    let mut it = reasons.into_iter();
+    let first = it.next().unwrap_or_default();
+    let mut p = Problem::at(kind, CONTENT, first);
+    for r in it.take(MAX_REASONS - 1) {
+        p = p.with_error(CONTENT, r);
+    }
+    if n > 1 {
+        p.detail = format!(
+            "{CONTENT}: {n} problems in the drawing, the first: {}",
+            p.errors[0].reason
+        );
+    }
+    p
+}
+
+fn geometry(reason: String) -> Problem {
+    Problem::at(ProblemKind::InvalidGeometry, CONTENT, reason)
+}
+
+fn too_many(limit: usize, what: &str) -> Problem {
+    Problem::at(
+        ProblemKind::TooLarge,
+        CONTENT,
+        format!("{what} would need more than {limit} polygon points (the vertex limit); use a larger target_edge_length"),
+    )
+}
+
+/// A number as messages show it: up to 6 significant digits, no trailing zeros.
+fn num(x: f64) -> String {
+    if x == 0.0 || !x.is_finite() {
+        return format!("{x}");
+    }
+    let digits = (5 - x.abs().log10().floor() as i32).clamp(0, 17) as usize;
+    let s = format!("{x:.digits$}");
+    if s.contains('.') {
+        s.trim_end_matches('0').trim_end_matches('.').to_string()
+    } else {
+        s
+    }
+}
+
+fn at(p: P2) -> String {
+    format!("({}, {})", num(p[0]), num(p[1]))
+}
+
+/// A polygon problem of the flattened section, moved to the DXF field: the mesher's polygon validation points
+/// into `/geometry/outer` or `/geometry/holes`, which the request does not have; the point it names is given by
+/// its coordinates instead.
+pub fn relocate(mut p: Problem, s: &DxfSection) -> Problem {
+    for e in &mut p.errors {
+        let Some(rest) = e.pointer.strip_prefix("/geometry/") else {
+            continue;
+        };
+        if !(rest.starts_with("outer") || rest.starts_with("holes") || rest.is_empty()) {
+            continue;
+        }
+        let parts: Vec<usize> = rest.split('/').filter_map(|x| x.parse().ok()).collect();
+        let point = match (rest.starts_with("outer"), parts.as_slice()) {
+            (true, [k, ..]) => s.outer.get(*k),
+            (false, [i, k, ..]) => s.holes.get(*i).and_then(|hl| hl.get(*k)),
+            _ => None,
+        };
+        let near = point
+            .map(|&q| format!(" near {}", at(q)))
+            .unwrap_or_default();
+        e.reason = format!(
+            "the loops flattened at h = {}{near}: {}",
+            num(s.h),
+            e.reason
+        );
+        e.pointer = CONTENT.into();
+    }
+    if let Some(e) = p.errors.first() {
+        p.detail = format!("{CONTENT}: {}", e.reason);
+    }
+    p
+}
