@@ -111,9 +111,16 @@ async fn a_cad_programs_file_meshes_on_its_layer_and_region() {
     );
 }
 
-/// The bad-drawing table: (name, request, status, pointer, words the first reason holds).
-#[tokio::test]
-async fn bad_drawing_table() {
+/// One row of the bad-drawing table: name, request, status, pointer, words the first reason holds.
+type Row = (
+    &'static str,
+    Value,
+    u16,
+    &'static str,
+    &'static [&'static str],
+);
+
+fn bad_drawings() -> Vec<Row> {
     let open = {
         let mut s = square("A", 0.0, 10.0);
         s.truncate(s.rfind("0\nLINE").unwrap_or(0));
@@ -130,7 +137,7 @@ async fn bad_drawing_table() {
         square("A", 0.0, 10.0)
     );
     let sq = dxf(&square("A", 0.0, 10.0));
-    let rows: Vec<(&str, Value, u16, &str, &[&str])> = vec![
+    vec![
         (
             "open loop",
             req(dxf(&open), json!({})),
@@ -226,7 +233,13 @@ async fn bad_drawing_table() {
             "/geometry/content",
             &["vertex limit"],
         ),
-    ];
+    ]
+}
+
+/// The bad-drawing table: each row answers its status, naming the place.
+#[tokio::test]
+async fn bad_drawing_table() {
+    let rows = bad_drawings();
     let app = app();
     let mut failures = Vec::new();
     for (name, body, status, pointer, words) in &rows {
