@@ -2,7 +2,8 @@
 # Time-boxed cargo-fuzz run of the fuzz/ targets (libFuzzer; the stable toolchain with RUSTC_BOOTSTRAP=1):
 #   request  raw request bodies -> parse_request -> mesh (seeds: tests/data/shapes, dictionary fuzz/request.dict)
 #   polygon  structured polygons (outer, holes, features, scale 1e-300..1e300, size, algorithm) -> mesh
-#   scripts/fuzz.sh [SECONDS_PER_TARGET]   (default 60: about 2 minutes of fuzzing in all)
+#   dxf      raw DXF text -> input::dxf::section (seeds: tests/data/dxf)
+#   scripts/fuzz.sh [SECONDS_PER_TARGET]   (default 60: about 3 minutes of fuzzing in all)
 # Installs cargo-fuzz when missing. A crash or a time-out (an input slower than 10 s) fails the run and prints
 # the input in base64: add it to fuzz/regressions/ (replayed by tests/fuzz_regressions.rs).
 set -euo pipefail
@@ -15,14 +16,15 @@ if ! cargo fuzz --version >/dev/null 2>&1; then
   echo "installing cargo-fuzz"
   cargo install cargo-fuzz --locked --quiet
 fi
-mkdir -p fuzz/corpus/request fuzz/corpus/polygon
+mkdir -p fuzz/corpus/request fuzz/corpus/polygon fuzz/corpus/dxf
+cp tests/data/dxf/*.dxf fuzz/corpus/dxf/
 cp tests/data/shapes/*.json fuzz/corpus/request/
 cp fuzz/regressions/*.json fuzz/corpus/request/ 2>/dev/null || true
 t0=$(date +%s)
 cargo fuzz build --release
 echo "fuzz build: $(( $(date +%s) - t0 )) s"
 rc=0
-for target in request polygon; do
+for target in request polygon dxf; do
   args=(-max_total_time="$secs" -timeout=10 -rss_limit_mb=4096 -print_final_stats=1)
   [ "$target" = request ] && args+=(-dict=fuzz/request.dict)
   echo "== fuzz $target for $secs s"

@@ -429,3 +429,33 @@ fn polygon_problems_move_to_the_content() {
         "the loops flattened at h = 0.1 near (0.6, 0.2): x"
     );
 }
+
+#[test]
+fn a_cad_file_cut_or_garbled_anywhere_never_panics() {
+    let file = include_str!("../../../tests/data/dxf/small_r13.dxf");
+    let mut c = choice();
+    c.layer = Some("FOOT_PRINT");
+    c.region = Some(0);
+    let whole = section(file, &c).expect("the intact file reads");
+    // a rectangle: the pad repeats its first vertex last, a zero-length segment that is dropped
+    assert_eq!(whole.outer.len(), 4);
+    let mut answered = 0;
+    // cut at many places (ASCII: every byte is a char boundary)
+    for cut in (0..file.len()).step_by(61) {
+        let _ = section(&file[..cut], &c);
+        answered += 1;
+    }
+    // every 7th line replaced by a value of the wrong kind or range
+    let lines: Vec<&str> = file.lines().collect();
+    for (k, bad) in (0..lines.len()).step_by(7).zip(
+        ["nan", "-1e308", "1e999", "x", "", "  0", "-2147483649"]
+            .iter()
+            .cycle(),
+    ) {
+        let mut l = lines.clone();
+        l[k] = bad;
+        let _ = section(&l.join("\n"), &c);
+        answered += 1;
+    }
+    assert!(answered > 700, "{answered}");
+}
