@@ -138,9 +138,8 @@ impl Shape {
         }
     }
 
-    /// Points along the curve for extents and coarse tests: the ends, the control points of a spline, the
-    /// quarter points of arcs and ellipses (a superset of their bounding box's touch points is not needed: a few
-    /// samples bound the extent within the join tolerance's purpose).
+    /// Points for the drawing's extent and for telling a degenerate piece: 17 points evenly spaced in the
+    /// parameter, and a spline's control points (its convex hull holds the curve).
     pub fn samples(&self) -> Vec<P2> {
         let (t0, t1) = self.range();
         let mut v: Vec<P2> = (0..=16)
@@ -269,11 +268,12 @@ fn arc_pieces(r: f64, s: f64, tol: &Tol) -> usize {
         step = step.min(2.0 * (tol.chord / (2.0 * r)).asin());
     }
     let n = (s / step).ceil();
-    if n.is_finite() && n >= 1.0 {
+    if n.is_finite() {
         // a huge count stops at the budget check instead of overflowing
-        n.min(usize::MAX as f64 / 2.0) as usize
+        n.clamp(1.0, usize::MAX as f64 / 2.0) as usize
     } else {
-        1
+        // a tolerance below the arc's rounding (step 0): more points than any budget
+        usize::MAX
     }
 }
 

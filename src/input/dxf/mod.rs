@@ -100,7 +100,13 @@ pub fn section(content: &str, choice: &Choice<'_>) -> Result<DxfSection> {
         .iter()
         .map(|l| loops::flatten_loop(l, &pieces, &fine_tol, &mut budget))
         .collect::<std::result::Result<Vec<FineLoop>, _>>()
-        .map_err(|_| too_many(choice.max_points, "the drawing's curves"))?;
+        .map_err(|_| {
+            too_many(
+                choice.max_points,
+                "nesting the drawing's loops",
+                "the drawing has too many curves",
+            )
+        })?;
     if let Some(c) = loops::first_crossing(&fine) {
         let (a, b) = (
             read.sources[pieces[c.pieces.0].source].label(),
@@ -119,6 +125,11 @@ pub fn section(content: &str, choice: &Choice<'_>) -> Result<DxfSection> {
         Some(h) => h,
         None => (r.area / crate::request::settings::DEFAULT_QUADS).sqrt(),
     };
+    if !(h.is_finite() && h > 0.0) {
+        return Err(geometry(format!(
+            "the chosen region encloses no area (h = {h}): its loops are degenerate"
+        )));
+    }
     let tol = Tol {
         chord: CHORD_REL * h,
         sagitta: SAGITTA_REL * h,
@@ -128,7 +139,13 @@ pub fn section(content: &str, choice: &Choice<'_>) -> Result<DxfSection> {
     let mut flat = |i: usize| {
         loops::flatten_loop(&loops[i], &pieces, &tol, &mut budget)
             .map(|f| f.points)
-            .map_err(|_| too_many(choice.max_points, &format!("flattening at h = {h}")))
+            .map_err(|_| {
+                too_many(
+                    choice.max_points,
+                    &format!("flattening the curves at h = {}", num(h)),
+                    "use a larger target_edge_length",
+                )
+            })
     };
     let outer = flat(r.outer)?;
     let holes = r
@@ -287,11 +304,11 @@ fn geometry(reason: String) -> Problem {
     Problem::at(ProblemKind::InvalidGeometry, CONTENT, reason)
 }
 
-fn too_many(limit: usize, what: &str) -> Problem {
+fn too_many(limit: usize, what: &str, advice: &str) -> Problem {
     Problem::at(
         ProblemKind::TooLarge,
         CONTENT,
-        format!("{what} would need more than {limit} polygon points (the vertex limit); use a larger target_edge_length"),
+        format!("{what} would need more than {limit} polygon points (the vertex limit): {advice}"),
     )
 }
 
@@ -318,12 +335,11 @@ fn at(p: P2) -> String {
 /// its coordinates instead.
 pub fn relocate(mut p: Problem, s: &DxfSection) -> Problem {
     for e in &mut p.errors {
-        let Some(rest) = e.pointer.strip_prefix("/geometry/") else {
-            continue;
+        let rest = match e.pointer.strip_prefix("/geometry") {
+            Some("") => "",
+            Some(r) if r.starts_with("/outer") || r.starts_with("/holes") => &r[1..],
+            _ => continue,
         };
-        if !(rest.starts_with("outer") || rest.starts_with("holes") || rest.is_empty()) {
-            continue;
-        }
         let parts: Vec<usize> = rest.split('/').filter_map(|x| x.parse().ok()).collect();
         let point = match (rest.starts_with("outer"), parts.as_slice()) {
             (true, [k, ..]) => s.outer.get(*k),

@@ -412,6 +412,15 @@ fn too_fine_a_size_is_refused_before_flattening() {
     c.target_edge_length = Some(1e-9);
     let e = section(&dxf(&[circle("1", [0.0, 0.0], 1.0)]), &c).expect_err("too fine");
     assert_eq!(e.kind, ProblemKind::TooLarge);
+    // below the arc's rounding: still refused, never one chord for the whole circle
+    c.target_edge_length = Some(1e-300);
+    let e = section(&dxf(&[circle("1", [0.0, 0.0], 1.0)]), &c).expect_err("far too fine");
+    assert_eq!(e.kind, ProblemKind::TooLarge);
+    // an ellipse at that size stops at the point budget too
+    c.max_points = 1000;
+    let el = "0\nELLIPSE\n5\nE1\n8\n0\n10\n0\n20\n0\n11\n4\n21\n0\n40\n0.5\n41\n0\n42\n6.2831853071795862\n";
+    let e = section(&dxf(&[el.to_string()]), &c).expect_err("ellipse too fine");
+    assert_eq!(e.kind, ProblemKind::TooLarge, "{e}");
 }
 
 #[test]
@@ -428,6 +437,13 @@ fn polygon_problems_move_to_the_content() {
         q.errors[0].reason,
         "the loops flattened at h = 0.1 near (0.6, 0.2): x"
     );
+    let p = Problem::at(ProblemKind::TooLarge, "/geometry", "y");
+    assert_eq!(
+        relocate(p, &s).errors[0].reason,
+        "the loops flattened at h = 0.1: y"
+    );
+    let p = Problem::at(ProblemKind::TooLarge, "/options/max_quads", "z");
+    assert_eq!(relocate(p, &s).errors[0].pointer, "/options/max_quads");
 }
 
 #[test]
