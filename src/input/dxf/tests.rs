@@ -475,3 +475,60 @@ fn a_cad_file_cut_or_garbled_anywhere_never_panics() {
     }
     assert!(answered > 700, "{answered}");
 }
+
+#[test]
+fn a_spline_keeps_its_kink_at_a_repeated_knot() {
+    // degree 2, the knot 1 doubled: the curve passes through (10, 0) with a 90° kink there
+    let s = Shape::Spline {
+        degree: 2,
+        knots: vec![0.0, 0.0, 0.0, 1.0, 1.0, 2.0, 2.0, 2.0],
+        ctrl: vec![
+            [0.0, 0.0],
+            [5.0, 0.0],
+            [10.0, 0.0],
+            [10.0, 5.0],
+            [10.0, 10.0],
+        ],
+        weights: Vec::new(),
+    };
+    let tol = Tol {
+        chord: 1.0,
+        sagitta: 0.01,
+        turn: 0.2,
+    };
+    let pts = s.flatten(&tol, &mut 10_000).expect("flattened");
+    assert_eq!(pts[0], [0.0, 0.0]);
+    assert_eq!(pts[pts.len() - 1], [10.0, 10.0]);
+    assert!(
+        pts.iter().any(|p| geom::dist(*p, [10.0, 0.0]) < 1e-12),
+        "the kink is a vertex"
+    );
+    assert!(pts
+        .windows(2)
+        .all(|w| geom::dist(w[0], w[1]) <= 1.0 + 1e-12));
+}
+
+#[test]
+fn an_r12_polyline_with_bulges_reads_as_its_arcs() {
+    // a slot as an old-style POLYLINE: VERTEX entities, SEQEND, no handles
+    let mut s = "0\nPOLYLINE\n8\n0\n66\n1\n70\n1\n10\n0\n20\n0\n30\n0\n".to_string();
+    for (x, y, b) in [
+        (0.0, 0.0, 0.0),
+        (20.0, 0.0, 1.0),
+        (20.0, 6.0, 0.0),
+        (0.0, 6.0, 1.0),
+    ] {
+        s.push_str(&format!(
+            "0\nVERTEX\n8\n0\n10\n{x}\n20\n{y}\n30\n0\n42\n{b}\n"
+        ));
+    }
+    s.push_str("0\nSEQEND\n8\n0\n");
+    let sec = section(&dxf(&[s]), &choice()).expect("a slot");
+    let exact = 120.0 + PI * 9.0;
+    let a = geom::loop_area(&sec.outer).abs();
+    assert!(a < exact && exact - a < 0.005 * exact, "{a} vs {exact}");
+    assert!(sec
+        .outer
+        .iter()
+        .all(|p| p[0] >= -3.0 - 1e-9 && p[0] <= 23.0 + 1e-9));
+}
