@@ -1,6 +1,7 @@
 //! The one library call the CLI and the service share: request → validated, meshed, checked answer.
 //!
-//! `mesh` resolves the options once (`MeshSettings`), runs the quadcover search (`strategy`) when quadcover is
+//! `mesh` resolves the options once (`MeshSettings`), reads a DXF drawing into the polygon of its chosen region
+//! (`input::dxf`, flattened for the h the mesh will use), runs the quadcover search (`strategy`) when quadcover is
 //! asked for, and otherwise — or when the search found no valid mesh — the tri-split baseline, whose answer says
 //! why (`diagnostics.fallback_reason`). Every returned mesh has passed `finish::validate_quads`.
 
@@ -45,22 +46,24 @@ pub fn mesh_with(
         limits,
         overlays,
     };
-    let mut timer = Timer::new();
-    let meshed = (|| -> Result<Meshed> {
-        let ending = match settings.algorithm {
-            Algorithm::Quadcover => strategy::run(&job, budget, &mut timer)?,
-            Algorithm::TriSplit => Ending::Fallback(Box::default()),
-        };
-        match ending {
-            Ending::Answer(m) => Ok(*m),
-            Ending::Fallback(f) => baseline(&job, *f, timer, budget),
-        }
-    })();
     // the polygon's problems point into fields a DXF request does not have
-    meshed.map_err(|p| match &drawing {
+    run(&job, budget).map_err(|p| match &drawing {
         Some((s, _)) => dxf::relocate(p, s),
         None => p,
     })
+}
+
+/// The quadcover search when asked for, the baseline when asked for or when the search found no valid mesh.
+fn run(job: &Job<'_>, budget: &Budget) -> Result<Meshed> {
+    let mut timer = Timer::new();
+    let ending = match job.settings.algorithm {
+        Algorithm::Quadcover => strategy::run(job, budget, &mut timer)?,
+        Algorithm::TriSplit => Ending::Fallback(Box::default()),
+    };
+    match ending {
+        Ending::Answer(m) => Ok(*m),
+        Ending::Fallback(f) => baseline(job, *f, timer, budget),
+    }
 }
 
 /// A DXF drawing as the polygon of its chosen region, flattened for the h the mesh will use (None: not DXF).
