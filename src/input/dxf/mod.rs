@@ -89,7 +89,7 @@ pub fn section(content: &str, choice: &Choice<'_>) -> Result<DxfSection> {
         })
         .cloned()
         .collect();
-    let loops = loops::assemble(&pieces, tol).map_err(|g| gap_problem(&g, &pieces, &read))?;
+    let loops = loops::assemble(&pieces, tol).map_err(|g| gap_problem(&g, &pieces, &read, tol))?;
     let fine_tol = Tol {
         chord: f64::INFINITY,
         sagitta: FINE_SAGITTA_REL * extent,
@@ -259,8 +259,8 @@ fn choose<'r>(
     }
 }
 
-fn gap_problem(gaps: &[Gap], pieces: &[Piece], read: &Read) -> Problem {
-    let label = |i: usize| read.sources[pieces[i].source].label();
+fn gap_problem(gaps: &[Gap], all: &[Piece], read: &Read, tol: f64) -> Problem {
+    let label = |i: usize| read.sources[all[i].source].label();
     let reasons = gaps
         .iter()
         .map(|g| match g {
@@ -270,8 +270,25 @@ fn gap_problem(gaps: &[Gap], pieces: &[Piece], read: &Read) -> Problem {
             Gap::Branch { at: p, pieces } => {
                 let mut names: Vec<String> = pieces.iter().map(|&i| label(i)).collect();
                 names.dedup();
+                // most often one curve drawn twice (CAD exports repeat lines on two layers): two pieces with the
+                // same ends
+                let ends = |i: usize| (all[i].shape.start(), all[i].shape.end());
+                let same = |i: usize, j: usize| {
+                    let ((a0, a1), (b0, b1)) = (ends(i), ends(j));
+                    let near = |p: P2, q: P2| geom::dist(p, q) <= tol;
+                    (near(a0, b0) && near(a1, b1)) || (near(a0, b1) && near(a1, b0))
+                };
+                let twice = pieces.iter().enumerate().find_map(|(k, &i)| {
+                    pieces[k + 1..]
+                        .iter()
+                        .find(|&&j| j != i && same(i, j))
+                        .map(|&j| (i, j))
+                });
+                let hint = twice.map_or(String::new(), |(i, j)| {
+                    format!(" ({} and {} have the same ends: drawn twice?)", label(i), label(j))
+                });
                 format!(
-                    "{} entity ends meet at {} ({}): a loop must continue through exactly one other",
+                    "{} entity ends meet at {} ({}): a loop must continue through exactly one other{hint}",
                     pieces.len(),
                     at(*p),
                     names.join(", ")

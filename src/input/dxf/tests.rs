@@ -223,6 +223,17 @@ fn a_branch_is_refused_where_it_is() {
     ents.push(line("B", [0.0, 0.0], [10.0, 10.0]));
     let r = reasons(&section(&dxf(&ents), &choice()).expect_err("branch"));
     assert!(r.contains("3 entity ends meet at (0, 0)"), "{r}");
+    let mut ents = square("A", 0.0, 0.0, 10.0);
+    ents.push(line("B", [0.0, 0.0], [10.0, 0.0]));
+    let r = reasons(&section(&dxf(&ents), &choice()).expect_err("twice"));
+    assert!(
+        r.contains("3 entity ends meet at (0, 0) (LINE handle A0, LINE handle A3, LINE handle B)"),
+        "{r}"
+    );
+    assert!(
+        r.contains("(LINE handle A0 and LINE handle B have the same ends: drawn twice?)"),
+        "{r}"
+    );
 }
 
 #[test]
