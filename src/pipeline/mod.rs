@@ -1,6 +1,7 @@
 //! The one library call the CLI and the service share: request → validated, meshed, checked answer.
 //!
-//! `mesh` resolves the options once (`MeshSettings`), runs the quadcover search (`strategy`) when quadcover is
+//! `mesh` resolves the options once (`MeshSettings`), reads a DXF drawing into the polygon of its chosen region
+//! (`input::dxf`, flattened for the h the mesh will use), runs the quadcover search (`strategy`) when quadcover is
 //! asked for, and otherwise — or when the search found no valid mesh — the tri-split baseline, whose answer says
 //! why (`diagnostics.fallback_reason`). Every returned mesh has passed `finish::validate_quads`.
 
@@ -17,8 +18,9 @@ pub use job::{Job, Limits, Meshed};
 
 use crate::baseline::tri_split::tri_split;
 use crate::budget::{Budget, Stage};
+use crate::input::dxf;
 use crate::problem::{Problem, ProblemKind, Result};
-use crate::request::{Algorithm, Element, MeshRequest, MeshSettings};
+use crate::request::{Algorithm, Element, Geometry, MeshRequest, MeshSettings};
 use finish::{Origin, Provenance};
 use prepare::{prepare, Purpose};
 use strategy::Ending;
@@ -37,24 +39,34 @@ pub fn mesh_with(
     overlays: bool,
 ) -> Result<Meshed> {
     let settings = MeshSettings::resolve(req, limits.max_quads)?;
+    let drawing = from_dxf(req, &settings, limits)?;
     let job = Job {
         name: req.name.clone(),
-        geometry: &req.geometry,
+        geometry: drawing.as_ref().map_or(&req.geometry, |d| &d.1),
         steps: req.steps.as_deref().unwrap_or(&[]),
         settings: &settings,
         limits,
         overlays,
     };
+    // the polygon's problems point into fields a DXF request does not have
+    run(&job, budget).map_err(|p| match &drawing {
+        Some((s, _)) => dxf::relocate(p, s),
+        None => p,
+    })
+}
+
+/// The quadcover search when asked for, the baseline when asked for or when the search found no valid mesh.
+fn run(job: &Job<'_>, budget: &Budget) -> Result<Meshed> {
     let mut timer = Timer::new();
-    let ending = match settings.algorithm {
-        Algorithm::Quadcover => strategy::run(&job, budget, &mut timer)?,
+    let ending = match job.settings.algorithm {
+        Algorithm::Quadcover => strategy::run(job, budget, &mut timer)?,
         Algorithm::TriSplit => Ending::Fallback(Box::default()),
     };
     let mut m = match ending {
         Ending::Answer(m) => *m,
-        Ending::Fallback(f) => baseline(&job, *f, timer, budget)?,
+        Ending::Fallback(f) => baseline(job, *f, timer, budget)?,
     };
-    fem_extras(&mut m, &settings)?;
+    fem_extras(&mut m, job.settings)?;
     Ok(m)
 }
 
@@ -82,6 +94,46 @@ fn fem_extras(m: &mut Meshed, settings: &MeshSettings) -> Result<()> {
         second_order::elevate(m);
     }
     Ok(())
+}
+
+/// A DXF drawing as the polygon of its chosen region, flattened for the h the mesh will use (None: not DXF).
+fn from_dxf(
+    req: &MeshRequest,
+    settings: &MeshSettings,
+    limits: &Limits,
+) -> Result<Option<(dxf::DxfSection, Geometry)>> {
+    let Geometry::Dxf {
+        content,
+        layer,
+        region,
+    } = &req.geometry
+    else {
+        return Ok(None);
+    };
+    if req.steps.as_ref().is_some_and(|s| !s.is_empty()) {
+        return Err(Problem::at(
+            ProblemKind::InvalidSteps,
+            "/steps",
+            "steps need a fixed vertex order, and a DXF drawing's flattened vertices depend on h: send the \
+             polygon (geometry type polygon) with steps instead",
+        ));
+    }
+    let s = dxf::section(
+        content,
+        &dxf::Choice {
+            layer: layer.as_deref(),
+            region: *region,
+            target_edge_length: settings.target_edge_length,
+            corner_angle_deg: settings.corner_angle_deg,
+            max_points: limits.max_vertices,
+        },
+    )?;
+    let g = Geometry::Polygon {
+        outer: s.outer.clone(),
+        holes: s.holes.clone(),
+        features: Vec::new(),
+    };
+    Ok(Some((s, g)))
 }
 
 /// The tri-split baseline (asked for, or the last resort after the quadcover search).
