@@ -2,8 +2,8 @@
 //! fidelity, per step.
 
 use crate::mesh::geom::{self, P2};
+use crate::mesh::FastMap;
 use crate::request::{Quality, ShapeFigures, StepQuality};
-use std::collections::HashMap;
 
 /// Per-corner figures of one quad: (min scaled Jacobian, min shape, min angle°, max angle°, edge ratio).
 /// The min scaled Jacobian of a quad alone: the first figure of `quad_figures`, bit for bit, with each edge's
@@ -137,7 +137,8 @@ pub struct QuadTopology {
 
 pub fn topology(n_verts: usize, quads: &[[u32; 4]]) -> QuadTopology {
     let mut incident = vec![0u32; n_verts];
-    let mut count: HashMap<(u32, u32), u32> = HashMap::with_capacity(quads.len() * 4);
+    let mut count: FastMap<(u32, u32), u32> =
+        FastMap::with_capacity_and_hasher(quads.len() * 4, Default::default());
     for q in quads {
         for i in 0..4 {
             incident[q[i] as usize] += 1;
@@ -234,7 +235,7 @@ struct SegGrid {
     cell: f64,
     nx: usize,
     ny: usize,
-    cells: HashMap<(usize, usize), Vec<u32>>,
+    cells: FastMap<(usize, usize), Vec<u32>>,
 }
 
 impl SegGrid {
@@ -250,7 +251,7 @@ impl SegGrid {
         let cell = mean.max(ext / 2048.0).max(1e-300);
         let nx = ((hi[0] - lo[0]) / cell) as usize + 1;
         let ny = ((hi[1] - lo[1]) / cell) as usize + 1;
-        let mut cells: HashMap<(usize, usize), Vec<u32>> = HashMap::new();
+        let mut cells: FastMap<(usize, usize), Vec<u32>> = FastMap::default();
         for (i, s) in segs.iter().enumerate() {
             let (a, b) = geom::bbox([s.0, s.1]);
             let (x0, y0) = (

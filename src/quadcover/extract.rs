@@ -10,7 +10,7 @@
 
 use crate::mesh::locate::interpolate;
 use crate::mesh::trimesh::{TriMesh, NONE};
-use std::collections::HashMap;
+use crate::mesh::FastMap;
 
 /// Scale of the integer uv: one quad edge = 2^20 units.
 const S: i64 = 1 << 20;
@@ -350,10 +350,10 @@ fn charts<'a>(igm: &IntegerGridMap<'a>, tr: Vec<Tr>) -> Result<Ctx<'a>, ExtractE
 
 /// The grid points: their neighbourhoods by id, the id of each key, and per canonical halfedge the points on it.
 struct Grid {
-    ids: HashMap<Key, u32>,
+    ids: FastMap<Key, u32>,
     points: Vec<GridPoint>,
     /// canonical halfedge -> (param from its from-vertex, id)
-    edge_points: HashMap<u32, Vec<(f64, u32)>>,
+    edge_points: FastMap<u32, Vec<(f64, u32)>>,
 }
 
 impl Grid {
@@ -365,9 +365,9 @@ impl Grid {
 
 /// The grid points (integer uv) of every triangle, each once: at vertices, on edges and inside triangles.
 fn grid_points(ctx: &Ctx) -> Result<Grid, ExtractError> {
-    let mut ids: HashMap<Key, u32> = HashMap::new();
+    let mut ids: FastMap<Key, u32> = FastMap::default();
     let mut points: Vec<GridPoint> = Vec::new();
-    let mut edge_points: HashMap<u32, Vec<(f64, u32)>> = HashMap::new(); // canonical halfedge -> (param from its from-vertex, id)
+    let mut edge_points: FastMap<u32, Vec<(f64, u32)>> = FastMap::default(); // canonical halfedge -> (param from its from-vertex, id)
     for t in 0..ctx.tm.n_tris() as u32 {
         let p = ctx.tri(t);
         let lo = [
@@ -425,7 +425,7 @@ fn grid_points(ctx: &Ctx) -> Result<Grid, ExtractError> {
 /// The quad edges: every out-edge (point, sector index, direction in the sector's chart), the index of each, and
 /// its arrival (target point, triangle, direction in that triangle's chart).
 struct QuadEdges {
-    out_index: HashMap<(u32, u32, V2), u32>,
+    out_index: FastMap<(u32, u32, V2), u32>,
     edges: Vec<(u32, u32, V2)>,
     arrival: Vec<(u32, u32, V2)>,
 }
@@ -434,7 +434,7 @@ struct QuadEdges {
 fn quad_edges(ctx: &Ctx, grid: &Grid) -> Result<QuadEdges, ExtractError> {
     const DIRS: [V2; 4] = [[S, 0], [0, S], [-S, 0], [0, -S]];
     // out-edge: (point, sector index, direction in sector chart)
-    let mut out_index: HashMap<(u32, u32, V2), u32> = HashMap::new();
+    let mut out_index: FastMap<(u32, u32, V2), u32> = FastMap::default();
     let mut edges: Vec<(u32, u32, V2)> = Vec::new();
     for (g, gp) in grid.points.iter().enumerate() {
         for (k, (s, _)) in gp.sectors.iter().enumerate() {
@@ -555,7 +555,7 @@ fn faces(
 fn chain(
     tm: &TriMesh,
     grid: &Grid,
-    he_of: &HashMap<(u32, u32), u32>,
+    he_of: &FastMap<(u32, u32), u32>,
     c: &[u32],
     closed: bool,
 ) -> Vec<u32> {
@@ -597,7 +597,8 @@ fn quad_mesh(
         .iter()
         .map(|gp| interpolate(tm, gp.origin, &tm.verts))
         .collect();
-    let mut he_of: HashMap<(u32, u32), u32> = HashMap::with_capacity(3 * tm.n_tris());
+    let mut he_of: FastMap<(u32, u32), u32> =
+        FastMap::with_capacity_and_hasher(3 * tm.n_tris(), Default::default());
     for h in 0..3 * tm.n_tris() as u32 {
         he_of.insert((tm.from(h), tm.to(h)), h);
     }
@@ -830,7 +831,7 @@ fn build_point(ctx: &Ctx, key: Key, t: u32, x: V2, _o: &[i128; 3]) -> Result<Gri
 /// direction in the arrival triangle's chart).
 fn trace(
     ctx: &Ctx,
-    ids: &HashMap<Key, u32>,
+    ids: &FastMap<Key, u32>,
     t0: u32,
     x0: V2,
     d0: V2,
@@ -1080,7 +1081,7 @@ mod tests {
         }
         let tris = grid_tris(n, n, |i, j| i < 4 || j < 4);
         let used: std::collections::BTreeSet<i64> = tris.iter().flatten().copied().collect();
-        let remap: HashMap<i64, i64> = used
+        let remap: FastMap<i64, i64> = used
             .iter()
             .enumerate()
             .map(|(k, &o)| (o, k as i64))
@@ -1133,7 +1134,7 @@ mod tests {
             [ang.cos(), ang.sin()]
         };
         let mut verts: Vec<[f64; 2]> = Vec::new();
-        let mut index: HashMap<(i64, i64), i64> = HashMap::new();
+        let mut index: FastMap<(i64, i64), i64> = FastMap::default();
         let mut tris = Vec::new();
         let mut st = Vec::new();
         let h = n as f64 / m as f64;

@@ -9,6 +9,11 @@ use crate::mesh::linalg::mat2;
 use crate::mesh::locate::{interpolate, locate};
 use crate::mesh::trimesh::{edge_matrix, inverse_edges, TriMesh};
 
+/// The least rise of a vertex's worst scaled Jacobian that moves it: smaller gains cascade through a large mesh's
+/// regular part for no visible change (at 1e-4 the 30 shared shapes keep their min SJ within 0.015, gear at h/8
+/// smooths 3.5× faster).
+const MIN_GAIN: f64 = 1e-4;
+
 /// Quality-monotone smoothing over the initial geometry and every step (none in single geometry): an interior quad
 /// vertex moves (parallelogram-rule average in the initial geometry, and shorter steps towards it) only when the
 /// worst scaled Jacobian of its quads over the initial geometry and all steps improves. A trial position's step
@@ -252,7 +257,7 @@ fn best_move(
     let target = parallelogram_target(around, g, v);
     trials(around, g, v, geom::sub(target, old), before)
         .into_iter()
-        .find(|&d| above(around, g, f, v, d, before + 1e-9, fresh))
+        .find(|&d| above(around, g, f, v, d, before + MIN_GAIN, fresh))
 }
 
 /// The parallelogram-rule average of v's quads in the initial geometry.
