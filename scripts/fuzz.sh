@@ -3,7 +3,11 @@
 #   request  raw request bodies -> parse_request -> mesh (seeds: tests/data/shapes, dictionary fuzz/request.dict)
 #   polygon  structured polygons (outer, holes, features, scale 1e-300..1e300, size, algorithm) -> mesh
 #   dxf      raw DXF text -> input::dxf::section (seeds: tests/data/dxf)
-#   scripts/fuzz.sh [SECONDS_PER_TARGET]   (default 60: about 3 minutes of fuzzing in all)
+#   scripts/fuzz.sh [SECONDS_PER_TARGET]   (default 60 per target)
+# FUZZ_TARGETS chooses the targets (default "request polygon", what CI runs). The dxf target fuzzes the third-party
+# dxf crate, which panics on some inputs (one found and worked around: input::dxf::without_header_dates); the
+# service catches such a panic and answers 422, but under libFuzzer every panic aborts, so CI does not gate on it:
+#   FUZZ_TARGETS=dxf scripts/fuzz.sh 60
 # Installs cargo-fuzz when missing. A crash or a time-out (an input slower than 10 s) fails the run and prints
 # the input in base64: add it to fuzz/regressions/ (replayed by tests/fuzz_regressions.rs).
 set -euo pipefail
@@ -24,7 +28,7 @@ t0=$(date +%s)
 cargo fuzz build --release
 echo "fuzz build: $(( $(date +%s) - t0 )) s"
 rc=0
-for target in request polygon dxf; do
+for target in ${FUZZ_TARGETS:-request polygon}; do
   args=(-max_total_time="$secs" -timeout=10 -rss_limit_mb=4096 -print_final_stats=1)
   [ "$target" = request ] && args+=(-dict=fuzz/request.dict)
   echo "== fuzz $target for $secs s"

@@ -159,6 +159,7 @@ pub fn section(content: &str, choice: &Choice<'_>) -> Result<DxfSection> {
 /// The drawing, or a 422 naming the parser's reason. The parser is third-party code on untrusted text: a panic in
 /// it is caught and answered as an unreadable file.
 fn parse(content: &str) -> Result<dxf::Drawing> {
+    let content = without_header_dates(content);
     let loaded = std::panic::catch_unwind(|| {
         dxf::Drawing::load_with_encoding(&mut content.as_bytes(), encoding_rs::UTF_8)
     });
@@ -169,6 +170,36 @@ fn parse(content: &str) -> Result<dxf::Drawing> {
             "not a readable DXF file (the reader failed)".into(),
         )),
     }
+}
+
+/// The text without the HEADER's date and time variables (`$TD…`: $TDCREATE, $TDUPDATE, $TDINDWG, …). The dxf
+/// crate turns them into chrono values and panics on a Julian date out of chrono's range (found by fuzzing); a
+/// section needs none of them. Group-code / value line pairs; everything else is kept as it is.
+fn without_header_dates(content: &str) -> String {
+    let lines: Vec<&str> = content.lines().collect();
+    let mut out = String::with_capacity(content.len());
+    let (mut in_header, mut skipping) = (false, false);
+    let mut i = 0;
+    while i < lines.len() {
+        let code = lines[i].trim();
+        let value = lines.get(i + 1).map_or("", |v| v.trim());
+        if code == "0" {
+            skipping = false;
+            in_header = false;
+        } else if code == "2" && value == "HEADER" {
+            in_header = true;
+        } else if in_header && code == "9" {
+            skipping = value.starts_with("$TD");
+        }
+        if !skipping {
+            for l in &lines[i..(i + 2).min(lines.len())] {
+                out.push_str(l);
+                out.push('\n');
+            }
+        }
+        i += 2;
+    }
+    out
 }
 
 /// The pieces, or a problem listing the entities that cannot be read.

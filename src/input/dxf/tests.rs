@@ -543,3 +543,42 @@ fn an_r12_polyline_with_bulges_reads_as_its_arcs() {
         .iter()
         .all(|p| p[0] >= -3.0 - 1e-9 && p[0] <= 23.0 + 1e-9));
 }
+
+/// A header date out of chrono's range (the fuzz target's find) made the dxf crate panic; without the `$TD…`
+/// variables the crate loads the file, and `section` answers it.
+#[test]
+fn a_header_date_out_of_range_does_not_reach_the_parser() {
+    let bytes = std::fs::read(concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/tests/data/dxf/fuzz_header_date.dxf"
+    ))
+    .unwrap();
+    let text = String::from_utf8_lossy(&bytes).into_owned();
+    let load =
+        |t: &str| dxf::Drawing::load_with_encoding(&mut t.as_bytes(), encoding_rs::UTF_8).is_ok();
+    // the crate panics on the file as the fuzzer left it ...
+    let quiet = std::panic::take_hook();
+    std::panic::set_hook(Box::new(|_| {}));
+    let raw = std::panic::catch_unwind(|| load(&text));
+    std::panic::set_hook(quiet);
+    assert!(
+        raw.is_err(),
+        "the original no longer panics the crate: drop this workaround"
+    );
+    // ... and not without the date variables (a panic here fails the test: no catch_unwind in between)
+    let cleaned = without_header_dates(&text);
+    assert!(text.contains("$TDCREATE") && !cleaned.contains("$TD"));
+    let _ = load(&cleaned);
+    assert!(
+        cleaned.contains("FOOT_PRINT"),
+        "the rest of the file is kept"
+    );
+    let choice = Choice {
+        layer: Some("FOOT_PRINT"),
+        region: Some(0),
+        target_edge_length: None,
+        corner_angle_deg: 30.0,
+        max_points: 100_000,
+    };
+    let _ = section(&text, &choice);
+}
