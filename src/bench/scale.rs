@@ -62,7 +62,7 @@ fn run_measured(cmd: &mut Command) -> Result<(bool, i64), String> {
     Ok((ok, ru.ru_maxrss))
 }
 
-/// The case's h: its `options.target_edge_length`, else the default the pipeline would choose (from the area).
+/// The case's h: its `options.target_edge_length` (a case without one is refused: h/k needs an h).
 fn case_h(req: &serde_json::Value) -> Option<f64> {
     req.pointer("/options/target_edge_length")
         .and_then(serde_json::Value::as_f64)

@@ -37,10 +37,10 @@ import numpy as np
 import meshio
 import meshio.abaqus._abaqus as meshio_abaqus
 
-for _n in ("CPE4", "CAX4"):
-    meshio_abaqus.abaqus_to_meshio_type.setdefault(_n, "quad")
-for _n in ("CPE8", "CPS8", "CAX8"):
-    meshio_abaqus.abaqus_to_meshio_type.setdefault(_n, "quad8")
+from checks import RESULTS, register_abaqus_types  # noqa: E402 - beside this script
+from checks import check as _check  # noqa: E402
+
+register_abaqus_types(meshio_abaqus)
 
 E, NU = 210000.0, 0.3
 STRAIN = 0.001
@@ -52,14 +52,10 @@ LINEAR_ORDER_TOL = 0.05
 HYPER_H = 0.8
 HYPER_ORDER_TOL = 0.10
 HYPER_LAMBDA = 0.7
-RESULTS = []
 
 
 def check(label, ok, detail=""):
-    ok = bool(ok)
-    RESULTS.append(ok)
-    print(f"{'PASS' if ok else 'FAIL'} {label}" + (f" ({detail})" if detail else ""))
-    return ok
+    return _check(label, ok, detail, always=True)
 
 
 def mesh(binary, request, work, tag):

@@ -25,26 +25,9 @@ except ImportError as exc:  # pragma: no cover - environment problem
     print(f"FAIL import: {exc} (pip install meshio numpy gmsh)")
     sys.exit(2)
 
-for _name in ("CPE4", "CAX4"):
-    meshio_abaqus.abaqus_to_meshio_type.setdefault(_name, "quad")
-for _name in ("CPE8", "CPS8", "CAX8"):
-    meshio_abaqus.abaqus_to_meshio_type.setdefault(_name, "quad8")
+from checks import check, guarded, register_abaqus_types, summary  # noqa: E402 - beside this script
 
-RESULTS = []
-
-
-def check(label, ok, detail=""):
-    ok = bool(ok)
-    RESULTS.append(ok)
-    print(f"{'PASS' if ok else 'FAIL'} {label}" + (f": {detail}" if detail and not ok else ""))
-    return ok
-
-
-def guarded(label, fn):
-    try:
-        fn()
-    except Exception as exc:  # noqa: BLE001 - any reader error is a failed check
-        check(label, False, f"{type(exc).__name__}: {exc}")
+register_abaqus_types(meshio_abaqus)
 
 
 def chain_names(exp):
@@ -203,10 +186,7 @@ def main(argv):
         else:
             print(f"unknown file type: {path}")
             return 2
-    passed = sum(RESULTS)
-    failed = len(RESULTS) - passed
-    print(f"{passed} passed, {failed} failed")
-    return 1 if failed or not RESULTS else 0
+    return summary()
 
 
 if __name__ == "__main__":

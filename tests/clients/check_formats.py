@@ -39,22 +39,7 @@ except ImportError as exc:  # pragma: no cover - environment problem, not a form
     print(f"FAIL import: {exc} (pip install gmsh meshio numpy; see the Debian packages at the top of this file)")
     sys.exit(2)
 
-RESULTS = []
-
-
-def check(label, ok, detail=""):
-    ok = bool(ok)
-    RESULTS.append(ok)
-    print(f"{'PASS' if ok else 'FAIL'} {label}" + (f": {detail}" if detail and not ok else ""))
-    return ok
-
-
-def guarded(label, fn):
-    """Run a group of checks; an exception inside counts as one failure."""
-    try:
-        fn()
-    except Exception as exc:  # noqa: BLE001 - any reader error is a failed check
-        check(label, False, f"{type(exc).__name__}: {exc}")
+from checks import check, guarded, summary  # noqa: E402 - beside this script
 
 
 def chain_is_closed(name):
@@ -211,10 +196,7 @@ def main(argv):
     guarded("meshio gmsh: read", lambda: check_meshio(msh, "gmsh", exp))
     guarded("meshio vtu: read", lambda: check_meshio(vtu, "vtu", exp))
     guarded("meshio vtk: read", lambda: check_meshio(vtk, "vtk", exp))
-    passed = sum(RESULTS)
-    failed = len(RESULTS) - passed
-    print(f"{passed} passed, {failed} failed")
-    return 1 if failed or not RESULTS else 0
+    return summary()
 
 
 if __name__ == "__main__":

@@ -82,22 +82,12 @@ pub fn cross_field(tm: &TriMesh, budget: &Budget) -> Result<CrossField> {
         return connected_cross_field(tm, &omega, budget);
     }
     let nt = tm.n_tris();
-    let mut z = vec![[0.0f64; 2]; nt];
-    let mut held = vec![false; nt];
-    for t in 0..nt {
-        if let Some(phi) = held_direction(tm, t) {
-            held[t] = true;
-            z[t] = [(4.0 * phi).cos(), (4.0 * phi).sin()];
-        }
-    }
-    let mut idx = vec![usize::MAX; nt];
-    let mut free = Vec::new();
-    for t in 0..nt {
-        if !held[t] {
-            idx[t] = free.len();
-            free.push(t);
-        }
-    }
+    let Start {
+        mut z,
+        held,
+        free,
+        idx,
+    } = start(tm);
     let nf = free.len();
     if nf > 0 {
         let centroid: Vec<geom::P2> = (0..nt).map(|t| tm.centroid(t)).collect();
@@ -168,22 +158,22 @@ pub fn cross_field(tm: &TriMesh, budget: &Budget) -> Result<CrossField> {
                 }
             }
             for &t in &free {
-                let n = geom::norm(z[t]);
-                target[t] = if n > 1e-12 {
-                    [z[t][0] / n, z[t][1] / n]
-                } else {
-                    [1.0, 0.0]
-                };
+                target[t] = unit(z[t]);
             }
         }
     }
-    let theta = z.iter().map(|z| z[1].atan2(z[0]) / 4.0).collect();
-    Ok(CrossField { theta, held })
+    Ok(field(&z, held))
 }
 
-/// `cross_field` with the size connection `omega` (per halfedge): one 2×2 block per free triangle, the coupling of
-/// a dual edge t–u is −w·R(4ω)ᵀ in row t, column u (the energy Σ w |z_u − R(4ω) z_t|²), held triangles on the right.
-fn connected_cross_field(tm: &TriMesh, omega: &[f64], budget: &Budget) -> Result<CrossField> {
+/// The boundary-held directions (z = (cos 4φ, sin 4φ)) and the free triangles with their unknown index.
+struct Start {
+    z: Vec<[f64; 2]>,
+    held: Vec<bool>,
+    free: Vec<usize>,
+    idx: Vec<usize>,
+}
+
+fn start(tm: &TriMesh) -> Start {
     let nt = tm.n_tris();
     let mut z = vec![[0.0f64; 2]; nt];
     let mut held = vec![false; nt];
@@ -198,10 +188,38 @@ fn connected_cross_field(tm: &TriMesh, omega: &[f64], budget: &Budget) -> Result
     for (i, &t) in free.iter().enumerate() {
         idx[t] = i;
     }
+    Start { z, held, free, idx }
+}
+
+/// z / |z|, or (1, 0) for a vanishing z: the pull target of a pass.
+fn unit(z: [f64; 2]) -> [f64; 2] {
+    let n = geom::norm(z);
+    if n > 1e-12 {
+        [z[0] / n, z[1] / n]
+    } else {
+        [1.0, 0.0]
+    }
+}
+
+/// The cross field of the solved z (θ = arg z / 4).
+fn field(z: &[[f64; 2]], held: Vec<bool>) -> CrossField {
+    let theta = z.iter().map(|z| z[1].atan2(z[0]) / 4.0).collect();
+    CrossField { theta, held }
+}
+
+/// `cross_field` with the size connection `omega` (per halfedge): one 2×2 block per free triangle, the coupling of
+/// a dual edge t–u is −w·R(4ω)ᵀ in row t, column u (the energy Σ w |z_u − R(4ω) z_t|²), held triangles on the right.
+fn connected_cross_field(tm: &TriMesh, omega: &[f64], budget: &Budget) -> Result<CrossField> {
+    let nt = tm.n_tris();
+    let Start {
+        mut z,
+        held,
+        free,
+        idx,
+    } = start(tm);
     let nf = free.len();
     if nf == 0 {
-        let theta = z.iter().map(|z| z[1].atan2(z[0]) / 4.0).collect();
-        return Ok(CrossField { theta, held });
+        return Ok(field(&z, held));
     }
     let centroid: Vec<geom::P2> = (0..nt).map(|t| tm.centroid(t)).collect();
     let area: Vec<f64> = (0..nt).map(|t| tm.tri_area(t)).collect();
@@ -287,14 +305,8 @@ fn connected_cross_field(tm: &TriMesh, omega: &[f64], budget: &Budget) -> Result
         solver.solve(&mut rhs)?;
         for (i, &t) in free.iter().enumerate() {
             z[t] = [rhs[2 * i], rhs[2 * i + 1]];
-            let n = geom::norm(z[t]);
-            target[t] = if n > 1e-12 {
-                [z[t][0] / n, z[t][1] / n]
-            } else {
-                [1.0, 0.0]
-            };
+            target[t] = unit(z[t]);
         }
     }
-    let theta = z.iter().map(|z| z[1].atan2(z[0]) / 4.0).collect();
-    Ok(CrossField { theta, held })
+    Ok(field(&z, held))
 }
