@@ -39,17 +39,17 @@ impl Purpose {
 /// default request (about 1000 quads) and its first refinements were tuned on.
 const FINE_QUADS: f64 = 4000.0;
 /// The interior triangles grow with √(quads / FINE_QUADS) up to this multiple of h_tri: the field and the map
-/// need the geometry resolved, not h, and the quads inside one triangle are exact affine copies (3 keeps the
-/// min scaled Jacobian of gear and plate_holes at h/8 within 0.01 of the fine triangulation's).
+/// need the geometry resolved, not h, and the quads inside one triangle are exact affine copies. Measured at h/8:
+/// with 3, gear and plate_holes have min SJ 0.879 and 0.825 (0.710 and 0.770 on the fine triangulation); with 4,
+/// plate_holes fell to 0.750.
 const MAX_INTERIOR_FACTOR: f64 = 3.0;
 
 /// The interior triangle size over h_tri for a domain of `area` meshed at quad size `h`; the boundary split keeps
 /// h_tri and the angle limit grades between the two.
 fn interior_factor(area: f64, h: f64) -> f64 {
-    let (qf, fmax) = (FINE_QUADS, MAX_INTERIOR_FACTOR);
     let q = area / (h * h);
     if q.is_finite() {
-        (q / qf).sqrt().clamp(1.0, fmax)
+        (q / FINE_QUADS).sqrt().clamp(1.0, MAX_INTERIOR_FACTOR)
     } else {
         1.0
     }
