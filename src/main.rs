@@ -110,6 +110,9 @@ enum Cmd {
         /// Corpus: each case's deadline in milliseconds (the service's default).
         #[arg(long, default_value_t = 60_000)]
         deadline_ms: u64,
+        /// Corpus: exit with failure when fewer cases than this are valid quadcover meshes on the boundary.
+        #[arg(long)]
+        min_valid: Option<usize>,
         /// Cost against size: cases (--cases) meshed at h/k for each --ks, with stage times, peak RSS and Gmsh.
         #[arg(long)]
         scale: bool,
@@ -217,29 +220,23 @@ fn main() -> ExitCode {
             corpus,
             jobs,
             deadline_ms,
+            min_valid,
             scale,
             cases,
             ks,
         } => match if scale {
-            let cases = if cases.is_empty() {
-                quadmesh::bench::scale::DEFAULT_CASES
-                    .map(String::from)
-                    .to_vec()
-            } else {
-                cases
-            };
-            let ks = if ks.is_empty() {
-                quadmesh::bench::scale::DEFAULT_KS.to_vec()
-            } else {
-                ks
-            };
             quadmesh::bench::scale::run(&dir, &cases, &ks)
         } else if seamless {
             Ok(quadmesh::bench::seamless::bench_seamless(&dir))
         } else if corpus {
             let workers =
                 jobs.unwrap_or_else(|| std::thread::available_parallelism().map_or(2, |n| n.get()));
-            quadmesh::bench::corpus::run(&dir, workers, Duration::from_millis(deadline_ms))
+            quadmesh::bench::corpus::run(
+                &dir,
+                workers,
+                Duration::from_millis(deadline_ms),
+                min_valid,
+            )
         } else if deform {
             quadmesh::bench::run_deform(&dir, repeat.max(1))
         } else {

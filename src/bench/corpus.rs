@@ -1,7 +1,8 @@
 //! `quadmesh bench DIR --corpus`: every case of a large corpus (for example `corpus.py DIR --seeds 0 1000`) meshed
 //! once with quadcover, on a few worker threads; per-case outcome lines, the summary figures, and the failure
 //! taxonomy — for every case that is not a valid quadcover mesh on the boundary, the stage and the cause, and for
-//! flipped triangles where they are: at a sharp tip, in a thin part, at stacked singularities or elsewhere.
+//! flipped triangles where they are: at a boundary chain far below h between two corners, at a sharp tip, in a thin
+//! part, at stacked singularities or elsewhere.
 
 use crate::budget::Budget;
 use crate::mesh::geom::{dist, loop_area as signed_area};
@@ -18,9 +19,14 @@ use std::time::{Duration, Instant};
 
 /// Boundary deviation (in h) of a mesh on the boundary.
 const ON_BOUNDARY: f64 = 0.05;
+/// The class of a valid quadcover mesh on the boundary.
+const OK: &str = "ok";
 /// A flip within this many h of an input corner of less than `SHARP_DEG` is at a sharp tip.
 const TIP_RADIUS: f64 = 2.0;
 const SHARP_DEG: f64 = 45.0;
+/// A flip within `TIP_RADIUS`·h of the ends of a boundary chain shorter than this many h between two corners is at
+/// a micro chain: a chain far below h, which both corners make the integer grid map resolve.
+const MICRO_CHAIN: f64 = 0.1;
 /// A flip where the domain is thinner than this many h is in a thin part.
 const THIN: f64 = 2.0;
 /// A flip with two singularities within this many h is at stacked singularities.
@@ -44,7 +50,14 @@ struct Outcome {
 }
 
 /// Meshes every case with `workers` threads (each job's deadline `deadline`) and reports (see the module doc).
-pub fn run(dir: &Path, workers: usize, deadline: Duration) -> Result<String, String> {
+/// With `min_valid`, fewer valid quadcover meshes on the boundary than that is an error carrying the report (the
+/// CI corpus smoke).
+pub fn run(
+    dir: &Path,
+    workers: usize,
+    deadline: Duration,
+    min_valid: Option<usize>,
+) -> Result<String, String> {
     let files = super::case_files(dir)?;
     let next = AtomicUsize::new(0);
     let results = Mutex::new(Vec::new());
@@ -64,7 +77,14 @@ pub fn run(dir: &Path, workers: usize, deadline: Duration) -> Result<String, Str
     let wall = started.elapsed().as_secs_f64();
     let mut out = results.into_inner().map_err(|e| e.to_string())?;
     out.sort_by(|a, b| a.name.cmp(&b.name));
-    Ok(report(&out, workers, wall))
+    let text = report(&out, workers, wall);
+    let on = out.iter().filter(|o| o.class == OK).count();
+    match min_valid {
+        Some(m) if on < m => Err(format!(
+            "{text}\n{on} valid quadcover meshes on the boundary, fewer than --min-valid {m}"
+        )),
+        _ => Ok(text),
+    }
 }
 
 fn mesh_case(path: &Path, deadline: Duration) -> Outcome {
@@ -119,7 +139,7 @@ fn mesh_case(path: &Path, deadline: Duration) -> Outcome {
             }
             o.class = if o.quadcover {
                 if o.hd <= ON_BOUNDARY {
-                    "ok".into()
+                    OK.into()
                 } else {
                     format!("boundary deviation > {ON_BOUNDARY} h")
                 }
@@ -178,8 +198,8 @@ fn failure_class(req: &MeshRequest, a: &MeshAnswer) -> String {
     }
 }
 
-/// Where the failure points are, by the first that applies to any of them: at a sharp tip, in a thin part, at
-/// stacked singularities, elsewhere.
+/// Where the failure points are, by the first that applies to any of them: at a micro chain, at a sharp tip, in a
+/// thin part, at stacked singularities, elsewhere.
 fn place_class(req: &MeshRequest, at: &[Pt], singularities: &[Pt], h: f64) -> &'static str {
     let Geometry::Polygon { outer, holes, .. } = &req.geometry else {
         return "(mesh input)";
@@ -206,6 +226,14 @@ fn place_class(req: &MeshRequest, at: &[Pt], singularities: &[Pt], h: f64) -> &'
         .iter()
         .flat_map(|r| (0..r.len()).map(move |i| (r[i], r[(i + 1) % r.len()])))
         .collect();
+    let micro = micro_chain_ends(&rings, corner_turn(req), h);
+    if at
+        .iter()
+        .any(|p| micro.iter().any(|c| dist(*p, *c) <= TIP_RADIUS * h))
+    {
+        // the label states MICRO_CHAIN
+        return "at a chain under 0.1 h between corners";
+    }
     if at
         .iter()
         .any(|p| sharp.iter().any(|c| dist(*p, *c) <= TIP_RADIUS * h))
@@ -225,6 +253,42 @@ fn place_class(req: &MeshRequest, at: &[Pt], singularities: &[Pt], h: f64) -> &'
         return "at stacked singularities";
     }
     "elsewhere"
+}
+
+/// The turning angle (radians) above which a ring vertex is a corner: the request's `corner_angle_deg` or the
+/// default.
+fn corner_turn(req: &MeshRequest) -> f64 {
+    req.options
+        .as_ref()
+        .and_then(|o| o.corner_angle_deg)
+        .unwrap_or(crate::request::settings::DEFAULT_CORNER_ANGLE_DEG)
+        .to_radians()
+}
+
+/// The end corners of every ring chain (run of segments between consecutive corners) shorter than `MICRO_CHAIN`·h.
+fn micro_chain_ends(rings: &[Vec<Pt>], turn: f64, h: f64) -> Vec<Pt> {
+    let mut ends = Vec::new();
+    for r in rings {
+        let n = r.len();
+        let corners: Vec<usize> = (0..n)
+            .filter(|&i| (interior_angle(r, i) - std::f64::consts::PI).abs() > turn)
+            .collect();
+        if corners.len() < 2 {
+            continue;
+        }
+        for (k, &i) in corners.iter().enumerate() {
+            let j = corners[(k + 1) % corners.len()];
+            let (mut len, mut x) = (0.0, i);
+            while x != j && len < MICRO_CHAIN * h {
+                len += dist(r[x], r[(x + 1) % n]);
+                x = (x + 1) % n;
+            }
+            if len < MICRO_CHAIN * h {
+                ends.extend([r[i], r[j]]);
+            }
+        }
+    }
+    ends
 }
 
 /// The domain-side angle at vertex i of a ring with the domain on its left.
@@ -290,12 +354,7 @@ fn corner_cap(req: &MeshRequest) -> f64 {
     let Geometry::Polygon { outer, holes, .. } = &req.geometry else {
         return f64::NAN;
     };
-    let turn = req
-        .options
-        .as_ref()
-        .and_then(|o| o.corner_angle_deg)
-        .unwrap_or(crate::request::settings::DEFAULT_CORNER_ANGLE_DEG)
-        .to_radians();
+    let turn = corner_turn(req);
     let mut cap: f64 = 1.0;
     for (k, ring) in std::iter::once(outer).chain(holes.iter()).enumerate() {
         let mut r = ring.clone();
@@ -380,7 +439,7 @@ fn report(out: &[Outcome], workers: usize, wall: f64) -> String {
         percentile(&fb_ms, 1.0)
     );
     let mut classes: BTreeMap<&str, Vec<&str>> = BTreeMap::new();
-    for o in out.iter().filter(|o| o.class != "ok") {
+    for o in out.iter().filter(|o| o.class != OK) {
         classes.entry(&o.class).or_default().push(&o.name);
     }
     let mut rows: Vec<(&str, Vec<&str>)> = classes.into_iter().collect();

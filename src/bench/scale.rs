@@ -190,8 +190,15 @@ fn growth(rows: &[Row], case: &str, k0: f64, k1: f64) -> Option<(f64, f64)> {
     ))
 }
 
-/// `quadmesh bench DIR --scale`: the table (markdown) and the growth lines.
+/// `quadmesh bench DIR --scale`: the table (markdown) and the growth lines; empty `cases` or `ks` mean the defaults.
 pub fn run(dir: &Path, cases: &[String], ks: &[f64]) -> Result<String, String> {
+    let default_cases: Vec<String> = DEFAULT_CASES.map(String::from).to_vec();
+    let cases = if cases.is_empty() {
+        &default_cases
+    } else {
+        cases
+    };
+    let ks = if ks.is_empty() { &DEFAULT_KS[..] } else { ks };
     let tmp: PathBuf = std::env::temp_dir().join(format!("quadmesh-scale-{}", std::process::id()));
     std::fs::create_dir_all(&tmp).map_err(|e| e.to_string())?;
     let mut out = String::new();

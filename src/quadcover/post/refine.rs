@@ -8,10 +8,14 @@
 //! midpoint.
 //!
 //! The split adds no irregular vertex (new interior vertices have four quads, new boundary vertices two), keeps every
-//! input corner, and adds as many quads as the chord has (three more where it crosses itself). A chord is split only when the quads stay within
-//! `MAX_PER_AREA` · area / h² (or `MIN_ADDED` more than before), when it crosses no feature, and when its new quads have a scaled Jacobian of at
-//! least `MIN_SJ` (or the worst of the quads they replace, if lower) at the initial geometry and at every step;
-//! the interior smoothing follows.
+//! input corner, and adds as many quads as the chord has (three more where it crosses itself). A chord is split only
+//! when it crosses no feature, when its new quads have a scaled Jacobian of at least `MIN_SJ` (or the worst of the
+//! quads they replace, if lower) at the initial geometry and at every step, and when the quads stay within a room,
+//! in two tiers: edges more than `TOLERANCE`·h off while the mesh has at most `MAX_PER_AREA` · area / h² quads (or
+//! `MIN_ADDED` more than before), then edges more than `MUST_FIT`·h off — the deviation a mesh on the boundary
+//! keeps — up to `MAX_PER_AREA_TO_FIT` · area / h². The boundary is part of a valid mesh, the quad count a soft
+//! expectation: the second tier spends quads only where the boundary would be missed. The interior smoothing
+//! follows.
 
 use crate::budget::Budget;
 use crate::mesh::geom::{self, P2};
@@ -26,17 +30,23 @@ use std::collections::{HashMap, HashSet};
 /// replaces if that is lower.
 const MIN_SJ: f64 = 0.3;
 /// Most chords split in one mesh (each after a fresh look at the deviating edges).
-const MAX_CHORDS: usize = 32;
+const MAX_CHORDS: usize = 64;
 /// Most quads the splits may leave, as a multiple of area / h² (a user expects the quad count within ±25 % of area/h²)...
 const MAX_PER_AREA: f64 = 1.2;
 /// ...but they may always add this fraction of the quads (a mesh refined by the size field has more than area / h²).
 const MIN_ADDED: f64 = 0.05;
+/// Deviation (in h) past which the second tier splits: the 0.05 h a mesh on the boundary keeps
+/// (`Policy::boundary_target`), less a margin for the sampled Hausdorff distance that measures it.
+const MUST_FIT: f64 = 0.049;
+/// Most quads the second tier may leave, as a multiple of area / h²: on corpus seeds 0–999, 1.2 left 70 meshes
+/// 0.05–0.2 h off the boundary that 1.5 brings onto it.
+const MAX_PER_AREA_TO_FIT: f64 = 1.5;
 
-/// The most quads the splits may leave in q (`MAX_PER_AREA`, `MIN_ADDED`).
-fn quad_limit(q: &QuadMesh, h: f64) -> usize {
+/// The most quads the splits may leave in q at `per_area` (and `MIN_ADDED`).
+fn quad_limit(q: &QuadMesh, h: f64, per_area: f64) -> usize {
     let area: f64 = (0..q.quads.len()).map(|k| q.quad_area(k)).sum();
     let n = q.quads.len();
-    let by_area = (MAX_PER_AREA * area / (h * h)).floor() as usize;
+    let by_area = (per_area * area / (h * h)).floor() as usize;
     by_area.max(n + (MIN_ADDED * n as f64).ceil() as usize)
 }
 
@@ -53,8 +63,9 @@ fn ekey(a: u32, b: u32) -> (u32, u32) {
     (a.min(b), a.max(b))
 }
 
-/// Splits the chords through boundary edges more than TOLERANCE·h off the polyline. `steps`: per step, per vertex
-/// of `tm` (empty for a single geometry). Returns the number of chords split; the budget is checked before each.
+/// Splits the chords through boundary edges off the polyline, in the two tiers of the module doc. `steps`: per step,
+/// per vertex of `tm` (empty for a single geometry). Returns the number of chords split; the budget is checked
+/// before each.
 pub fn refine_chords(
     q: &mut QuadMesh,
     tm: &TriMesh,
@@ -62,19 +73,34 @@ pub fn refine_chords(
     budget: &Budget,
 ) -> Result<usize, Problem> {
     let mut split = 0;
-    let limit = quad_limit(q, tm.h);
+    let tiers = [
+        (TOLERANCE, quad_limit(q, tm.h, MAX_PER_AREA)),
+        (MUST_FIT, quad_limit(q, tm.h, MAX_PER_AREA_TO_FIT)),
+    ];
     let mut ctx: Option<Context> = None;
-    // seeds (boundary edges) whose chord was refused: not tried again
-    let mut refused: HashSet<(u32, u32)> = HashSet::new();
-    while split < MAX_CHORDS {
-        budget.check(crate::budget::Stage::Smoothing)?;
-        let room = limit.saturating_sub(q.quads.len());
-        if !refine_round(q, tm, steps, room, &mut ctx, &mut refused, budget)? {
-            break;
+    for (tolerance, limit) in tiers {
+        // seeds (boundary edges) whose chord was refused in this tier: not tried again
+        let mut refused: HashSet<(u32, u32)> = HashSet::new();
+        while split < MAX_CHORDS {
+            budget.check(crate::budget::Stage::Smoothing)?;
+            let tier = Tier {
+                tolerance,
+                room: limit.saturating_sub(q.quads.len()),
+            };
+            if !refine_round(q, tm, steps, tier, &mut ctx, &mut refused, budget)? {
+                break;
+            }
+            split += 1;
         }
-        split += 1;
     }
     Ok(split)
+}
+
+/// Which chords a round may split: through edges more than `tolerance`·h off, adding at most `room` quads.
+#[derive(Clone, Copy)]
+struct Tier {
+    tolerance: f64,
+    room: usize,
 }
 
 /// What the splits look up in the triangulation, built on the first split tried.
@@ -152,13 +178,14 @@ fn loop_edges(q: &QuadMesh, tm: &TriMesh) -> HashMap<(u32, u32), LoopEdge> {
     out
 }
 
-/// Splits the chord of the most deviating boundary edge (not in `refused`) that can be split with at most `room`
-/// quads added; whether one was. A seed whose chord is refused joins `refused`.
+/// Splits the chord of the most deviating boundary edge (more than `seeds.tolerance`·h off, not in `refused`) that
+/// can be split with at most `seeds.room` quads added; whether one was. A seed whose chord is refused joins
+/// `refused`.
 fn refine_round(
     q: &mut QuadMesh,
     tm: &TriMesh,
     steps: &[Vec<P2>],
-    room: usize,
+    tier: Tier,
     ctx: &mut Option<Context>,
     refused: &mut HashSet<(u32, u32)>,
     budget: &Budget,
@@ -167,7 +194,7 @@ fn refine_round(
     let ledges = loop_edges(q, tm);
     let mut seeds: Vec<(&(u32, u32), &LoopEdge)> = ledges
         .iter()
-        .filter(|(k, e)| e.dev > TOLERANCE * h && !refused.contains(*k))
+        .filter(|(k, e)| e.dev > tier.tolerance * h && !refused.contains(*k))
         .collect();
     if seeds.is_empty() {
         return Ok(false);
@@ -226,7 +253,7 @@ fn refine_round(
                     class.push(o);
                 }
             }
-            if quads.len() > room {
+            if quads.len() > tier.room {
                 ok = false;
                 break;
             }
@@ -244,7 +271,7 @@ fn refine_round(
         let chord = Chord {
             class: &class,
             quads: &quads,
-            room,
+            room: tier.room,
         };
         if split_chord(q, tm, steps, ctx, &chord, &ledges, &loop_dir) {
             tracing::debug!(
@@ -652,10 +679,10 @@ mod tests {
     }
 
     /// bracket with the pipeline's first variant (boundary weight 50, soft integers) on a uniform triangulation
-    /// leaves its round ends 0.157 h off; splitting the chords through the deviating edges brings the boundary to
-    /// 0.087 h (the next chord, 89 quads along an arm, would pass 1.2 area / h²; through the pipeline, with its size
-    /// field, bracket ends within 0.05 h: tests/http.rs) with no new irregular vertex, valid quads, loop chains that
-    /// are quad edges, and every vertex on its origin.
+    /// leaves its round ends 0.157 h off; splitting the chords through the deviating edges brings the boundary
+    /// within 0.05 h (0.031 h: the first tier stops at 1.2 area / h² with 0.087 h left, the second goes on to
+    /// 1.27) with no new irregular vertex, valid quads, loop chains that are quad edges, and every vertex on its
+    /// origin.
     #[test]
     fn chord_splits_bring_bracket_closer_to_its_boundary() {
         let (mesh, mut q) = extracted("bracket", 50.0, true);
@@ -667,7 +694,7 @@ mod tests {
         let after = deviation(&q, &mesh);
         assert!(chords > 0);
         assert!(
-            after <= before - 0.05,
+            after <= MUST_FIT,
             "deviation {before:.3} -> {after:.3} h after {chords} chords, {nq} -> {} quads",
             q.quads.len()
         );
@@ -675,7 +702,7 @@ mod tests {
         let area: f64 = (0..q.quads.len()).map(|k| q.quad_area(k)).sum();
         let per_area = q.quads.len() as f64 / (area / (mesh.h * mesh.h));
         assert!(
-            q.quads.len() > nq && per_area <= MAX_PER_AREA,
+            q.quads.len() > nq && per_area <= MAX_PER_AREA_TO_FIT,
             "{nq} -> {} quads, {per_area:.2} area / h²",
             q.quads.len()
         );
