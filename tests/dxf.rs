@@ -24,6 +24,25 @@ fn circle(h: &str, c: [f64; 2], r: f64) -> String {
     )
 }
 
+fn arc(h: &str, c: [f64; 2], r: f64, a0: f64, a1: f64) -> String {
+    format!(
+        "0\nARC\n5\n{h}\n8\n0\n10\n{}\n20\n{}\n40\n{r}\n50\n{a0}\n51\n{a1}\n",
+        c[0], c[1]
+    )
+}
+
+/// A closed LWPOLYLINE of (x, y, bulge).
+fn lwpolyline(h: &str, v: &[(f64, f64, f64)]) -> String {
+    let mut s = format!(
+        "0\nLWPOLYLINE\n5\n{h}\n100\nAcDbEntity\n8\n0\n100\nAcDbPolyline\n90\n{}\n70\n1\n",
+        v.len()
+    );
+    for (x, y, b) in v {
+        s.push_str(&format!("10\n{x}\n20\n{y}\n42\n{b}\n"));
+    }
+    s
+}
+
 fn square(h: &str, x0: f64, w: f64) -> String {
     let p = [[x0, 0.0], [x0 + w, 0.0], [x0 + w, w], [x0, w]];
     (0..4)
@@ -76,6 +95,172 @@ async fn a_plate_with_a_circle_hole_meshes_on_the_circle() {
         let d = ((x - 10.0).hypot(y - 10.0) - 4.0).abs();
         assert!(d <= 0.05, "a hole vertex {d} off the circle");
     }
+}
+
+/// A circular arc of a drawing: centre, radius, start angle and counter-clockwise sweep (degrees).
+struct TrueArc {
+    c: [f64; 2],
+    r: f64,
+    a0: f64,
+    sweep: f64,
+}
+
+impl TrueArc {
+    /// Is p on the flattened arc: within `band` of the circle (the chords' sagitta) and inside its angles?
+    fn holds(&self, p: [f64; 2], band: f64) -> bool {
+        let (dx, dy) = (p[0] - self.c[0], p[1] - self.c[1]);
+        let off = dx.hypot(dy) - self.r;
+        let from_start = (dy.atan2(dx).to_degrees() - self.a0).rem_euclid(360.0);
+        off.abs() <= band
+            && (self.sweep >= 360.0
+                || from_start <= self.sweep + 1e-7
+                || from_start >= 360.0 - 1e-7)
+    }
+}
+
+/// The angle from a to b about c (radians, in (-π, π]).
+fn turn(c: [f64; 2], a: [f64; 2], b: [f64; 2]) -> f64 {
+    let (ua, ub) = ([a[0] - c[0], a[1] - c[1]], [b[0] - c[0], b[1] - c[1]]);
+    (ua[0] * ub[1] - ua[1] * ub[0]).atan2(ua[0] * ub[0] + ua[1] * ub[1])
+}
+
+/// A straight side: (coordinate fixed: 0 x, 1 y; its value; the other coordinate's range).
+type Side = (usize, f64, f64, f64);
+
+/// A 30 x 20 plate of LINEs with corners rounded by ARCs (r 3), a CIRCLE hole and an LWPOLYLINE slot with
+/// half-circle bulges: the DXF text, its true arcs and its straight sides.
+fn rounded_plate() -> (String, Vec<TrueArc>, Vec<Side>) {
+    let (w, hgt, r) = (30.0, 20.0, 3.0);
+    let arc_at = |c: [f64; 2], r: f64, a0: f64, sweep: f64| TrueArc { c, r, a0, sweep };
+    let mut ents = String::new();
+    ents += &line("B0", [r, 0.0], [w - r, 0.0]);
+    ents += &arc("A0", [w - r, r], r, 270.0, 360.0);
+    ents += &line("B1", [w, r], [w, hgt - r]);
+    ents += &arc("A1", [w - r, hgt - r], r, 0.0, 90.0);
+    ents += &line("B2", [w - r, hgt], [r, hgt]);
+    ents += &arc("A2", [r, hgt - r], r, 90.0, 180.0);
+    ents += &line("B3", [0.0, hgt - r], [0.0, r]);
+    ents += &arc("A3", [r, r], r, 180.0, 270.0);
+    ents += &circle("C0", [8.0, 10.0], 4.0);
+    let slot = [
+        (18.0, 8.0, 0.0),
+        (24.0, 8.0, 1.0),
+        (24.0, 12.0, 0.0),
+        (18.0, 12.0, 1.0),
+    ];
+    ents += &lwpolyline("5A", &slot);
+    let arcs = vec![
+        arc_at([w - r, r], r, 270.0, 90.0),
+        arc_at([w - r, hgt - r], r, 0.0, 90.0),
+        arc_at([r, hgt - r], r, 90.0, 90.0),
+        arc_at([r, r], r, 180.0, 90.0),
+        arc_at([8.0, 10.0], 4.0, 0.0, 360.0),
+        arc_at([24.0, 10.0], 2.0, -90.0, 180.0),
+        arc_at([18.0, 10.0], 2.0, 90.0, 180.0),
+    ];
+    let sides = vec![
+        (1, 0.0, r, w - r),
+        (1, hgt, r, w - r),
+        (0, 0.0, r, hgt - r),
+        (0, w, r, hgt - r),
+        (1, 8.0, 18.0, 24.0),
+        (1, 12.0, 18.0, 24.0),
+    ];
+    (dxf(&ents), arcs, sides)
+}
+
+/// The boundary edges of an order-2 answer as (end, end, mid-side node) positions.
+fn boundary_edges_with_mids(j: &Value) -> Vec<[[f64; 2]; 3]> {
+    let pt = |v: &Value| {
+        [
+            v[0].as_f64().unwrap_or(f64::NAN),
+            v[1].as_f64().unwrap_or(f64::NAN),
+        ]
+    };
+    let verts: Vec<[f64; 2]> = j["vertices"]
+        .as_array()
+        .expect("vertices")
+        .iter()
+        .map(pt)
+        .collect();
+    let idx = |v: &Value| v.as_u64().expect("an index") as usize;
+    let mut on_boundary = std::collections::HashSet::new();
+    for chain in j["boundary"].as_array().expect("boundary") {
+        let c: Vec<usize> = chain.as_array().expect("a chain").iter().map(idx).collect();
+        for k in 0..c.len() {
+            let (a, b) = (c[k], c[(k + 1) % c.len()]);
+            on_boundary.insert((a.min(b), a.max(b)));
+        }
+    }
+    let mut out = Vec::new();
+    for q in j["quads"].as_array().expect("quads") {
+        let q: Vec<usize> = q.as_array().expect("a quad").iter().map(idx).collect();
+        assert_eq!(q.len(), 8, "order 2: 8 nodes per quad");
+        for f in 0..4 {
+            let (a, b, m) = (q[f], q[(f + 1) % 4], q[4 + f]);
+            if on_boundary.contains(&(a.min(b), a.max(b))) {
+                out.push([verts[a], verts[b], verts[m]]);
+            }
+        }
+    }
+    out
+}
+
+/// Order 2 on `rounded_plate`: every mid-side node of a boundary edge whose ends lie on one arc is on that exact
+/// circle, at the angle halfway between its ends (the flattened polyline's midpoint is off by the chord's
+/// sagitta); on a straight side it is the edge's midpoint.
+#[tokio::test]
+async fn order_2_boundary_nodes_lie_on_the_drawings_arcs() {
+    let (content, arcs, sides) = rounded_plate();
+    let (h, extent) = (1.0, 30.0);
+    let mut rq = req(content, json!({}));
+    rq["options"] = json!({"target_edge_length": h, "order": 2});
+    let j = post(&app(), "/quadmesh", rq.to_string()).await.ok_json();
+    let so = &j["diagnostics"]["second_order"];
+    assert_eq!(so["straightened"], 0, "{so}");
+    // the chords stay within 0.01 h of their curve (input::dxf::SAGITTA_REL)
+    let band = 0.02 * h;
+    let (mut checked, mut worst_radius, mut worst_split) = (0, 0.0f64, 0.0f64);
+    let mut straight_edges = 0;
+    let straight = |p: [f64; 2], &(k, v, lo, hi): &Side| {
+        (p[k] - v).abs() < 1e-9 && (lo..=hi).contains(&p[1 - k])
+    };
+    for [pa, pb, pm] in boundary_edges_with_mids(&j) {
+        if sides.iter().any(|s| straight(pa, s) && straight(pb, s)) {
+            let mid = [0.5 * (pa[0] + pb[0]), 0.5 * (pa[1] + pb[1])];
+            let off = (pm[0] - mid[0]).hypot(pm[1] - mid[1]);
+            assert!(off < 1e-12 * extent, "{pm:?} vs {mid:?}");
+            straight_edges += 1;
+            continue;
+        }
+        let Some(arc) = arcs.iter().find(|t| t.holds(pa, band) && t.holds(pb, band)) else {
+            continue;
+        };
+        checked += 1;
+        let off = ((pm[0] - arc.c[0]).hypot(pm[1] - arc.c[1]) - arc.r).abs();
+        worst_radius = worst_radius.max(off);
+        // the node between the ends, halfway in angle
+        let (da, db) = (turn(arc.c, pa, pm), turn(arc.c, pm, pb));
+        assert!(
+            da * db > 0.0,
+            "{pm:?} not between {pa:?} and {pb:?}: {da} {db}"
+        );
+        worst_split = worst_split.max((da - db).abs());
+    }
+    eprintln!(
+        "{checked} boundary mid-side nodes on arcs: farthest {worst_radius:e} from the circle, {worst_split:e} rad \
+         from the angular midpoint; {straight_edges} on straight sides"
+    );
+    assert!(checked >= 60, "{checked} boundary edges on the arcs");
+    assert!(straight_edges >= 40, "{straight_edges} on the lines");
+    assert!(
+        worst_radius <= 1e-9 * extent,
+        "a node {worst_radius:e} off its circle"
+    );
+    assert!(
+        worst_split <= 1e-9,
+        "a node {worst_split:e} rad off the angular midpoint"
+    );
 }
 
 #[tokio::test]

@@ -1,5 +1,6 @@
 //! What the pipeline's stages share about one request: the job, the server's limits, the meshed answer.
 
+use crate::input::curves::BoundaryCurves;
 use crate::io::{Export, NamedChain};
 use crate::request::{Element, Geometry, MeshSettings, Pt};
 
@@ -55,4 +56,6 @@ pub struct Job<'a> {
     pub limits: &'a Limits,
     /// Keep the field and uv pictures for an SVG preview.
     pub overlays: bool,
+    /// The exact curves the polygon's loops were flattened from (DXF input), for order 2's boundary nodes.
+    pub curves: Option<&'a BoundaryCurves>,
 }

@@ -18,6 +18,7 @@ pub use job::{Job, Limits, Meshed};
 
 use crate::baseline::tri_split::tri_split;
 use crate::budget::{Budget, Stage};
+use crate::input::curves::BoundaryCurves;
 use crate::input::dxf;
 use crate::problem::{Problem, ProblemKind, Result};
 use crate::request::{Algorithm, Element, Geometry, MeshRequest, MeshSettings};
@@ -47,6 +48,7 @@ pub fn mesh_with(
         settings: &settings,
         limits,
         overlays,
+        curves: drawing.as_ref().map(|d| &d.0.curves),
     };
     // the polygon's problems point into fields a DXF request does not have
     run(&job, budget).map_err(|p| match &drawing {
@@ -66,13 +68,17 @@ fn run(job: &Job<'_>, budget: &Budget) -> Result<Meshed> {
         Ending::Answer(m) => *m,
         Ending::Fallback(f) => baseline(job, *f, timer, budget)?,
     };
-    fem_extras(&mut m, job.settings)?;
+    fem_extras(&mut m, job.settings, job.curves)?;
     Ok(m)
 }
 
 /// The finite-element options: the element an `inp` deck names (axisymmetric needs x >= 0: x is the radius) and
-/// order 2's mid-side nodes.
-fn fem_extras(m: &mut Meshed, settings: &MeshSettings) -> Result<()> {
+/// order 2's mid-side nodes (on the drawing's curves for DXF input).
+fn fem_extras(
+    m: &mut Meshed,
+    settings: &MeshSettings,
+    curves: Option<&BoundaryCurves>,
+) -> Result<()> {
     m.element = settings.element;
     if settings.element == Element::Axisymmetric {
         let min_x = m
@@ -91,7 +97,7 @@ fn fem_extras(m: &mut Meshed, settings: &MeshSettings) -> Result<()> {
         }
     }
     if settings.order == 2 {
-        second_order::elevate(m);
+        second_order::elevate(m, curves);
     }
     Ok(())
 }

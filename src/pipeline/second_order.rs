@@ -18,6 +18,7 @@
 //! boundary moves rigidly or scales uniformly per edge, the plain midpoint for interior edges.
 
 use super::job::Meshed;
+use crate::input::curves::{BoundaryCurves, LoopCurves};
 use crate::request::diagnostics::SecondOrderDiagnostics;
 use crate::request::Pt;
 use std::collections::HashMap;
@@ -160,33 +161,106 @@ impl<'a> Polyline<'a> {
         }
         best.map(|(_, s, i)| (s, i))
     }
-    /// The point at arc length s (wrapped for closed polylines).
-    fn at(&self, s: f64) -> Pt {
+    /// The arc length s wrapped into the polyline (closed) or clamped to it (open).
+    fn wrap(&self, s: f64) -> f64 {
         let len = self.length();
-        let s = if self.closed && len > 0.0 {
+        if self.closed && len > 0.0 {
             s.rem_euclid(len)
         } else {
             s.clamp(0.0, len)
-        };
+        }
+    }
+    /// The segment holding arc length s (wrapped) and the fraction along it.
+    fn position(&self, s: f64) -> (usize, f64) {
+        let s = self.wrap(s);
         let i = self
             .cum
             .partition_point(|&c| c <= s)
             .saturating_sub(1)
             .min(self.segments().saturating_sub(1));
-        let (a, b) = (self.pts[i], self.pts[(i + 1) % self.pts.len()]);
         let l = self.cum[i + 1] - self.cum[i];
         let t = if l > 0.0 {
             ((s - self.cum[i]) / l).clamp(0.0, 1.0)
         } else {
             0.0
         };
+        (i, t)
+    }
+    /// The segment among `first..last` holding arc length s (not wrapped: s is clamped to those segments) and
+    /// the fraction along it.
+    fn position_in(&self, s: f64, first: usize, last: usize) -> (usize, f64) {
+        let i = self
+            .cum
+            .partition_point(|&c| c <= s)
+            .saturating_sub(1)
+            .clamp(first, last.max(first + 1) - 1);
+        let l = self.cum[i + 1] - self.cum[i];
+        let t = if l > 0.0 {
+            ((s - self.cum[i]) / l).clamp(0.0, 1.0)
+        } else {
+            0.0
+        };
+        (i, t)
+    }
+    /// The point at arc length s (wrapped for closed polylines).
+    fn at(&self, s: f64) -> Pt {
+        let (i, t) = self.position(s);
+        let (a, b) = (self.pts[i], self.pts[(i + 1) % self.pts.len()]);
         [a[0] + t * (b[0] - a[0]), a[1] + t * (b[1] - a[1])]
     }
 }
 
-/// The mid-side node positions of a chain's edges on its input polyline: (edge ends, position).
-fn chain_mids(verts: &[Pt], chain: &crate::io::NamedChain, h: f64) -> Vec<((u32, u32), Pt)> {
+/// The mid-side node on the exact source curve of a boundary edge, when both its ends lie on one curve piece of
+/// the loop (None: the polyline's node stands). `s0 <= s1` are the ends' unwrapped arc lengths along the loop's
+/// polyline, `p0`, `p1` the ends themselves, `tol` the location tolerance. Each end's parameter is interpolated
+/// along its chord and projected onto the curve (`CurvePiece::project`); the node is the curve point at the mean
+/// of the two parameters. A piece spanning the whole loop (a full circle) is periodic: an edge across the loop's
+/// first vertex continues its parameter by the piece's span.
+fn curve_mid(
+    poly: &Polyline<'_>,
+    lc: &LoopCurves,
+    (s0, s1): (f64, f64),
+    (p0, p1): (Pt, Pt),
+    tol: f64,
+) -> Option<Pt> {
+    let len = poly.length();
+    let mid = poly.wrap(0.5 * (s0 + s1));
+    let piece = lc.piece_of_segment(poly.position(mid).0)?;
+    let last = piece.first + piece.segments();
+    let whole = piece.first == 0 && last == poly.segments();
+    let (a, b) = (poly.cum[piece.first], *poly.cum.get(last)?);
+    // the ends relative to the midpoint's turn of the loop
+    let half = 0.5 * (s1 - s0);
+    let (e0, e1) = (mid - half, mid + half);
+    if !whole && (e0 < a - tol || e1 > b + tol) {
+        return None;
+    }
+    // the parameter at arc length s of the piece (s beyond the loop's ends: the next or previous turn)
+    let param = |s: f64| {
+        let turns = if whole && len > 0.0 {
+            (s / len).floor()
+        } else {
+            0.0
+        };
+        let (g, f) = poly.position_in(s - turns * len, piece.first, last);
+        turns * piece.span() + piece.param_on_segment(g - piece.first, f)
+    };
+    let t0 = piece.project(p0, param(e0));
+    let t1 = piece.project(p1, param(e1));
+    Some(piece.eval(0.5 * (t0 + t1)))
+}
+
+/// The mid-side node positions of a chain's edges on its input polyline, or on its exact curves when given:
+/// (edge ends, position).
+fn chain_mids(
+    verts: &[Pt],
+    chain: &crate::io::NamedChain,
+    curves: Option<&LoopCurves>,
+    h: f64,
+) -> Vec<((u32, u32), Pt)> {
     let poly = Polyline::new(&chain.input, chain.closed);
+    // the curves of a closed chain whose polyline they were flattened into
+    let curves = curves.filter(|c| chain.closed && c.points == chain.input.len());
     let tol = ON_POLYLINE_REL * h;
     let mut hint = 0;
     let mut located: Vec<Option<f64>> = Vec::with_capacity(chain.vertices.len());
@@ -210,7 +284,7 @@ fn chain_mids(verts: &[Pt], chain: &crate::io::NamedChain, h: f64) -> Vec<((u32,
     for i in 0..edges {
         let j = (i + 1) % n;
         let (u, v) = (chain.vertices[i], chain.vertices[j]);
-        let (Some(su), Some(sv), Some(pu), Some(pv)) = (
+        let (Some(su), Some(sv), Some(&pu), Some(&pv)) = (
             located[i],
             located[j],
             verts.get(u as usize),
@@ -226,13 +300,19 @@ fn chain_mids(verts: &[Pt], chain: &crate::io::NamedChain, h: f64) -> Vec<((u32,
         if d.abs() > MAX_ARC_OVER_CHORD * chord {
             continue;
         }
-        out.push(((u, v), poly.at(su + 0.5 * d)));
+        let ends = if d >= 0.0 {
+            ((su, su + d), (pu, pv))
+        } else {
+            ((su + d, su), (pv, pu))
+        };
+        let on_curve = curves.and_then(|c| curve_mid(&poly, c, ends.0, ends.1, tol));
+        out.push(((u, v), on_curve.unwrap_or_else(|| poly.at(su + 0.5 * d))));
     }
     out
 }
 
 /// Adds the mid-side nodes to a meshed answer (see the module header) and reports what it did.
-pub fn elevate(m: &mut Meshed) {
+pub fn elevate(m: &mut Meshed, curves: Option<&BoundaryCurves>) {
     let a = &mut m.answer;
     let nv = a.vertices.len();
     let mut index: HashMap<(u32, u32), u32> = HashMap::with_capacity(2 * a.quads.len());
@@ -253,8 +333,10 @@ pub fn elevate(m: &mut Meshed) {
     // offset of each mid node from its chord midpoint
     let mut offset: Vec<Pt> = vec![[0.0, 0.0]; ends.len()];
     let h = a.diagnostics.target_edge_length;
-    for c in &m.chains {
-        for ((u, v), p) in chain_mids(&a.vertices, c, h) {
+    for (ci, c) in m.chains.iter().enumerate() {
+        // the chains start with the loops, outer then holes, as the curves do
+        let lc = curves.and_then(|b| b.loops.get(ci));
+        for ((u, v), p) in chain_mids(&a.vertices, c, lc, h) {
             let Some(&k) = index.get(&(u.min(v), u.max(v))) else {
                 continue;
             };
@@ -391,7 +473,7 @@ mod tests {
             input: pts.clone(),
         };
         let verts = vec![[0.5, 0.0], [1.0, 0.5], [0.0, 1.0]];
-        let mids = chain_mids(&verts, &chain, 1.0);
+        let mids = chain_mids(&verts, &chain, None, 1.0);
         assert_eq!(mids[0], ((0, 1), [1.0, 0.0]));
         // the closing edge 2 -> 0 wraps around the start of the loop
         assert_eq!(mids[2], ((2, 0), [0.0, 0.25]));
@@ -429,7 +511,7 @@ mod tests {
     #[test]
     fn boundary_mids_follow_the_polyline_unless_the_quad_folds() {
         let mut m = unit_quad([0.5, -0.2]);
-        elevate(&mut m);
+        elevate(&mut m, None);
         let a = &m.answer;
         assert_eq!(a.mid_nodes, vec![[4, 5, 6, 7]]);
         assert_eq!(a.vertices.len(), 8);
@@ -442,11 +524,87 @@ mod tests {
         assert_eq!(a.quads8(), Some(vec![[0, 1, 2, 3, 4, 5, 6, 7]]));
 
         let mut m = unit_quad([0.5, 1.25]);
-        elevate(&mut m);
+        elevate(&mut m, None);
         let d = m.answer.diagnostics.second_order.clone().unwrap();
         assert_eq!((d.curved, d.straightened), (1, 1));
         assert_eq!(m.answer.vertices[4], [0.5, 0.0]);
         assert!((d.min_gauss_jacobian_rel - 1.0).abs() < 1e-12);
+    }
+
+    /// A unit circle flattened into 8 chords (one full-turn piece), meshed by one quad on its vertices at 0°, 45°,
+    /// 180° and 270°: every mid-side node goes onto the circle at its edge's angular midpoint, the edge from 270°
+    /// to 0° across the loop's first vertex too; without the curves the 0°–45° node is the chord's midpoint.
+    #[test]
+    fn boundary_mids_go_onto_the_source_circle() {
+        use crate::input::curves::CurvePiece;
+        use crate::input::dxf::curve::Shape;
+        use std::f64::consts::{FRAC_PI_4, PI, TAU};
+        let at = |a: f64| [a.cos(), a.sin()];
+        let input: Vec<Pt> = (0..8).map(|k| at(k as f64 * FRAC_PI_4)).collect();
+        let corners = [0, 1, 4, 6];
+        let vertices: Vec<Pt> = corners.iter().map(|&k| input[k]).collect();
+        let mut answer = crate::io::testutil::answer(
+            "disc",
+            vertices,
+            vec![[0, 1, 2, 3]],
+            vec![vec![0, 1, 2, 3]],
+            vec![],
+        );
+        answer.diagnostics.target_edge_length = 1.0;
+        let mesh = Meshed {
+            answer,
+            overlays: None,
+            chains: vec![NamedChain {
+                name: "outer".into(),
+                closed: true,
+                vertices: vec![0, 1, 2, 3],
+                input,
+            }],
+            corners: vec![],
+            scaled_jacobian: vec![1.0],
+            irregular: vec![],
+            element: Default::default(),
+        };
+        let curves = BoundaryCurves {
+            loops: vec![LoopCurves {
+                points: 8,
+                pieces: vec![CurvePiece {
+                    first: 0,
+                    params: (0..=8).map(|k| k as f64 * FRAC_PI_4).collect(),
+                    shape: Shape::Arc {
+                        c: [0.0, 0.0],
+                        r: 1.0,
+                        a0: 0.0,
+                        sweep: TAU,
+                    },
+                }],
+            }],
+        };
+        let mut m = mesh.clone();
+        elevate(&mut m, Some(&curves));
+        let expect = [PI / 8.0, 0.5 * (FRAC_PI_4 + PI), 1.25 * PI, 1.75 * PI];
+        for (f, a) in expect.into_iter().enumerate() {
+            let p = m.answer.vertices[4 + f];
+            assert!(
+                (p[0] - a.cos()).abs() < 1e-12 && (p[1] - a.sin()).abs() < 1e-12,
+                "{f}: {p:?}"
+            );
+        }
+        let d = m.answer.diagnostics.second_order.clone().unwrap();
+        assert_eq!((d.curved, d.straightened), (4, 0));
+        // a loop of another vertex count is not the one the curves were flattened into: the polyline's node
+        let mut other = curves.clone();
+        other.loops[0].points = 9;
+        let chord_mid = [0.5 * (1.0 + 0.5f64.sqrt()), 0.5 * 0.5f64.sqrt()];
+        for c in [None, Some(&other)] {
+            let mut m = mesh.clone();
+            elevate(&mut m, c);
+            let p = m.answer.vertices[4];
+            assert!(
+                (p[0] - chord_mid[0]).abs() < 1e-12 && (p[1] - chord_mid[1]).abs() < 1e-12,
+                "{p:?}"
+            );
+        }
     }
 
     #[test]

@@ -55,6 +55,20 @@ pub struct Tol {
     pub turn: f64,
 }
 
+/// A flattened curve: its points from start to end and the curve parameter of each.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct Flat {
+    pub points: Vec<P2>,
+    pub params: Vec<f64>,
+}
+
+impl Flat {
+    fn push(&mut self, p: P2, t: f64) {
+        self.points.push(p);
+        self.params.push(t);
+    }
+}
+
 /// Out of point budget while flattening (the caller turns it into a size problem).
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub struct OverBudget;
@@ -153,17 +167,27 @@ impl Shape {
 
     /// Points from the start to the end, both included, under `tol`; `budget` counts down the points left.
     pub fn flatten(&self, tol: &Tol, budget: &mut usize) -> Result<Vec<P2>, OverBudget> {
-        let mut out = vec![self.start()];
+        self.flatten_with_params(tol, budget).map(|f| f.points)
+    }
+
+    /// `flatten`, with the curve parameter of every point (`eval` of it is the point: a flattened point lies on
+    /// the curve).
+    pub fn flatten_with_params(&self, tol: &Tol, budget: &mut usize) -> Result<Flat, OverBudget> {
+        let (t_start, t_end) = self.range();
+        let mut out = Flat {
+            points: vec![self.start()],
+            params: vec![t_start],
+        };
         match self {
-            Shape::Line { b, .. } => out.push(*b),
+            Shape::Line { b, .. } => out.push(*b, t_end),
             Shape::Arc { c, r, a0, sweep } => {
                 let n = arc_pieces(*r, sweep.abs(), tol);
                 take(budget, n)?;
                 for k in 1..n {
                     let t = a0 + sweep * k as f64 / n as f64;
-                    out.push([c[0] + r * t.cos(), c[1] + r * t.sin()]);
+                    out.push([c[0] + r * t.cos(), c[1] + r * t.sin()], t);
                 }
-                out.push(self.end());
+                out.push(self.end(), t_end);
             }
             Shape::Ellipse { t0, sweep, .. } => {
                 // quarter turns of the parameter start the bisection: a chord then never spans a half ellipse
@@ -194,12 +218,51 @@ impl Shape {
         Ok(out)
     }
 
+    /// The parameter of the curve point nearest p, or of a point close to it, near the parameter `near`: a
+    /// circle's angle of p about the centre and an ellipse's angle of p in its axes' frame (exact for a point on
+    /// the curve; a point on a chord maps into the chord's parameter interval), each the turn closest to `near`;
+    /// a line's projection; a spline keeps `near` (its caller interpolated it between flattened points).
+    pub fn project(&self, p: P2, near: f64) -> f64 {
+        let nearest_turn = |a: f64| near + (a - near + PI).rem_euclid(TAU) - PI;
+        match self {
+            Shape::Line { a, b } => {
+                let ab = geom::sub(*b, *a);
+                let l2 = geom::dot(ab, ab);
+                if l2 > 0.0 {
+                    geom::dot(geom::sub(p, *a), ab) / l2
+                } else {
+                    near
+                }
+            }
+            Shape::Arc { c, .. } => {
+                let q = geom::sub(p, *c);
+                if q == [0.0, 0.0] {
+                    near
+                } else {
+                    nearest_turn(q[1].atan2(q[0]))
+                }
+            }
+            Shape::Ellipse { c, u, v, .. } => {
+                // p - c = cos t·u + sin t·v, solved for (cos t, sin t) up to their common length
+                let q = geom::sub(p, *c);
+                let (co, si) = (geom::cross(q, *v), geom::cross(*u, q));
+                if geom::cross(*u, *v) == 0.0 || (co == 0.0 && si == 0.0) {
+                    near
+                } else {
+                    let s = geom::cross(*u, *v).signum();
+                    nearest_turn((s * si).atan2(s * co))
+                }
+            }
+            Shape::Spline { .. } => near,
+        }
+    }
+
     fn bisect_between(
         &self,
         ts: &[f64],
         tol: &Tol,
         budget: &mut usize,
-        out: &mut Vec<P2>,
+        out: &mut Flat,
     ) -> Result<(), OverBudget> {
         for w in ts.windows(2) {
             let (pa, pb) = (self.eval(w[0]), self.eval(w[1]));
@@ -218,14 +281,14 @@ impl Shape {
         pb: P2,
         tol: &Tol,
         budget: &mut usize,
-        out: &mut Vec<P2>,
+        out: &mut Flat,
         depth: u32,
     ) -> Result<(), OverBudget> {
         let tm = 0.5 * (ta + tb);
         let pm = self.eval(tm);
         if depth >= MAX_DEPTH || self.chord_ok(ta, tb, pa, pb, pm, tol) {
             take(budget, 1)?;
-            out.push(pb);
+            out.push(pb, tb);
             return Ok(());
         }
         self.bisect(ta, tm, pa, pm, tol, budget, out, depth + 1)?;

@@ -7,8 +7,9 @@
 //! fine chords, located at the crossing), a loop's parent is the smallest loop around it, even depths are outer
 //! boundaries and odd depths their holes. A region is one outer boundary with its holes.
 
-use super::curve::Tol;
+use super::curve::{Flat, Shape, Tol};
 use super::read::Piece;
+use crate::input::curves::{CurvePiece, LoopCurves};
 use crate::mesh::geom::{self, Contact, P2};
 use std::collections::HashMap;
 
@@ -108,11 +109,13 @@ pub fn assemble(pieces: &[Piece], tol: f64) -> Result<Vec<Loop>, Vec<Gap>> {
     Ok(loops)
 }
 
-/// A loop's polyline and, per point, the piece whose chord starts there.
+/// A loop's polyline, per point the piece whose chord starts there, and its curved pieces with their parameters.
 #[derive(Debug, Clone)]
 pub struct FineLoop {
     pub points: Vec<P2>,
     pub piece_of: Vec<usize>,
+    /// The loop's curves (every piece but the straight ones), in loop order.
+    pub curves: LoopCurves,
 }
 
 /// Flattens a loop under `tol` (closing point not repeated). Err: out of point budget.
@@ -125,16 +128,31 @@ pub fn flatten_loop(
     let mut out = FineLoop {
         points: Vec::new(),
         piece_of: Vec::new(),
+        curves: LoopCurves::default(),
     };
     for &(i, rev) in &l.pieces {
-        let mut pts = pieces[i].shape.flatten(tol, budget)?;
+        let shape = &pieces[i].shape;
+        let Flat {
+            points: mut pts,
+            mut params,
+        } = shape.flatten_with_params(tol, budget)?;
         if rev {
             pts.reverse();
+            params.reverse();
         }
+        // the piece's last point is the next piece's first (or the loop's first): kept once
         pts.pop();
+        if !matches!(shape, Shape::Line { .. }) {
+            out.curves.pieces.push(CurvePiece {
+                first: out.points.len(),
+                params,
+                shape: shape.clone(),
+            });
+        }
         out.piece_of.extend(std::iter::repeat_n(i, pts.len()));
         out.points.extend(pts);
     }
+    out.curves.points = out.points.len();
     Ok(out)
 }
 

@@ -20,6 +20,7 @@ pub mod read;
 #[cfg(test)]
 mod tests;
 
+use crate::input::curves::BoundaryCurves;
 use crate::mesh::geom::{self, P2};
 use crate::problem::{Problem, ProblemKind, Result};
 use curve::Tol;
@@ -60,13 +61,15 @@ pub struct Choice<'a> {
     pub max_points: usize,
 }
 
-/// One region of a drawing as a polygon.
+/// One region of a drawing as a polygon, with the exact curves its loops were flattened from.
 #[derive(Debug, Clone, PartialEq)]
 pub struct DxfSection {
     pub outer: Vec<P2>,
     pub holes: Vec<Vec<P2>>,
     /// The h the curves were flattened for.
     pub h: f64,
+    /// Per loop (outer, then the holes in order) its curved pieces and their parameters at its vertices.
+    pub curves: BoundaryCurves,
 }
 
 /// The section of a DXF drawing: parse, read, assemble, nest, choose, flatten.
@@ -138,7 +141,7 @@ pub fn section(content: &str, choice: &Choice<'_>) -> Result<DxfSection> {
     let mut budget = choice.max_points;
     let mut flat = |i: usize| {
         loops::flatten_loop(&loops[i], &pieces, &tol, &mut budget)
-            .map(|f| f.points)
+            .map(|f| (f.points, f.curves))
             .map_err(|_| {
                 too_many(
                     choice.max_points,
@@ -147,13 +150,22 @@ pub fn section(content: &str, choice: &Choice<'_>) -> Result<DxfSection> {
                 )
             })
     };
-    let outer = flat(r.outer)?;
-    let holes = r
-        .holes
-        .iter()
-        .map(|&i| flat(i))
-        .collect::<Result<Vec<_>>>()?;
-    Ok(DxfSection { outer, holes, h })
+    let (outer, outer_curves) = flat(r.outer)?;
+    let mut curves = BoundaryCurves {
+        loops: vec![outer_curves],
+    };
+    let mut holes = Vec::with_capacity(r.holes.len());
+    for &i in &r.holes {
+        let (points, c) = flat(i)?;
+        holes.push(points);
+        curves.loops.push(c);
+    }
+    Ok(DxfSection {
+        outer,
+        holes,
+        h,
+        curves,
+    })
 }
 
 /// The drawing, or a 422 naming the parser's reason. The parser is third-party code on untrusted text: a panic in

@@ -440,6 +440,7 @@ fn polygon_problems_move_to_the_content() {
         outer: vec![[0.0, 0.0], [1.0, 0.0], [1.0, 1.0]],
         holes: vec![vec![[0.5, 0.2], [0.6, 0.2], [0.6, 0.3]]],
         h: 0.1,
+        curves: Default::default(),
     };
     let p = Problem::at(ProblemKind::InvalidGeometry, "/geometry/holes/0/1", "x");
     let q = relocate(p, &s);
@@ -581,4 +582,90 @@ fn a_header_date_out_of_range_does_not_reach_the_parser() {
         max_points: 100_000,
     };
     let _ = section(&text, &choice);
+}
+
+/// Every curved piece of a section's loops names its polyline vertices by their curve parameters (the vertex is
+/// the curve's point there), monotone along the piece, for a circle, an ellipse, bulge arcs and a rational spline
+/// walked backwards; a point on a chord projects into its chord's parameter interval.
+#[test]
+fn curve_pieces_carry_the_parameters_of_their_vertices() {
+    let mut ents = square("A", -10.0, -10.0, 20.0);
+    ents.push(circle("C1", [-5.0, -5.0], 2.0));
+    let (a, b) = (2.0 / 2f64.sqrt(), 2.0 / 2f64.sqrt());
+    ents.push(format!(
+        "0\nELLIPSE\n5\nE1\n100\nAcDbEntity\n8\n0\n100\nAcDbEllipse\n10\n5\n20\n5\n30\n0\n11\n{a}\n21\n{b}\n31\n0\n\
+         40\n0.5\n41\n0\n42\n{}\n",
+        2.0 * PI
+    ));
+    ents.push(lwpolyline(
+        "2F",
+        &[
+            (2.0, -6.0, 0.0),
+            (6.0, -6.0, 1.0),
+            (6.0, -4.0, 0.0),
+            (2.0, -4.0, 1.0),
+        ],
+    ));
+    let w = 0.5f64.sqrt();
+    let quarter = vec![
+        // the line first, upwards: the loop then walks the spline from its end to its start
+        line("B1", [0.0, 0.0], [0.0, 10.0]),
+        format!(
+            "0\nSPLINE\n5\n51\n100\nAcDbEntity\n8\n0\n100\nAcDbSpline\n70\n4\n71\n2\n72\n6\n73\n3\n\
+             40\n0\n40\n0\n40\n0\n40\n1\n40\n1\n40\n1\n41\n1\n41\n{w}\n41\n1\n\
+             10\n10\n20\n0\n30\n0\n10\n10\n20\n10\n30\n0\n10\n0\n20\n10\n30\n0\n"
+        ),
+        line("B2", [10.0, 0.0], [0.0, 0.0]),
+    ];
+    let mut c = choice();
+    c.target_edge_length = Some(1.0);
+    for (ents, pieces) in [(ents, 1 + 1 + 2), (quarter, 1)] {
+        let s = section(&dxf(&ents), &c).expect("a section");
+        let loops: Vec<&Vec<P2>> = std::iter::once(&s.outer).chain(&s.holes).collect();
+        assert_eq!(s.curves.loops.len(), loops.len());
+        let mut seen = 0;
+        for (pts, lc) in loops.into_iter().zip(&s.curves.loops) {
+            assert_eq!(lc.points, pts.len());
+            assert!(lc
+                .pieces
+                .windows(2)
+                .all(|w| w[0].first + w[0].segments() <= w[1].first));
+            for p in &lc.pieces {
+                seen += 1;
+                assert!(p.segments() >= 2, "{}", p.segments());
+                let dir = p.span().signum();
+                assert!(p.params.windows(2).all(|w| (w[1] - w[0]) * dir > 0.0));
+                for (k, &t) in p.params.iter().enumerate() {
+                    let v = pts[(p.first + k) % pts.len()];
+                    assert!(
+                        geom::dist(p.eval(t), v) < 1e-9,
+                        "{k}: {:?} vs {v:?}",
+                        p.eval(t)
+                    );
+                }
+                for k in 0..p.segments() {
+                    let (a, b) = (
+                        pts[(p.first + k) % pts.len()],
+                        pts[(p.first + k + 1) % pts.len()],
+                    );
+                    let t = p.project(geom::lerp(a, b, 0.3), p.param_on_segment(k, 0.3));
+                    let (lo, hi) = (
+                        p.params[k].min(p.params[k + 1]),
+                        p.params[k].max(p.params[k + 1]),
+                    );
+                    assert!(
+                        t >= lo - 1e-12 && t <= hi + 1e-12,
+                        "{t} outside [{lo}, {hi}]"
+                    );
+                }
+            }
+        }
+        assert_eq!(seen, pieces);
+        if pieces == 1 {
+            assert!(
+                s.curves.loops[0].pieces[0].span() < 0.0,
+                "the spline walked backwards"
+            );
+        }
+    }
 }
