@@ -1,7 +1,8 @@
 //! The one library call the CLI and the service share: request → validated, meshed, checked answer.
 //!
 //! `mesh` resolves the options once (`MeshSettings`), reads a DXF drawing into the polygon of its chosen region
-//! (`input::dxf`, flattened for the h the mesh will use), runs the quadcover search (`strategy`) when quadcover is
+//! (`input::dxf`, flattened for the h the mesh will use; its exact curves ride along in the `Job` for order 2's
+//! boundary nodes, `second_order`), runs the quadcover search (`strategy`) when quadcover is
 //! asked for, and otherwise — or when the search found no valid mesh — the tri-split baseline, whose answer says
 //! why (`diagnostics.fallback_reason`). Every returned mesh has passed `finish::validate_quads`.
 

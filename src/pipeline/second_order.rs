@@ -2,11 +2,18 @@
 //!
 //! One mid-side node per unique quad edge, appended after the corner vertices (so corner indices, the quality
 //! figures and the boundary chains stay those of the 4-node mesh). An interior edge's node is its chord midpoint.
-//! A boundary or feature edge's node goes onto the chain's input polyline: both end vertices are located on the
-//! polyline by arc length (the search starts where the previous vertex was found, so a chain costs about its
-//! length), and the node is the polyline point halfway between them in arc length (on the chord when both ends
-//! lie on one input segment). An edge whose ends are further apart along the polyline than
-//! `MAX_ARC_OVER_CHORD` times their distance does not follow it there and keeps the chord midpoint.
+//! A boundary or feature edge's node goes onto the input boundary: both end vertices are located on the chain's
+//! input polyline by arc length (the search starts where the previous vertex was found, so a chain costs about
+//! its length). An edge whose ends are further apart along the polyline than `MAX_ARC_OVER_CHORD` times their
+//! distance does not follow it there and keeps the chord midpoint. Otherwise:
+//! - DXF input (`BoundaryCurves`: per loop the exact curves its polyline was flattened from, with the curve
+//!   parameter at each polyline vertex): when both ends lie on one curve piece, each end's parameter is
+//!   interpolated along its chord and projected onto the curve (a circle's angle, an ellipse's angle in its axes'
+//!   frame; a spline keeps the interpolated one), and the node is the curve point at the mean of the two (for an
+//!   arc, the angular midpoint on the radius). A full circle, ellipse or closed spline spanning its loop is
+//!   periodic across the loop's first vertex.
+//! - Else (polygon and mesh input, LINEs, an edge across the join of two entities) the node is the polyline point
+//!   halfway between the ends in arc length (on the chord when both ends lie on one input segment).
 //!
 //! Invariant (checked): every 8-node quad's Jacobian determinant is > 0 at its 2×2 and 3×3 Gauss points. A quad
 //! that fails gets its curved mid-side nodes put back on the chord; with straight edges the map is the bilinear

@@ -192,7 +192,8 @@ pub struct SecondOrderDiagnostics {
     /// Mid-side nodes added (vertices after the corner vertices).
     #[schema(example = 2100)]
     pub mid_nodes: usize,
-    /// Mid-side nodes of boundary and feature edges moved onto the input polyline (off the chord).
+    /// Mid-side nodes of boundary and feature edges moved off the chord: onto the input polyline, or for DXF input
+    /// onto the drawing's exact curve.
     #[schema(example = 40)]
     pub curved: usize,
     /// Of those, the ones put back on the chord because an element's Jacobian at a Gauss point was <= 0 there.

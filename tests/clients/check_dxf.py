@@ -2,7 +2,10 @@
 """DXF input with drawings another program wrote: ezdxf writes DXF versions of shared shapes with real curve
 entities, the quadmesh CLI meshes them, and every boundary vertex of the answer must lie within 0.05 h of the true
 curve (h: the answer's diagnostics.target_edge_length) in a quadcover mesh, and only the sharp joins between
-entities are corners (tangent joins of arcs and lines are not).
+entities are corners (tangent joins of arcs and lines are not). With options.order 2 (a request file holding the
+drawing) the corner vertices are those of the order-1 mesh, and every boundary mid-side node whose edge's ends lie
+on one entity is on that entity's exact curve (within 1e-9 of the drawing's extent for lines, arcs, circles and
+bulges; within 1e-5 h of a dense polyline of an ellipse or a spline), between the edge's ends.
 
 Usage: python3 tests/clients/check_dxf.py QUADMESH_BIN OUT_DIR
 
@@ -38,6 +41,16 @@ except ImportError as e:  # pragma: no cover
 TOL_REL = 0.05
 # points per curve when a curve's distance is measured to a dense polyline (its chord error is far below 0.05 h)
 DENSE = 20000
+# order 2: a mid-side node on a line, arc, circle or bulge lies this close to it (fraction of the drawing's extent:
+# rounding only; the flattened polyline's midpoint is off by up to the chords' sagitta, 0.01 h)
+MID_EXACT_REL = 1e-9
+# order 2: ... and this close to the dense polyline of an ellipse or a spline (fraction of h: that polyline's own
+# chord error is below 1e-6 h here)
+MID_DENSE_REL = 1e-5
+# a vertex within this fraction of h of an entity lies on its flattened chords (their sagitta is at most 0.01 h)
+ON_BAND_REL = 0.02
+# angle and parameter slack when telling whether a vertex lies inside an entity's range (rounding only)
+RANGE_EPS = 1e-9
 
 
 def seg_dist(p, a, b):
@@ -53,6 +66,24 @@ def polyline_dist(p, pts):
     for a, b in zip(pts[:-1], pts[1:]):
         d = np.minimum(d, seg_dist(p, a, b))
     return d
+
+
+def on_segment(p, a, b, band):
+    """Do points p lie within band of segment ab, their projection inside it?"""
+    a, b = np.asarray(a, float), np.asarray(b, float)
+    ab = b - a
+    t = ((p - a) @ ab) / max(ab @ ab, 1e-300)
+    return (seg_dist(p, a, b) <= band) & (t >= -RANGE_EPS) & (t <= 1 + RANGE_EPS)
+
+
+def on_arc(p, c, r, a0, a1, band):
+    """Do points p lie within band of the circle, inside the counter-clockwise arc from a0 to a1 (degrees)?"""
+    q = p - np.asarray(c, float)
+    ang = np.degrees(np.arctan2(q[:, 1], q[:, 0]))
+    sweep = (a1 - a0) % 360.0 or 360.0
+    rel = (ang - a0) % 360.0
+    inside = (rel <= sweep + RANGE_EPS) | (rel >= 360.0 - RANGE_EPS)
+    return (np.abs(np.linalg.norm(q, axis=1) - r) <= band) & inside
 
 
 def arc_dist(p, c, r, a0, a1):
@@ -89,18 +120,23 @@ class Drawing:
         self.doc = ezdxf.new(version)
         self.msp = self.doc.modelspace()
         self.curves = []  # callables: points (n x 2) -> distances
+        self.on = []  # per curve, callables: (points, band) -> bool mask of the points on its flattened chords
+        self.exact = True  # every curve's distance is exact (no ellipse or spline)
 
     def line(self, a, b):
         self.msp.add_line(a, b)
         self.curves.append(lambda p, a=a, b=b: seg_dist(p, a, b))
+        self.on.append(lambda p, band, a=a, b=b: on_segment(p, a, b, band))
 
     def arc(self, c, r, a0, a1):
         self.msp.add_arc(c, r, a0, a1)
         self.curves.append(lambda p: arc_dist(p, c, r, a0, a1))
+        self.on.append(lambda p, band: on_arc(p, c, r, a0, a1, band))
 
     def circle(self, c, r):
         self.msp.add_circle(c, r)
         self.curves.append(lambda p: np.abs(np.linalg.norm(p - np.asarray(c, float), axis=1) - r))
+        self.on.append(lambda p, band: on_arc(p, c, r, 0.0, 360.0, band))
 
     def bulged(self, v, lw=True):
         """A closed polyline of (x, y, bulge): LWPOLYLINE, or a 2D POLYLINE (R12)."""
@@ -115,9 +151,11 @@ class Drawing:
             q = v[(i + 1) % len(v)][:2]
             if b == 0:
                 self.curves.append(lambda p, a=(x, y), q=q: seg_dist(p, a, q))
+                self.on.append(lambda p, band, a=(x, y), q=q: on_segment(p, a, q, band))
             else:
                 c, r, a0, a1 = bulge_arc((x, y), q, b)
                 self.curves.append(lambda p, c=c, r=r, a0=a0, a1=a1: arc_dist(p, c, r, a0, a1))
+                self.on.append(lambda p, band, c=c, r=r, a0=a0, a1=a1: on_arc(p, c, r, a0, a1, band))
 
     def ellipse(self, c, major, ratio):
         self.msp.add_ellipse(c, major_axis=major, ratio=ratio)
@@ -126,11 +164,15 @@ class Drawing:
         v = ratio * np.array([-u[1], u[0]])
         pts = np.asarray(c, float) + np.outer(np.cos(t), u) + np.outer(np.sin(t), v)
         self.curves.append(lambda p: polyline_dist(p, pts))
+        self.on.append(lambda p, band: polyline_dist(p, pts) <= band)
+        self.exact = False
 
     def spline(self, ctrl):
         s = self.msp.add_open_spline(ctrl, degree=3)
         pts = np.array([(v.x, v.y) for v in BSpline(s.control_points, order=4, knots=s.knots).approximate(DENSE)])
         self.curves.append(lambda p: polyline_dist(p, pts))
+        self.on.append(lambda p, band: polyline_dist(p, pts) <= band)
+        self.exact = False
 
     def distance(self, p):
         return np.min(np.vstack([f(p) for f in self.curves]), axis=0)
@@ -193,6 +235,57 @@ def drawings():
     return out
 
 
+def boundary_edges(a):
+    """(end, end, mid-side node) vertex indices of an order-2 answer's boundary edges."""
+    edges = {frozenset((c[k], c[(k + 1) % len(c)])) for c in a["boundary"] for k in range(len(c))}
+    out = []
+    for q in a["quads"]:
+        for f in range(4):
+            if frozenset((q[f], q[(f + 1) % 4])) in edges:
+                out.append((q[f], q[(f + 1) % 4], q[4 + f]))
+    return np.array(out, dtype=int).reshape(-1, 3)
+
+
+def check_order2(check, binary, name, d, h, path, first, out_dir):
+    """Order 2 of the drawing at `path`: corners as in the order-1 answer `first`, boundary mid-side nodes on the
+    exact curve of the entity that holds both ends of their edge."""
+    req = out_dir / f"{name}_order2_request.json"
+    req.write_text(json.dumps({"name": name, "geometry": {"type": "dxf", "content": path.read_text()},
+                               "options": {"target_edge_length": h, "order": 2}}))
+    ans = out_dir / f"{name}_order2.json"
+    run = subprocess.run([binary, "mesh", str(req), "-o", str(ans)], capture_output=True, text=True, timeout=300)
+    check(run.returncode == 0, f"{name} order 2: quadmesh mesh exits 0 {run.stderr.strip()[-300:]}")
+    if run.returncode != 0:
+        return
+    a = json.loads(ans.read_text())
+    v = np.asarray(a["vertices"], float)
+    v1 = np.asarray(first["vertices"], float)
+    q = np.asarray(a["quads"], int)
+    check(q.shape[1:] == (8,) and np.array_equal(v[: len(v1)], v1) and np.array_equal(q[:, :4], first["quads"]),
+          f"{name} order 2: {len(q)} 8-node quads on the order-1 corners")
+    hh = a["diagnostics"]["target_edge_length"]
+    e = boundary_edges(a)
+    ends = [v[e[:, 0]], v[e[:, 1]]]
+    band = ON_BAND_REL * hh
+    # per edge, the distance of its node to the entities holding both its ends (inf: none, the edge spans a join)
+    dist = np.full(len(e), np.inf)
+    for on, f in zip(d.on, d.curves):
+        both = on(ends[0], band) & on(ends[1], band)
+        if both.any():
+            dist[both] = np.minimum(dist[both], f(v[e[both, 2]]))
+    held = np.isfinite(dist)
+    lo, hi = v1.min(axis=0), v1.max(axis=0)
+    limit = MID_EXACT_REL * float(np.max(hi - lo)) if d.exact else MID_DENSE_REL * hh
+    worst = float(dist[held].max()) if held.any() else math.inf
+    check(held.sum() > len(e) // 2 and worst <= limit,
+          f"{name} order 2: {held.sum()} of {len(e)} boundary mid-side nodes on one entity's curve, farthest "
+          f"{worst:.3g} (limit {limit:.3g})")
+    m = v[e[:, 2]]
+    chord = np.linalg.norm(ends[1] - ends[0], axis=1)
+    between = (np.linalg.norm(m - ends[0], axis=1) < chord) & (np.linalg.norm(m - ends[1], axis=1) < chord)
+    check(bool(between[held].all()), f"{name} order 2: every such node between its edge's ends")
+
+
 def main():
     if len(sys.argv) != 3:
         print(__doc__)
@@ -229,6 +322,7 @@ def main():
         worst = float(dist.max()) / hh
         check(worst <= TOL_REL, f"{name}: {len(on)} boundary vertices, {len(a['quads'])} quads, farthest from the "
               f"true curves {worst:.4f} h (limit {TOL_REL} h)")
+        check_order2(check, binary, name, d, h, path, a, out_dir)
     print(f"{passed} passed, {failed} failed")
     return 1 if failed else 0
 

@@ -6,6 +6,8 @@
 //! along it: circular arcs are cut into equal chords (their points on the arc), elliptic arcs and splines are
 //! bisected adaptively in their parameter, a spline always keeps its knots (where a repeated knot makes a kink, the
 //! kink is a vertex). Straight segments are never cut: the triangulation samples them itself.
+//! `flatten_with_params` also gives each point's curve parameter, and `project` maps a point near the curve back
+//! to a parameter, so that later stages can place points on the exact curve (`input::curves`).
 
 use crate::mesh::geom::{self, P2};
 use std::f64::consts::{FRAC_PI_2, PI, TAU};

@@ -10,8 +10,12 @@
 //! (`SAGITTA_REL`), turning at most `MAX_TURN_DEG` or half the corner angle. Every entity end stays a polyline
 //! vertex, so the pipeline's corner rule sees the drawing's real turn where entities meet: a tangent join turns by
 //! half a chord's angle, a sharp one by its angle.
+//! Each loop's curved pieces are kept beside its polyline (`DxfSection::curves`, `input::curves`): the run of
+//! vertices each curve was flattened into and the curve parameter at each, for placing order 2's boundary nodes on
+//! the exact curve.
 //! Invariants of a `DxfSection`: loops closed, closing point not repeated, no two loops crossing at the fine
-//! flattening (the mesher's polygon validation checks the final one), at most `Choice::max_points` points.
+//! flattening (the mesher's polygon validation checks the final one), at most `Choice::max_points` points;
+//! `curves.loops` parallel to outer then holes, each piece's vertices the curve's points at its parameters.
 
 pub mod curve;
 pub mod loops;
