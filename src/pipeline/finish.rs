@@ -16,6 +16,50 @@ use crate::quality;
 use crate::request::diagnostics::{AttemptDiagnostics, FailureDiagnostics};
 use crate::request::{Algorithm, Diagnostics, MeshAnswer};
 
+/// A feature vertex further than this fraction of h from its input feature is off it: the chains' vertices are
+/// interpolated on the feature's own edges, so only rounding separates them.
+const ON_FEATURE_REL: f64 = 1e-9;
+
+/// The first feature defect: a feature whose chain is missing, or a chain vertex off its input feature.
+fn feature_defect(q: &QuadMesh, tm: &TriMesh) -> Option<Defect> {
+    if q.features.len() != tm.features.len() {
+        return Some(
+            format!(
+                "{} of {} features are quad chains",
+                q.features.len(),
+                tm.features.len()
+            )
+            .into(),
+        );
+    }
+    for (chain, feature) in q.features.iter().zip(&tm.features) {
+        for &v in chain {
+            let Some(&p) = q.verts.get(v as usize) else {
+                return Some(
+                    String::from("a feature chain names a vertex the mesh does not have").into(),
+                );
+            };
+            let off = feature
+                .windows(2)
+                .map(|w| {
+                    crate::mesh::geom::point_segment_distance(
+                        p,
+                        tm.verts[w[0] as usize],
+                        tm.verts[w[1] as usize],
+                    )
+                })
+                .fold(f64::INFINITY, f64::min);
+            if off.is_nan() || off > ON_FEATURE_REL * tm.h {
+                return Some(Defect {
+                    reason: "a feature vertex is off its feature".into(),
+                    at: Some(p),
+                });
+            }
+        }
+    }
+    None
+}
+
 /// Checks a quad mesh before it may be returned: Ok(Err(reason)) when it fails, Err(problem) when the budget ran
 /// out. Ok(Ok(hd)): valid, its boundary `hd`·h from the input boundary.
 pub fn validate_quads(
@@ -49,6 +93,9 @@ pub fn validate_quads(
                 at: Some(tm.verts[tc as usize]),
             }));
         }
+    }
+    if let Some(defect) = feature_defect(q, tm) {
+        return Ok(Err(defect));
     }
     let mesh_b: Vec<(P2, P2)> = topo
         .boundary_edges

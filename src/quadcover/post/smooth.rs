@@ -1,7 +1,7 @@
 //! Quality-monotone smoothing of the interior vertices of an extracted quad mesh: each vertex tries the
 //! parallelogram-rule average of its quads (and shorter steps towards it) and moves only when the worst scaled
-//! Jacobian of its quads improves, over the initial geometry and every step. Boundary vertices stay where
-//! extraction put them (on the input boundary). Moved vertices get a new (triangle, barycentric) origin so that
+//! Jacobian of its quads improves, over the initial geometry and every step. Boundary, feature and corner vertices
+//! stay where extraction put them (on the input's loops and feature curves). Moved vertices get a new (triangle, barycentric) origin so that
 //! step positions stay exact interpolations.
 
 use crate::mesh::geom::{self, P2};
@@ -34,6 +34,13 @@ pub fn smooth(
     let n = q.verts.len();
     let around = Around::new(&q.quads, n);
     let topo = crate::quality::topology(n, &q.quads);
+    // boundary, feature and corner vertices stay: they lie on the input's loops and feature curves
+    let mut fixed = topo.on_boundary.clone();
+    for &v in q.features.iter().flatten().chain(&q.corners) {
+        if let Some(f) = fixed.get_mut(v as usize) {
+            *f = true;
+        }
+    }
     let mut g = Geometry::new(q, tm, steps);
     let mut clock = Clock::new(n);
     // per vertex: the deformation gradient of its origin triangle at every step (k = 0: the identity)
@@ -43,7 +50,7 @@ pub fn smooth(
     for _ in 0..passes {
         let mut changed = 0;
         for v in 0..n {
-            if topo.on_boundary[v] || around.incident[v].is_empty() {
+            if fixed[v] || around.incident[v].is_empty() {
                 continue;
             }
             if !clock.due(&around, v) {
