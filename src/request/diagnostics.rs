@@ -126,6 +126,8 @@ pub struct PostDiagnostics {
     pub chord_splits: usize,
     /// Interior vertex moves of the quality-monotone smoothing.
     pub smoothing_moves: usize,
+    /// Boundary quad vertices moved along the polyline for the quality of their quads.
+    pub quality_slides: usize,
 }
 
 /// Which quadcover run produced the mesh.

@@ -7,6 +7,12 @@
 //! when that lowers the deviation of both edges at the moved vertex and keeps every quad around it at a scaled
 //! Jacobian of at least `MIN_SJ` (or, where it was lower, no lower than before) at the initial geometry and at every
 //! step.
+//!
+//! Quality slides (`slide_for_quality`, after the interior smoothing, which holds boundary vertices): a boundary
+//! vertex of a poor quad moves along the polyline, between its loop neighbours, where the worst scaled Jacobian of
+//! its quads rises at the initial geometry and every step and its two boundary edges stay within the deviation
+//! they had (or `TOLERANCE`·h). The quads at a corner are the usual beneficiaries: the corner stays, its loop
+//! neighbours move so that the corner's angle splits evenly between its quads.
 
 use crate::mesh::geom::{self, P2};
 use crate::mesh::quadmesh::QuadMesh;
@@ -20,6 +26,14 @@ pub const TOLERANCE: f64 = 0.04;
 /// a stricter bound refuses slides that a curved boundary needs, a looser one trades quad shape for boundary fit.
 const MIN_SJ: f64 = 0.4;
 const PASSES: usize = 3;
+/// Quality slides: only vertices whose worst quad is below this scaled Jacobian try (a near-square boundary quad
+/// gains nothing worth a move).
+const SLIDE_BELOW: f64 = 0.9;
+/// Quality slides: the fractions of the way to a loop neighbour tried (small first; at most a third, so the
+/// vertices keep their order and spacing along the loop).
+const SLIDE_FRACTIONS: [f64; 6] = [0.05, -0.05, 0.15, -0.15, 0.3, -0.3];
+/// Quality slides: the least rise of the worst scaled Jacobian around the vertex that moves it.
+const SLIDE_GAIN: f64 = 1e-3;
 
 /// Positions along one triangulation boundary loop: a quad vertex's parameter (loop index + fraction along the edge
 /// to the next loop vertex) from its (triangle, barycentric) origin, and the loop vertices between two parameters.
@@ -157,16 +171,9 @@ impl<'a> Fit<'a> {
             c
         };
         // per-step positions of the quad vertices, from their origins
-        let at_step = |origin: (u32, [f64; 3]), k: usize| -> P2 {
-            let tri = tm.tris[origin.0 as usize];
-            let b = origin.1;
-            let s = &steps[k];
-            (0..3).fold([0.0, 0.0], |acc, i| {
-                geom::add(acc, geom::scale(s[tri[i] as usize], b[i]))
-            })
-        };
-        let pos_steps: Vec<Vec<P2>> = (0..steps.len())
-            .map(|k| q.origin.iter().map(|&o| at_step(o, k)).collect())
+        let pos_steps: Vec<Vec<P2>> = steps
+            .iter()
+            .map(|s| q.origin.iter().map(|&o| at_origin(tm, s, o)).collect())
             .collect();
         // the origin of a vertex moved onto a triangulation vertex
         let vertex_origin = tm.vertex_origins();
@@ -314,6 +321,162 @@ impl<'a> Fit<'a> {
     }
 }
 
+/// The point of `pos` (per triangulation vertex: the initial geometry or a step) at a (triangle, barycentric) origin.
+fn at_origin(tm: &TriMesh, pos: &[P2], origin: Origin) -> P2 {
+    let tri = tm.tris[origin.0 as usize];
+    (0..3).fold([0.0, 0.0], |acc, i| {
+        geom::add(acc, geom::scale(pos[tri[i] as usize], origin.1[i]))
+    })
+}
+
+/// Slides of boundary quad vertices along the polyline for quality (see the module doc): a vertex (not a corner,
+/// not on a feature) whose worst quad is below `SLIDE_BELOW` tries `SLIDE_FRACTIONS` of the way towards either
+/// loop neighbour and takes the position with the best worst scaled Jacobian over the initial geometry and every
+/// step, when that rises by at least `SLIDE_GAIN` and its two boundary edges stay within max(`TOLERANCE`·h, their
+/// deviation before). The vertex stays on the polyline, between its neighbours, with an exact origin on a
+/// triangulation boundary edge. Returns the number of slides.
+pub fn slide_for_quality(q: &mut QuadMesh, tm: &TriMesh, steps: &[Vec<P2>]) -> usize {
+    let mut fit = Fit::new(q, tm, steps);
+    let tri_on = edge_triangles(tm);
+    let mut slides = 0;
+    for (li, qloop) in q.loops.clone().iter().enumerate() {
+        let Some(tloop) = tm.loops.get(li) else {
+            continue;
+        };
+        let (n, m) = (tloop.len(), qloop.len());
+        if n < 3 || m < 3 {
+            continue;
+        }
+        let lf = LoopFit {
+            lp: LoopParam::new(tm, li),
+            qloop,
+            n,
+            m,
+        };
+        for _ in 0..PASSES {
+            let mut moved = false;
+            for k in 0..m {
+                if fit.slide_for_quality(q, &lf, &tri_on, k) {
+                    slides += 1;
+                    moved = true;
+                }
+            }
+            if !moved {
+                break;
+            }
+        }
+    }
+    slides
+}
+
+/// A triangle on each triangulation edge (by sorted vertex pair), with the corners of the pair's vertices.
+type EdgeTriangles = HashMap<(u32, u32), (u32, usize, usize)>;
+
+fn edge_triangles(tm: &TriMesh) -> EdgeTriangles {
+    let mut out = HashMap::new();
+    for (t, tri) in tm.tris.iter().enumerate() {
+        for i in 0..3 {
+            let (a, b) = (tri[i], tri[(i + 1) % 3]);
+            let key = if a < b { (a, b) } else { (b, a) };
+            let corners = if a < b {
+                (i, (i + 1) % 3)
+            } else {
+                ((i + 1) % 3, i)
+            };
+            out.entry(key).or_insert((t as u32, corners.0, corners.1));
+        }
+    }
+    out
+}
+
+impl Fit<'_> {
+    /// The point and exact origin at loop parameter s (loop vertex j + fraction along the edge to j + 1).
+    fn loop_point(&self, lf: &LoopFit, tri_on: &EdgeTriangles, s: f64) -> Option<(P2, Origin)> {
+        let n = lf.n;
+        let j = (s.floor() as usize) % n;
+        let f = s - s.floor();
+        let (a, b) = (lf.lp.tloop[j], lf.lp.tloop[(j + 1) % n]);
+        if f <= 1e-12 {
+            return Some((self.tm.verts[a as usize], self.vertex_origin[a as usize]?));
+        }
+        let &(t, ia, ib) = tri_on.get(&(a.min(b), a.max(b)))?;
+        let (ca, cb) = if a < b { (ia, ib) } else { (ib, ia) };
+        let mut bary = [0.0; 3];
+        bary[ca] = 1.0 - f;
+        bary[cb] = f;
+        let p = geom::lerp(self.tm.verts[a as usize], self.tm.verts[b as usize], f);
+        Some((p, (t, bary)))
+    }
+
+    /// Puts quad vertex v at `p` (origin `origin`), at the initial geometry and every step.
+    fn place(&mut self, q: &mut QuadMesh, v: usize, p: P2, origin: Origin) {
+        q.verts[v] = p;
+        q.origin[v] = origin;
+        for (ps, s) in self.pos_steps.iter_mut().zip(self.steps) {
+            ps[v] = at_origin(self.tm, s, origin);
+        }
+    }
+
+    /// One quality slide of the k-th vertex of a loop (see `slide_for_quality`); whether it moved.
+    fn slide_for_quality(
+        &mut self,
+        q: &mut QuadMesh,
+        lf: &LoopFit,
+        tri_on: &EdgeTriangles,
+        k: usize,
+    ) -> bool {
+        let (tm, m, n) = (self.tm, lf.m, lf.n as f64);
+        let v = lf.qloop[k] as usize;
+        if self.is_corner[v] || !q.on_boundary[v] {
+            return false;
+        }
+        let before = self.worst(q, v);
+        if before.is_nan() || before >= SLIDE_BELOW {
+            return false;
+        }
+        let (u, w) = (
+            lf.qloop[(k + m - 1) % m] as usize,
+            lf.qloop[(k + 1) % m] as usize,
+        );
+        let (Some(su), Some(sv), Some(sw)) = (
+            lf.param(tm, q.origin[u]),
+            lf.param(tm, q.origin[v]),
+            lf.param(tm, q.origin[w]),
+        ) else {
+            return false;
+        };
+        let (du, dw) = ((sv - su).rem_euclid(n), (sw - sv).rem_euclid(n));
+        if du <= 0.0 || dw <= 0.0 || du + dw >= n {
+            return false;
+        }
+        let limit = (TOLERANCE * tm.h).max(edges_deviation(tm, lf, q, [u, v, w], q.verts[v], sv));
+        let old = (q.verts[v], q.origin[v]);
+        let mut best: Option<(f64, P2, Origin)> = None;
+        for t in SLIDE_FRACTIONS {
+            let s = (sv + if t > 0.0 { t * dw } else { t * du }).rem_euclid(n);
+            let Some((p, origin)) = self.loop_point(lf, tri_on, s) else {
+                continue;
+            };
+            self.place(q, v, p, origin);
+            let sj = self.worst(q, v);
+            let dev = edges_deviation(tm, lf, q, [u, v, w], p, s);
+            if sj >= before + SLIDE_GAIN && dev <= limit && best.is_none_or(|b| sj > b.0) {
+                best = Some((sj, p, origin));
+            }
+        }
+        match best {
+            Some((_, p, origin)) => {
+                self.place(q, v, p, origin);
+                true
+            }
+            None => {
+                self.place(q, v, old.0, old.1);
+                false
+            }
+        }
+    }
+}
+
 /// The largest distance of the polyline vertices from the two boundary edges (u, v) and (v, w), v at `v_pos` with
 /// loop parameter `v_param`.
 fn edges_deviation(
@@ -425,6 +588,62 @@ mod tests {
                 geom::add(acc, geom::scale(mesh.verts[tri[i] as usize], bary[i]))
             });
             assert!(geom::dist(p, q.verts[v]) < 1e-9 * mesh.h);
+        }
+    }
+
+    /// slotted_plate (boundary weight 50, soft integers) after the fit and the smoothing: the quality slides raise
+    /// its worst quad (through the pipeline 0.641 → 0.722) with the corners in place, every boundary vertex on the
+    /// polyline at an exact origin, the loops in order and the deviation within max(TOLERANCE, before).
+    #[test]
+    fn quality_slides_raise_the_worst_quad_and_keep_the_boundary() {
+        let (mesh, mut q) = extracted("slotted_plate", 50.0, true);
+        fit_boundary(&mut q, &mesh, &[]);
+        crate::quadcover::post::smooth::smooth(&mut q, &mesh, &[], 20);
+        let worst = |q: &QuadMesh| {
+            q.quads
+                .iter()
+                .map(|quad| quad_min_sj(quad.map(|i| q.verts[i as usize])))
+                .fold(f64::INFINITY, f64::min)
+        };
+        let (sj0, dev0) = (worst(&q), deviation(&q, &mesh));
+        let corners: Vec<P2> = q.corners.iter().map(|&c| q.verts[c as usize]).collect();
+        let slides = slide_for_quality(&mut q, &mesh, &[]);
+        let (sj1, dev1) = (worst(&q), deviation(&q, &mesh));
+        assert!(slides > 0);
+        assert!(
+            sj1 > sj0 + 0.01,
+            "worst quad {sj0:.3} -> {sj1:.3} after {slides} slides"
+        );
+        assert!(
+            dev1 <= dev0.max(TOLERANCE) + 1e-9,
+            "deviation {dev0:.3} -> {dev1:.3} h"
+        );
+        for (&c, p) in q.corners.iter().zip(&corners) {
+            assert_eq!(q.verts[c as usize], *p, "a corner moved");
+        }
+        for (v, &(t, bary)) in q.origin.iter().enumerate() {
+            let tri = mesh.tris[t as usize];
+            let p = (0..3).fold([0.0, 0.0], |acc, i| {
+                geom::add(acc, geom::scale(mesh.verts[tri[i] as usize], bary[i]))
+            });
+            assert!(
+                geom::dist(p, q.verts[v]) < 1e-9 * mesh.h,
+                "vertex {v} off its origin"
+            );
+        }
+        // each loop still runs forward along its polyline
+        for (li, l) in q.loops.iter().enumerate() {
+            let lp = LoopParam::new(&mesh, li);
+            let n = lp.tloop.len() as f64;
+            let params: Vec<f64> = l
+                .iter()
+                .filter_map(|&v| lp.param(&mesh, q.origin[v as usize]))
+                .collect();
+            assert_eq!(params.len(), l.len(), "loop {li}: a vertex left its loop");
+            let turns: f64 = (0..params.len())
+                .map(|i| (params[(i + 1) % params.len()] - params[i]).rem_euclid(n))
+                .sum();
+            assert!((turns - n).abs() < 1e-6, "loop {li} out of order");
         }
     }
 }

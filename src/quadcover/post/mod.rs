@@ -1,5 +1,7 @@
 //! After extraction: boundary quad vertices onto the input polyline (`boundary_fit`), quad chords split where a
-//! boundary edge still cuts across the input (`refine`), quality-monotone smoothing (`smooth`).
+//! boundary edge still cuts across the input (`refine`), quality-monotone smoothing (`smooth`), then boundary
+//! vertices of poor quads slid along the polyline (`boundary_fit::slide_for_quality`) and the interior smoothed
+//! again after them.
 
 pub mod boundary_fit;
 pub mod refine;
@@ -12,7 +14,7 @@ use crate::mesh::trimesh::TriMesh;
 use crate::problem::Result;
 use crate::request::diagnostics::PostDiagnostics;
 
-/// The three post-processing steps in order, each judged over the initial geometry and every step (`steps` per
+/// The post-processing steps in order, each judged over the initial geometry and every step (`steps` per
 /// vertex of `tm`; none in single geometry).
 pub fn post_process(
     q: &mut QuadMesh,
@@ -23,10 +25,17 @@ pub fn post_process(
 ) -> Result<PostDiagnostics> {
     let boundary_slides = boundary_fit::fit_boundary(q, tm, steps);
     let chord_splits = refine::refine_chords(q, tm, steps, budget)?;
-    let smoothing_moves = smooth::smooth(q, tm, steps, smoothing_passes);
+    let mut smoothing_moves = smooth::smooth(q, tm, steps, smoothing_passes);
+    budget.check(crate::budget::Stage::Smoothing)?;
+    let quality_slides = boundary_fit::slide_for_quality(q, tm, steps);
+    if quality_slides > 0 {
+        // the interior follows the boundary vertices that moved
+        smoothing_moves += smooth::smooth(q, tm, steps, smoothing_passes);
+    }
     Ok(PostDiagnostics {
         boundary_slides,
         chord_splits,
         smoothing_moves,
+        quality_slides,
     })
 }
