@@ -127,8 +127,9 @@ fn turn(c: [f64; 2], a: [f64; 2], b: [f64; 2]) -> f64 {
 /// A straight side: (coordinate fixed: 0 x, 1 y; its value; the other coordinate's range).
 type Side = (usize, f64, f64, f64);
 
-/// A 30 x 20 plate of LINEs with corners rounded by ARCs (r 3), a CIRCLE hole and an LWPOLYLINE slot with
-/// half-circle bulges: the DXF text, its true arcs and its straight sides.
+/// A 30 x 20 plate of LINEs with corners rounded by ARCs (r 3), a CIRCLE hole, an LWPOLYLINE slot with
+/// half-circle bulges and a round bore drawn as an LWPOLYLINE of two half-circle bulges: the DXF text, its true arcs
+/// and its straight sides.
 fn rounded_plate() -> (String, Vec<TrueArc>, Vec<Side>) {
     let (w, hgt, r) = (30.0, 20.0, 3.0);
     let arc_at = |c: [f64; 2], r: f64, a0: f64, sweep: f64| TrueArc { c, r, a0, sweep };
@@ -149,6 +150,7 @@ fn rounded_plate() -> (String, Vec<TrueArc>, Vec<Side>) {
         (18.0, 12.0, 1.0),
     ];
     ents += &lwpolyline("5A", &slot);
+    ents += &lwpolyline("5B", &[(18.5, 16.0, 1.0), (21.5, 16.0, 1.0)]);
     let arcs = vec![
         arc_at([w - r, r], r, 270.0, 90.0),
         arc_at([w - r, hgt - r], r, 0.0, 90.0),
@@ -157,6 +159,7 @@ fn rounded_plate() -> (String, Vec<TrueArc>, Vec<Side>) {
         arc_at([8.0, 10.0], 4.0, 0.0, 360.0),
         arc_at([24.0, 10.0], 2.0, -90.0, 180.0),
         arc_at([18.0, 10.0], 2.0, 90.0, 180.0),
+        arc_at([20.0, 16.0], 1.5, 0.0, 360.0),
     ];
     let sides = vec![
         (1, 0.0, r, w - r),
@@ -208,7 +211,9 @@ fn boundary_edges_with_mids(j: &Value) -> Vec<[[f64; 2]; 3]> {
 
 /// Order 2 on `rounded_plate`: every mid-side node of a boundary edge whose ends lie on one arc is on that exact
 /// circle, at the angle halfway between its ends (the flattened polyline's midpoint is off by the chord's
-/// sagitta); on a straight side it is the edge's midpoint.
+/// sagitta), the bore's edges across the join of its two bulges too; on a straight side it is the edge's midpoint;
+/// and every boundary mid-side node, those of edges across a fillet's tangent join with its line included, lies
+/// on an arc or a side of the drawing.
 #[tokio::test]
 async fn order_2_boundary_nodes_lie_on_the_drawings_arcs() {
     let (content, arcs, sides) = rounded_plate();
@@ -221,11 +226,17 @@ async fn order_2_boundary_nodes_lie_on_the_drawings_arcs() {
     // the chords stay within 0.01 h of their curve (input::dxf::SAGITTA_REL)
     let band = 0.02 * h;
     let (mut checked, mut worst_radius, mut worst_split) = (0, 0.0f64, 0.0f64);
-    let mut straight_edges = 0;
+    let (mut straight_edges, mut across, mut edges) = (0, 0, 0);
     let straight = |p: [f64; 2], &(k, v, lo, hi): &Side| {
         (p[k] - v).abs() < 1e-9 && (lo..=hi).contains(&p[1 - k])
     };
     for [pa, pb, pm] in boundary_edges_with_mids(&j) {
+        edges += 1;
+        assert!(
+            sides.iter().any(|s| straight(pm, s))
+                || arcs.iter().any(|t| t.holds(pm, 1e-9 * extent)),
+            "the node {pm:?} of the edge {pa:?} {pb:?} on no entity"
+        );
         if sides.iter().any(|s| straight(pa, s) && straight(pb, s)) {
             let mid = [0.5 * (pa[0] + pb[0]), 0.5 * (pa[1] + pb[1])];
             let off = (pm[0] - mid[0]).hypot(pm[1] - mid[1]);
@@ -234,6 +245,7 @@ async fn order_2_boundary_nodes_lie_on_the_drawings_arcs() {
             continue;
         }
         let Some(arc) = arcs.iter().find(|t| t.holds(pa, band) && t.holds(pb, band)) else {
+            across += 1;
             continue;
         };
         checked += 1;
@@ -249,7 +261,12 @@ async fn order_2_boundary_nodes_lie_on_the_drawings_arcs() {
     }
     eprintln!(
         "{checked} boundary mid-side nodes on arcs: farthest {worst_radius:e} from the circle, {worst_split:e} rad \
-         from the angular midpoint; {straight_edges} on straight sides"
+         from the angular midpoint; {straight_edges} on straight sides; {across} of {edges} edges across a join, \
+         every node on an entity"
+    );
+    assert!(
+        across >= 1,
+        "no edge across a join: the drawing tests nothing there"
     );
     assert!(checked >= 60, "{checked} boundary edges on the arcs");
     assert!(straight_edges >= 40, "{straight_edges} on the lines");

@@ -7,13 +7,19 @@
 //! its length). An edge whose ends are further apart along the polyline than `MAX_ARC_OVER_CHORD` times their
 //! distance does not follow it there and keeps the chord midpoint. Otherwise:
 //! - DXF input (`BoundaryCurves`: per loop the exact curves its polyline was flattened from, with the curve
-//!   parameter at each polyline vertex): when both ends lie on one curve piece, each end's parameter is
-//!   interpolated along its chord and projected onto the curve (a circle's angle, an ellipse's angle in its axes'
-//!   frame; a spline keeps the interpolated one), and the node is the curve point at the mean of the two (for an
-//!   arc, the angular midpoint on the radius). A full circle, ellipse or closed spline spanning its loop is
-//!   periodic across the loop's first vertex.
-//! - Else (polygon and mesh input, LINEs, an edge across the join of two entities) the node is the polyline point
-//!   halfway between the ends in arc length (on the chord when both ends lie on one input segment).
+//!   parameter at each polyline vertex; adjacent arcs of one circle walked in one sense are one piece, so the two
+//!   half-circle bulges of a bore are one circle): the piece is the one holding the edge's polyline midpoint
+//!   (halfway between the ends in arc length). When both ends lie on it, each end's parameter is interpolated
+//!   along its chord and projected onto the curve (a circle's angle, an ellipse's angle in its axes' frame; a
+//!   spline keeps the interpolated one), and the node is the curve point at the mean of the two (for an arc, the
+//!   angular midpoint on the radius). A full circle, ellipse or closed spline spanning its loop is periodic across
+//!   the loop's first vertex. When an end lies elsewhere (the edge spans a join of two entities that is not a mesh
+//!   corner: a fillet meeting its line tangentially, two curves meeting at a shallow turn), the node is the point
+//!   of that piece's curve nearest the polyline midpoint, inside the piece's parameter range. Either way the node
+//!   is on a source curve.
+//! - Else (polygon and mesh input, a DXF edge whose polyline midpoint lies on a LINE or a zero-bulge segment) the
+//!   node is the polyline point halfway between the ends in arc length (on the chord when both ends lie on one
+//!   input segment; on the line itself for DXF).
 //!
 //! Invariant (checked): every 8-node quad's Jacobian determinant is > 0 at its 2×2 and 3×3 Gauss points. A quad
 //! that fails gets its curved mid-side nodes put back on the chord; with straight edges the map is the bilinear
@@ -217,12 +223,15 @@ impl<'a> Polyline<'a> {
     }
 }
 
-/// The mid-side node on the exact source curve of a boundary edge, when both its ends lie on one curve piece of
-/// the loop (None: the polyline's node stands). `s0 <= s1` are the ends' unwrapped arc lengths along the loop's
-/// polyline, `p0`, `p1` the ends themselves, `tol` the location tolerance. Each end's parameter is interpolated
-/// along its chord and projected onto the curve (`CurvePiece::project`); the node is the curve point at the mean
-/// of the two parameters. A piece spanning the whole loop (a full circle) is periodic: an edge across the loop's
-/// first vertex continues its parameter by the piece's span.
+/// The mid-side node on the exact source curve of a boundary edge (None: the edge's polyline midpoint lies on a
+/// straight run, where the polyline's node is exact). `s0 <= s1` are the ends' unwrapped arc lengths along the
+/// loop's polyline, `p0`, `p1` the ends themselves, `tol` the location tolerance. The piece is the one holding the
+/// polyline midpoint (halfway between the ends in arc length). When both ends lie on it, each end's parameter is
+/// interpolated along its chord and projected onto the curve (`CurvePiece::project`) and the node is the curve
+/// point at the mean of the two parameters; a piece spanning the whole loop (a full circle) is periodic: an edge
+/// across the loop's first vertex continues its parameter by the piece's span. When an end lies on another piece
+/// or a straight run (the edge spans a join that is not a mesh corner), the node is the piece's curve point
+/// nearest the polyline midpoint, inside the piece's parameter range (`CurvePiece::nearest`).
 fn curve_mid(
     poly: &Polyline<'_>,
     lc: &LoopCurves,
@@ -239,9 +248,6 @@ fn curve_mid(
     // the ends relative to the midpoint's turn of the loop
     let half = 0.5 * (s1 - s0);
     let (e0, e1) = (mid - half, mid + half);
-    if !whole && (e0 < a - tol || e1 > b + tol) {
-        return None;
-    }
     // the parameter at arc length s of the piece (s beyond the loop's ends: the next or previous turn)
     let param = |s: f64| {
         let turns = if whole && len > 0.0 {
@@ -252,6 +258,9 @@ fn curve_mid(
         let (g, f) = poly.position_in(s - turns * len, piece.first, last);
         turns * piece.span() + piece.param_on_segment(g - piece.first, f)
     };
+    if !whole && (e0 < a - tol || e1 > b + tol) {
+        return Some(piece.eval(piece.nearest(poly.at(mid), param(mid))));
+    }
     let t0 = piece.project(p0, param(e0));
     let t1 = piece.project(p1, param(e1));
     Some(piece.eval(0.5 * (t0 + t1)))
@@ -612,6 +621,91 @@ mod tests {
                 "{p:?}"
             );
         }
+    }
+
+    /// A fillet (a quarter of the unit circle about (1, 1), 4 chords) meeting its line tangentially at (1, 0): the
+    /// node of an edge from the line onto the fillet, whose polyline midpoint lies on the fillet's first chord, is
+    /// the fillet's point nearest that midpoint (on the circle); the edge's other nodes are on the fillet at the
+    /// angular midpoint or on the lines.
+    #[test]
+    fn an_edge_across_a_tangent_join_has_its_node_on_the_curve() {
+        use crate::input::curves::CurvePiece;
+        use crate::input::dxf::curve::Shape;
+        use std::f64::consts::{FRAC_PI_2, FRAC_PI_8, PI};
+        let c = [1.0, 1.0];
+        let at = |a: f64| [c[0] + a.cos(), c[1] + a.sin()];
+        let params: Vec<f64> = (0..=4).map(|k| -FRAC_PI_2 + k as f64 * FRAC_PI_8).collect();
+        let mut input: Vec<Pt> = vec![[0.5, 0.0]];
+        input.extend(params.iter().map(|&a| at(a)));
+        input.push([0.5, 1.0]);
+        // corners: (0.5, 0), the fillet at -45°, its end (2, 1), and (0.5, 1)
+        let vertices: Vec<Pt> = [0, 3, 5, 6].iter().map(|&k| input[k]).collect();
+        let mut answer = crate::io::testutil::answer(
+            "fillet",
+            vertices.clone(),
+            vec![[0, 1, 2, 3]],
+            vec![vec![0, 1, 2, 3]],
+            vec![],
+        );
+        answer.diagnostics.target_edge_length = 1.0;
+        let mut m = Meshed {
+            answer,
+            overlays: None,
+            chains: vec![NamedChain {
+                name: "outer".into(),
+                closed: true,
+                vertices: vec![0, 1, 2, 3],
+                input: input.clone(),
+            }],
+            corners: vec![0, 2, 3],
+            scaled_jacobian: vec![1.0],
+            irregular: vec![],
+            element: Default::default(),
+        };
+        let curves = BoundaryCurves {
+            loops: vec![LoopCurves {
+                points: input.len(),
+                pieces: vec![CurvePiece {
+                    first: 1,
+                    params,
+                    shape: Shape::Arc {
+                        c,
+                        r: 1.0,
+                        a0: -FRAC_PI_2,
+                        sweep: FRAC_PI_2,
+                    },
+                }],
+            }],
+        };
+        // the polyline midpoint of the edge (0.5, 0) -> fillet at -45°: 0.5 along the line, two chords on the arc
+        let chord = 2.0 * (FRAC_PI_8 / 2.0).sin();
+        let s = 0.5 * (0.5 + 2.0 * chord) - 0.5;
+        let pm = geom_lerp(input[1], input[2], s / chord);
+        let q = [pm[0] - c[0], pm[1] - c[1]];
+        let l = q[0].hypot(q[1]);
+        let expect = [c[0] + q[0] / l, c[1] + q[1] / l];
+        elevate(&mut m, Some(&curves));
+        let p = m.answer.vertices[4];
+        assert!(
+            (p[0] - expect[0]).abs() < 1e-12 && (p[1] - expect[1]).abs() < 1e-12,
+            "{p:?} vs {expect:?}"
+        );
+        assert!(
+            l < 1.0 - 1e-4,
+            "the polyline midpoint {pm:?} is inside the circle"
+        );
+        // on the fillet: the angular midpoint of -45° and 0°; the lines: their midpoints
+        let a = -PI / 8.0;
+        let p = m.answer.vertices[5];
+        assert!((p[0] - at(a)[0]).abs() < 1e-12 && (p[1] - at(a)[1]).abs() < 1e-12);
+        assert_eq!(m.answer.vertices[6], [1.25, 1.0]);
+        assert_eq!(m.answer.vertices[7], [0.5, 0.5]);
+        let d = m.answer.diagnostics.second_order.clone().unwrap();
+        assert_eq!((d.curved, d.straightened), (2, 0));
+    }
+
+    fn geom_lerp(a: Pt, b: Pt, t: f64) -> Pt {
+        [a[0] + t * (b[0] - a[0]), a[1] + t * (b[1] - a[1])]
     }
 
     #[test]

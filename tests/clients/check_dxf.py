@@ -3,9 +3,10 @@
 entities, the quadmesh CLI meshes them, and every boundary vertex of the answer must lie within 0.05 h of the true
 curve (h: the answer's diagnostics.target_edge_length) in a quadcover mesh, and only the sharp joins between
 entities are corners (tangent joins of arcs and lines are not). With options.order 2 (a request file holding the
-drawing) the corner vertices are those of the order-1 mesh, and every boundary mid-side node whose edge's ends lie
-on one entity is on that entity's exact curve (within 1e-9 of the drawing's extent for lines, arcs, circles and
-bulges; within 1e-5 h of a dense polyline of an ellipse or a spline), between the edge's ends.
+drawing) the corner vertices are those of the order-1 mesh, and every boundary mid-side node is on a source entity's
+exact curve (within 1e-9 of the drawing's extent of a line, arc, circle or bulge; within 1e-5 h of a dense polyline
+of an ellipse or a spline): an edge whose ends lie on one entity has its node on that entity, between the ends; an
+edge across a join of two entities (a fillet meeting its line, the two bulges of a bore) on one of them.
 
 Usage: python3 tests/clients/check_dxf.py QUADMESH_BIN OUT_DIR
 
@@ -122,20 +123,24 @@ class Drawing:
         self.curves = []  # callables: points (n x 2) -> distances
         self.on = []  # per curve, callables: (points, band) -> bool mask of the points on its flattened chords
         self.exact = True  # every curve's distance is exact (no ellipse or spline)
+        self.dense = []  # per curve: is its distance to a dense polyline (ellipse, spline)?
 
     def line(self, a, b):
         self.msp.add_line(a, b)
         self.curves.append(lambda p, a=a, b=b: seg_dist(p, a, b))
+        self.dense.append(False)
         self.on.append(lambda p, band, a=a, b=b: on_segment(p, a, b, band))
 
     def arc(self, c, r, a0, a1):
         self.msp.add_arc(c, r, a0, a1)
         self.curves.append(lambda p: arc_dist(p, c, r, a0, a1))
+        self.dense.append(False)
         self.on.append(lambda p, band: on_arc(p, c, r, a0, a1, band))
 
     def circle(self, c, r):
         self.msp.add_circle(c, r)
         self.curves.append(lambda p: np.abs(np.linalg.norm(p - np.asarray(c, float), axis=1) - r))
+        self.dense.append(False)
         self.on.append(lambda p, band: on_arc(p, c, r, 0.0, 360.0, band))
 
     def bulged(self, v, lw=True):
@@ -151,10 +156,12 @@ class Drawing:
             q = v[(i + 1) % len(v)][:2]
             if b == 0:
                 self.curves.append(lambda p, a=(x, y), q=q: seg_dist(p, a, q))
+                self.dense.append(False)
                 self.on.append(lambda p, band, a=(x, y), q=q: on_segment(p, a, q, band))
             else:
                 c, r, a0, a1 = bulge_arc((x, y), q, b)
                 self.curves.append(lambda p, c=c, r=r, a0=a0, a1=a1: arc_dist(p, c, r, a0, a1))
+                self.dense.append(False)
                 self.on.append(lambda p, band, c=c, r=r, a0=a0, a1=a1: on_arc(p, c, r, a0, a1, band))
 
     def ellipse(self, c, major, ratio):
@@ -164,6 +171,7 @@ class Drawing:
         v = ratio * np.array([-u[1], u[0]])
         pts = np.asarray(c, float) + np.outer(np.cos(t), u) + np.outer(np.sin(t), v)
         self.curves.append(lambda p: polyline_dist(p, pts))
+        self.dense.append(True)
         self.on.append(lambda p, band: polyline_dist(p, pts) <= band)
         self.exact = False
 
@@ -171,11 +179,17 @@ class Drawing:
         s = self.msp.add_open_spline(ctrl, degree=3)
         pts = np.array([(v.x, v.y) for v in BSpline(s.control_points, order=4, knots=s.knots).approximate(DENSE)])
         self.curves.append(lambda p: polyline_dist(p, pts))
+        self.dense.append(True)
         self.on.append(lambda p, band: polyline_dist(p, pts) <= band)
         self.exact = False
 
     def distance(self, p):
         return np.min(np.vstack([f(p) for f in self.curves]), axis=0)
+
+    def distances(self, p, dense):
+        """Distances of points p to the nearest exact (dense False) or densely sampled (dense True) curve."""
+        fs = [f for f, k in zip(self.curves, self.dense) if k == dense]
+        return np.min(np.vstack([f(p) for f in fs]), axis=0) if fs else np.full(len(p), np.inf)
 
 
 def rounded_rect_lines(d, x0, y0, w, hgt, r):
@@ -284,6 +298,14 @@ def check_order2(check, binary, name, d, h, path, first, out_dir):
     chord = np.linalg.norm(ends[1] - ends[0], axis=1)
     between = (np.linalg.norm(m - ends[0], axis=1) < chord) & (np.linalg.norm(m - ends[1], axis=1) < chord)
     check(bool(between[held].all()), f"{name} order 2: every such node between its edge's ends")
+    # every boundary mid-side node, the edges across joins included, on some entity's curve
+    exact_limit = MID_EXACT_REL * float(np.max(hi - lo))
+    d_exact, d_dense = d.distances(m, False), d.distances(m, True)
+    on_some = (d_exact <= exact_limit) | (d_dense <= MID_DENSE_REL * hh)
+    off = np.flatnonzero(~on_some)
+    worst_off = ", ".join(f"{float(min(d_exact[k], d_dense[k])):.3g} at {m[k].round(6).tolist()}" for k in off[:3])
+    check(on_some.all(), f"{name} order 2: {on_some.sum()} of {len(e)} boundary mid-side nodes on some entity's curve "
+          f"({len(e) - held.sum()} across joins){'; off: ' + worst_off if len(off) else ''}")
 
 
 def main():

@@ -12,7 +12,7 @@
 //! half a chord's angle, a sharp one by its angle.
 //! Each loop's curved pieces are kept beside its polyline (`DxfSection::curves`, `input::curves`): the run of
 //! vertices each curve was flattened into and the curve parameter at each, for placing order 2's boundary nodes on
-//! the exact curve.
+//! the exact curve; adjacent arcs of one circle are one piece there.
 //! Invariants of a `DxfSection`: loops closed, closing point not repeated, no two loops crossing at the fine
 //! flattening (the mesher's polygon validation checks the final one), at most `Choice::max_points` points;
 //! `curves.loops` parallel to outer then holes, each piece's vertices the curve's points at its parameters.
@@ -34,6 +34,11 @@ use read::{Piece, Read};
 /// Ends closer than this fraction of the drawing's extent are joined: CAD files written with 6 to 16 digits keep
 /// joined ends far closer, while a gap a user drew is far larger.
 pub const JOIN_TOL_REL: f64 = 1e-6;
+/// Adjacent arcs of a loop whose centres and radii agree within this fraction of the extent are one curve for
+/// order 2 (`LoopCurves::merge_cocircular`). Far below the join tolerance: a merged piece places nodes on its first
+/// arc's circle, which must be the later arcs' too up to rounding; arcs that differ more stay separate pieces,
+/// which order 2 handles as well.
+pub const COCIRCULAR_REL: f64 = 1e-10;
 /// Sagitta of the fine flattening used to nest loops and find crossings, as a fraction of the extent.
 const FINE_SAGITTA_REL: f64 = 1e-5;
 /// Chords of the final flattening stay within this fraction of h of the curve.
@@ -145,7 +150,10 @@ pub fn section(content: &str, choice: &Choice<'_>) -> Result<DxfSection> {
     let mut budget = choice.max_points;
     let mut flat = |i: usize| {
         loops::flatten_loop(&loops[i], &pieces, &tol, &mut budget)
-            .map(|f| (f.points, f.curves))
+            .map(|mut f| {
+                f.curves.merge_cocircular(COCIRCULAR_REL * extent);
+                (f.points, f.curves)
+            })
             .map_err(|_| {
                 too_many(
                     choice.max_points,
