@@ -759,11 +759,38 @@ pub fn quantize(so: &SeamlessOutcome, budget: &Budget, soft: bool) -> Result<Qua
     scaled.h = tm.h / scale;
     let tm = &scaled;
     // every candidate at its nearest integer at once, the flips left to reweighting: one elimination and a few
-    // solves whatever the mesh size; the greedy batches below only when that leaves a flip
-    if let Some(xf) = at_once(tm, lay, &cands, &free, &x0, budget)? {
+    // solves whatever the mesh size; then the same without the soft vertices near the flips, then without any soft
+    // vertex (the boundary fit and the chord splits bring the boundary back onto the polyline); the greedy batches
+    // below, a refactorisation each, only when all three leave a flip. Corpus seeds 0–999 (release, 2 threads, run
+    // after the build without the two later attempts on the same quiet machine): median time per case 264 →
+    // 176 ms, on the boundary 939 → 943, fallbacks 37 → 35
+    let is_soft = |i: usize| cands.forms[i].soft();
+    let (x, flips) = at_once(tm, lay, &cands, &free, &x0, budget)?;
+    let mut held = free.clone();
+    let mut result = x;
+    if result.is_none() {
+        let near = near_flips(tm, lay, &flips, SOFT_FREE_RADIUS * tm.h);
+        let touches = |i: usize| cands.forms[i].terms.iter().any(|(v, _)| near.contains(v));
+        let without_near: Vec<usize> = free
+            .iter()
+            .copied()
+            .filter(|&i| !(is_soft(i) && touches(i)))
+            .collect();
+        let hard: Vec<usize> = free.iter().copied().filter(|&i| !is_soft(i)).collect();
+        for next in [without_near, hard] {
+            if next.len() < held.len() {
+                held = next;
+                result = at_once(tm, lay, &cands, &held, &x0, budget)?.0;
+                if result.is_some() {
+                    break;
+                }
+            }
+        }
+    }
+    if let Some(xf) = result {
         diag.rounded_at_once = true;
-        diag.soft_vertices = free.iter().filter(|&&i| cands.forms[i].soft()).count();
-        diag.soft_vertices_held = diag.soft_vertices;
+        diag.soft_vertices = free.iter().filter(|&&i| is_soft(i)).count();
+        diag.soft_vertices_held = held.iter().filter(|&&i| is_soft(i)).count();
         return finish(tm, lay, &cands, xf, 0, diag);
     }
     // greedy rounding in batches
@@ -807,8 +834,25 @@ pub fn quantize(so: &SeamlessOutcome, budget: &Budget, soft: bool) -> Result<Qua
     finish(tm, lay, &cands, xf, nflip, diag)
 }
 
-/// Every free candidate held at its nearest integer (soft vertices included) as exact relations, reweighting
-/// against flips for up to `AT_ONCE_REWEIGHTS` passes; the map when no triangle is flipped.
+/// Soft vertices whose variables lie within this many h of a triangle the all-at-once map flips are freed for the
+/// second attempt (the radius the greedy path frees around flips).
+const SOFT_FREE_RADIUS: f64 = 3.0;
+
+/// The variables of the corners within `radius` of a flipped triangle's centroid.
+fn near_flips(tm: &TriMesh, lay: &Layout, flips: &[usize], radius: f64) -> HashSet<u32> {
+    let bad: Vec<[f64; 2]> = flips.iter().map(|&t| tm.centroid(t)).collect();
+    let mut out = HashSet::new();
+    for c in 0..tm.opp.len() {
+        let p = tm.verts[tm.from(c as u32) as usize];
+        if bad.iter().any(|b| crate::mesh::geom::dist(*b, p) <= radius) {
+            out.extend(lay.corner_var[c]);
+        }
+    }
+    out
+}
+
+/// The candidates `free` held at their nearest integers as exact relations, reweighting against flips for up to
+/// `AT_ONCE_REWEIGHTS` passes: the map when no triangle is flipped, otherwise the flipped triangles.
 fn at_once(
     tm: &TriMesh,
     lay: &Layout,
@@ -816,7 +860,7 @@ fn at_once(
     free: &[usize],
     x0: &[f64],
     budget: &Budget,
-) -> Result<Option<Vec<f64>>> {
+) -> Result<(Option<Vec<f64>>, Vec<usize>)> {
     let fixed: Vec<Relation> = free
         .iter()
         .map(|&i| {
@@ -826,7 +870,11 @@ fn at_once(
         .collect();
     let mut integ = Integrator::new(tm, lay, &fixed)?;
     let res = integrate(tm, lay, &mut integ, AT_ONCE_REWEIGHTS, budget)?;
-    Ok((res.flipped == 0).then_some(res.x))
+    if res.flipped == 0 {
+        Ok((Some(res.x), Vec::new()))
+    } else {
+        Ok((None, flipped(&res.uv)))
+    }
 }
 
 /// The quantized map x (flipped triangle count `nflip`) with its integer error, uv area and flip places.

@@ -332,8 +332,8 @@ fn at_origin(tm: &TriMesh, pos: &[P2], origin: Origin) -> P2 {
 /// Slides of boundary quad vertices along the polyline for quality (see the module doc): a vertex (not a corner,
 /// not on a feature) whose worst quad is below `SLIDE_BELOW` tries `SLIDE_FRACTIONS` of the way towards either
 /// loop neighbour and takes the position with the best worst scaled Jacobian over the initial geometry and every
-/// step, when that rises by at least `SLIDE_GAIN` and its two boundary edges stay within max(`TOLERANCE`·h, their
-/// deviation before). The vertex stays on the polyline, between its neighbours, with an exact origin on a
+/// step, when that rises by at least `SLIDE_GAIN` and each of its two boundary edges stays within
+/// max(`TOLERANCE`·h, its deviation before). The vertex stays on the polyline, between its neighbours, with an exact origin on a
 /// triangulation boundary edge. Returns the number of slides.
 pub fn slide_for_quality(q: &mut QuadMesh, tm: &TriMesh, steps: &[Vec<P2>]) -> usize {
     let mut fit = Fit::new(q, tm, steps);
@@ -449,7 +449,12 @@ impl Fit<'_> {
         if du <= 0.0 || dw <= 0.0 || du + dw >= n {
             return false;
         }
-        let limit = (TOLERANCE * tm.h).max(edges_deviation(tm, lf, q, [u, v, w], q.verts[v], sv));
+        // each of the two edges stays within TOLERANCE·h, or within its own deviation if that was more
+        let pv = q.verts[v];
+        let limits = [
+            (TOLERANCE * tm.h).max(edges_deviation(tm, lf, q, [u, v, v], pv, sv)),
+            (TOLERANCE * tm.h).max(edges_deviation(tm, lf, q, [v, v, w], pv, sv)),
+        ];
         let old = (q.verts[v], q.origin[v]);
         let mut best: Option<(f64, P2, Origin)> = None;
         for t in SLIDE_FRACTIONS {
@@ -459,8 +464,9 @@ impl Fit<'_> {
             };
             self.place(q, v, p, origin);
             let sj = self.worst(q, v);
-            let dev = edges_deviation(tm, lf, q, [u, v, w], p, s);
-            if sj >= before + SLIDE_GAIN && dev <= limit && best.is_none_or(|b| sj > b.0) {
+            let within = edges_deviation(tm, lf, q, [u, v, v], p, s) <= limits[0]
+                && edges_deviation(tm, lf, q, [v, v, w], p, s) <= limits[1];
+            if sj >= before + SLIDE_GAIN && within && best.is_none_or(|b| sj > b.0) {
                 best = Some((sj, p, origin));
             }
         }
@@ -478,7 +484,7 @@ impl Fit<'_> {
 }
 
 /// The largest distance of the polyline vertices from the two boundary edges (u, v) and (v, w), v at `v_pos` with
-/// loop parameter `v_param`.
+/// loop parameter `v_param` ([u, v, v] or [v, v, w]: one edge alone).
 fn edges_deviation(
     tm: &TriMesh,
     lf: &LoopFit,
