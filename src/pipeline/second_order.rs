@@ -185,19 +185,7 @@ impl<'a> Polyline<'a> {
     }
     /// The segment holding arc length s (wrapped) and the fraction along it.
     fn position(&self, s: f64) -> (usize, f64) {
-        let s = self.wrap(s);
-        let i = self
-            .cum
-            .partition_point(|&c| c <= s)
-            .saturating_sub(1)
-            .min(self.segments().saturating_sub(1));
-        let l = self.cum[i + 1] - self.cum[i];
-        let t = if l > 0.0 {
-            ((s - self.cum[i]) / l).clamp(0.0, 1.0)
-        } else {
-            0.0
-        };
-        (i, t)
+        self.position_in(self.wrap(s), 0, self.segments())
     }
     /// The segment among `first..last` holding arc length s (not wrapped: s is clamped to those segments) and
     /// the fraction along it.
