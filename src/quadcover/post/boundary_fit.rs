@@ -15,6 +15,7 @@
 //! neighbours move so that the corner's angle splits evenly between its quads.
 
 use crate::mesh::geom::{self, P2};
+use crate::mesh::locate::interpolate;
 use crate::mesh::quadmesh::QuadMesh;
 use crate::mesh::trimesh::TriMesh;
 use crate::quality::quad_min_sj;
@@ -173,7 +174,7 @@ impl<'a> Fit<'a> {
         // per-step positions of the quad vertices, from their origins
         let pos_steps: Vec<Vec<P2>> = steps
             .iter()
-            .map(|s| q.origin.iter().map(|&o| at_origin(tm, s, o)).collect())
+            .map(|s| q.origin.iter().map(|&o| interpolate(tm, o, s)).collect())
             .collect();
         // the origin of a vertex moved onto a triangulation vertex
         let vertex_origin = tm.vertex_origins();
@@ -321,14 +322,6 @@ impl<'a> Fit<'a> {
     }
 }
 
-/// The point of `pos` (per triangulation vertex: the initial geometry or a step) at a (triangle, barycentric) origin.
-fn at_origin(tm: &TriMesh, pos: &[P2], origin: Origin) -> P2 {
-    let tri = tm.tris[origin.0 as usize];
-    (0..3).fold([0.0, 0.0], |acc, i| {
-        geom::add(acc, geom::scale(pos[tri[i] as usize], origin.1[i]))
-    })
-}
-
 /// Slides of boundary quad vertices along the polyline for quality (see the module doc): a vertex (not a corner,
 /// not on a feature) whose worst quad is below `SLIDE_BELOW` tries `SLIDE_FRACTIONS` of the way towards either
 /// loop neighbour and takes the position with the best worst scaled Jacobian over the initial geometry and every
@@ -370,9 +363,9 @@ pub fn slide_for_quality(q: &mut QuadMesh, tm: &TriMesh, steps: &[Vec<P2>]) -> u
 }
 
 /// A triangle on each triangulation edge (by sorted vertex pair), with the corners of the pair's vertices.
-type EdgeTriangles = HashMap<(u32, u32), (u32, usize, usize)>;
+pub(crate) type EdgeTriangles = HashMap<(u32, u32), (u32, usize, usize)>;
 
-fn edge_triangles(tm: &TriMesh) -> EdgeTriangles {
+pub(crate) fn edge_triangles(tm: &TriMesh) -> EdgeTriangles {
     let mut out = HashMap::new();
     for (t, tri) in tm.tris.iter().enumerate() {
         for i in 0..3 {
@@ -389,6 +382,16 @@ fn edge_triangles(tm: &TriMesh) -> EdgeTriangles {
     out
 }
 
+/// The origin at fraction f from x to y on the triangulation edge (x, y).
+pub(crate) fn edge_origin(tri_on: &EdgeTriangles, x: u32, y: u32, f: f64) -> Option<Origin> {
+    let &(t, ia, ib) = tri_on.get(&(x.min(y), x.max(y)))?;
+    let (ix, iy) = if x < y { (ia, ib) } else { (ib, ia) };
+    let mut b = [0.0; 3];
+    b[ix] = 1.0 - f;
+    b[iy] = f;
+    Some((t, b))
+}
+
 impl Fit<'_> {
     /// The point and exact origin at loop parameter s (loop vertex j + fraction along the edge to j + 1).
     fn loop_point(&self, lf: &LoopFit, tri_on: &EdgeTriangles, s: f64) -> Option<(P2, Origin)> {
@@ -399,13 +402,8 @@ impl Fit<'_> {
         if f <= 1e-12 {
             return Some((self.tm.verts[a as usize], self.vertex_origin[a as usize]?));
         }
-        let &(t, ia, ib) = tri_on.get(&(a.min(b), a.max(b)))?;
-        let (ca, cb) = if a < b { (ia, ib) } else { (ib, ia) };
-        let mut bary = [0.0; 3];
-        bary[ca] = 1.0 - f;
-        bary[cb] = f;
         let p = geom::lerp(self.tm.verts[a as usize], self.tm.verts[b as usize], f);
-        Some((p, (t, bary)))
+        Some((p, edge_origin(tri_on, a, b, f)?))
     }
 
     /// Puts quad vertex v at `p` (origin `origin`), at the initial geometry and every step.
@@ -413,7 +411,7 @@ impl Fit<'_> {
         q.verts[v] = p;
         q.origin[v] = origin;
         for (ps, s) in self.pos_steps.iter_mut().zip(self.steps) {
-            ps[v] = at_origin(self.tm, s, origin);
+            ps[v] = interpolate(self.tm, origin, s);
         }
     }
 

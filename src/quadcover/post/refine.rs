@@ -19,10 +19,13 @@
 
 use crate::budget::Budget;
 use crate::mesh::geom::{self, P2};
+use crate::mesh::locate::interpolate;
 use crate::mesh::quadmesh::QuadMesh;
 use crate::mesh::trimesh::TriMesh;
 use crate::problem::Problem;
-use crate::quadcover::post::boundary_fit::{LoopParam, TOLERANCE};
+use crate::quadcover::post::boundary_fit::{
+    edge_origin, edge_triangles, EdgeTriangles, LoopParam, TOLERANCE,
+};
 use crate::quality::quad_min_sj;
 use std::collections::{HashMap, HashSet};
 
@@ -108,28 +111,16 @@ struct Context {
     locator: crate::mesh::locate::Locator,
     /// The origin of each triangulation vertex itself (TriMesh::vertex_origins).
     vertex_origin: Vec<Option<Origin>>,
-    /// A triangle on each triangulation edge (by sorted vertex pair): (triangle, corner of the first, of the second).
-    tri_on: HashMap<(u32, u32), (u32, usize, usize)>,
+    /// A triangle on each triangulation edge (`boundary_fit::edge_triangles`).
+    tri_on: EdgeTriangles,
 }
 
 impl Context {
     fn new(tm: &TriMesh) -> Self {
-        let mut tri_on = HashMap::new();
-        for (t, tri) in tm.tris.iter().enumerate() {
-            for i in 0..3 {
-                let (a, b) = (tri[i], tri[(i + 1) % 3]);
-                let (k, ia, ib) = if a < b {
-                    ((a, b), i, (i + 1) % 3)
-                } else {
-                    ((b, a), (i + 1) % 3, i)
-                };
-                tri_on.entry(k).or_insert((t as u32, ia, ib));
-            }
-        }
         Context {
             locator: crate::mesh::locate::Locator::new(tm),
             vertex_origin: tm.vertex_origins(),
-            tri_on,
+            tri_on: edge_triangles(tm),
         }
     }
     /// An origin at triangulation vertex t.
@@ -138,12 +129,7 @@ impl Context {
     }
     /// An origin at fraction f from x to y on the triangulation edge (x, y).
     fn edge_origin(&self, x: u32, y: u32, f: f64) -> Option<Origin> {
-        let (k, ia, ib) = *self.tri_on.get(&ekey(x, y))?;
-        let (ix, iy) = if x < y { (ia, ib) } else { (ib, ia) };
-        let mut b = [0.0; 3];
-        b[ix] = 1.0 - f;
-        b[iy] = f;
-        Some((k, b))
+        edge_origin(&self.tri_on, x, y, f)
     }
 }
 
@@ -505,7 +491,7 @@ impl Positions<'_> {
         };
         match k {
             None => x,
-            Some(k) => interp(self.tm, &self.steps[k], o),
+            Some(k) => interpolate(self.tm, o, &self.steps[k]),
         }
     }
 
@@ -646,15 +632,8 @@ fn boundary_place(q: &QuadMesh, tm: &TriMesh, a: u32, b: u32, li: usize) -> Opti
     Some(best.2)
 }
 
-fn interp(tm: &TriMesh, pos: &[P2], o: Origin) -> P2 {
-    let tri = tm.tris[o.0 as usize];
-    (0..3).fold([0.0, 0.0], |acc, i| {
-        geom::add(acc, geom::scale(pos[tri[i] as usize], o.1[i]))
-    })
-}
-
 fn at(tm: &TriMesh, o: Origin) -> P2 {
-    interp(tm, &tm.verts, o)
+    interpolate(tm, o, &tm.verts)
 }
 
 #[cfg(test)]
