@@ -17,9 +17,11 @@ use crate::mesh::geom::P2;
 use crate::mesh::quadmesh::QuadMesh;
 use crate::mesh::trimesh::TriMesh;
 use crate::problem::{ProblemKind, Result};
+use crate::quadcover::seamless::FieldStage;
 use crate::quadcover::{self, Failed, Overlay, Report};
 use crate::request::diagnostics::{AttemptDiagnostics, FailureCause, FailureDiagnostics};
 use crate::request::{Algorithm, StepsMode};
+use std::rc::Rc;
 use std::time::Instant;
 
 /// One way of running quadcover: the boundary triangles' weight in the integration (`seamless::integrate`) and
@@ -260,9 +262,10 @@ impl Search {
 /// The quadcover search of one request.
 pub fn run(job: &Job<'_>, budget: &Budget, timer: &mut Timer) -> Result<Ending> {
     let mut s = Search::new(POLICY);
+    let mut shared: Option<Shared> = None;
     while s.variant < s.policy.variants.len() {
         let started = Instant::now();
-        let a = match attempt(job, &s, budget, timer) {
+        let a = match attempt(job, &s, &mut shared, budget, timer) {
             Ok(a) => a,
             // the first preparation is the input's: its refusal is the answer
             Err(e) if s.runs == 0 => return Err(e),
@@ -315,7 +318,7 @@ pub fn run(job: &Job<'_>, budget: &Budget, timer: &mut Timer) -> Result<Ending> 
 
 /// One quadcover run and what the search needs to judge it.
 struct Attempt {
-    p: Prepared,
+    p: Rc<Prepared>,
     result: std::result::Result<quadcover::Run, Box<Failed>>,
     /// Multi-geometry (the run took the steps).
     optimize: bool,
@@ -323,29 +326,79 @@ struct Attempt {
     cap: f64,
 }
 
-/// Prepares the input at the search's current sizes and runs quadcover with the current variant.
-fn attempt(job: &Job<'_>, s: &Search, budget: &Budget, timer: &mut Timer) -> Result<Attempt> {
+/// The triangulation and field stage of the last attempt, with the size sources it was prepared at: the next
+/// variant at the same sources runs on them again (the triangulation and the cross field do not depend on the
+/// variant; only the integration and what follows it do).
+struct Shared {
+    extra: Vec<(P2, f64)>,
+    p: Rc<Prepared>,
+    field: Option<Rc<FieldStage>>,
+}
+
+/// Prepares the input at the search's current sizes (or reuses the last preparation at the same sizes) and runs
+/// quadcover with the current variant.
+fn attempt(
+    job: &Job<'_>,
+    s: &Search,
+    shared: &mut Option<Shared>,
+    budget: &Budget,
+    timer: &mut Timer,
+) -> Result<Attempt> {
     let started = Instant::now();
     let tuning = s.policy.variants[s.variant];
-    let p = prepare(job, budget, Purpose::Quadcover, &s.extra)?;
-    timer.lap(Stage::Triangulate);
+    let reused = shared
+        .as_ref()
+        .filter(|sh| sh.extra == s.extra)
+        .map(|sh| (Rc::clone(&sh.p), sh.field.clone()));
+    let was_reused = reused.is_some();
+    let (p, field) = match reused {
+        Some(pf) => pf,
+        None => {
+            let p = Rc::new(prepare(job, budget, Purpose::Quadcover, &s.extra)?);
+            timer.lap(Stage::Triangulate);
+            (p, None)
+        }
+    };
     let optimize = !p.steps.is_empty() && job.settings.steps_mode != StepsMode::Evaluate;
     let cap =
         crate::quality::corner_sj_cap(&p.tm.verts, &p.tm.loops, &p.tm.loop_reversed, &p.tm.corner);
-    let input = quadcover::Input {
-        tm: &p.tm,
-        steps: optimize.then_some(crate::multi::Steps {
-            positions: &p.steps,
-            model: crate::multi::models::DEFAULT_MODEL,
+    let steps = optimize.then_some(crate::multi::Steps {
+        positions: &p.steps,
+        model: crate::multi::models::DEFAULT_MODEL,
+    });
+    let field = match field {
+        Some(f) => Ok(f),
+        None => crate::quadcover::seamless::field_stage(&p.tm, steps, budget).map(|f| {
+            timer.add_measured(&[(Stage::Field, f.field_ms), (Stage::Topology, f.topology_ms)]);
+            Rc::new(f)
         }),
-        seamless: crate::quadcover::seamless::SeamlessParams {
-            seed: job.settings.seed,
-            boundary_weight: tuning.boundary_weight,
-        },
-        soft_vertices: tuning.soft_vertices,
-        overlay: job.overlays,
     };
-    let result = quadcover::run(&input, budget);
+    *shared = Some(Shared {
+        extra: s.extra.clone(),
+        p: Rc::clone(&p),
+        field: field.as_ref().ok().cloned(),
+    });
+    let result = match &field {
+        Ok(f) => {
+            let input = quadcover::Input {
+                tm: &p.tm,
+                field: f,
+                steps,
+                seamless: crate::quadcover::seamless::SeamlessParams {
+                    seed: job.settings.seed,
+                    boundary_weight: tuning.boundary_weight,
+                },
+                soft_vertices: tuning.soft_vertices,
+                overlay: job.overlays,
+            };
+            quadcover::run(&input, budget)
+        }
+        Err(e) => Err(Box::new(Failed {
+            failure: quadcover::Failure::Stopped(e.clone()),
+            report: Report::default(),
+            overlay: None,
+        })),
+    };
     timer.add_measured(match &result {
         Ok(r) => &r.report.timings,
         Err(f) => &f.report.timings,
@@ -354,6 +407,7 @@ fn attempt(job: &Job<'_>, s: &Search, budget: &Budget, timer: &mut Timer) -> Res
         variant = s.variant,
         retries = s.retries,
         triangles = p.tm.n_tris(),
+        reused = was_reused,
         ms = started.elapsed().as_secs_f64() * 1e3,
         error = result
             .as_ref()

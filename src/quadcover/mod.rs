@@ -1,13 +1,14 @@
 //! The quadcover pipeline (docs/design.md §3–§7) as one chain of typed stages:
 //!
 //! ```text
-//! Input (TriMesh, steps)  --seamless::seamless_stage-->  SeamlessOutcome   (cross field, topology, seamless map)
+//! Input (TriMesh, steps)  --seamless::field_stage----->  FieldStage        (cross field, topology)
+//!                         --seamless::integrate_stage->  SeamlessOutcome   (seamless map)
 //!                         --quantize::quantize-------->  Quantized         (integer grid map)
 //!                         --extract::extract---------->  Extracted         (quads, exact)
 //!                         --post (fit, refine, smooth)->  Run               (quads on the input boundary)
 //! ```
 //!
-//! `run` is that chain for one set of choices (seed, soft vertices, boundary weight on the triangulation); which
+//! `run` is that chain after the field stage for one set of choices (seed, soft vertices, boundary weight); which
 //! choices to try, and when to give up, is the driver's (`pipeline::strategy`). A run either gives quads, which the
 //! driver still validates, or a `Failed` that says which stage stopped, why, where (positions as data) and what the
 //! stages reached reported.
@@ -39,6 +40,9 @@ const SMOOTHING_PASSES: usize = 20;
 pub struct Input<'a> {
     /// The triangulation, with its size field.
     pub tm: &'a TriMesh,
+    /// Its cross field and topology (`seamless::field_stage` of `tm` and `steps`), shared by the runs of one
+    /// triangulation; their time is the caller's to report.
+    pub field: &'a seamless::FieldStage,
     /// Multi-geometry (`steps_mode: optimize`): the steps per vertex of `tm` and the model; None otherwise.
     pub steps: Option<Steps<'a>>,
     /// Seed of the dipoles and the boundary triangles' weight in the integration.
@@ -170,7 +174,7 @@ fn ms(t: Instant) -> f64 {
     t.elapsed().as_secs_f64() * 1e3
 }
 
-/// One quadcover run: seamless map, integer grid map, extraction, post-processing.
+/// One quadcover run from a field stage: seamless map, integer grid map, extraction, post-processing.
 pub fn run(input: &Input<'_>, budget: &Budget) -> Result<Run, Box<Failed>> {
     let mut report = Report::default();
     let mut overlay = None;
@@ -181,13 +185,11 @@ pub fn run(input: &Input<'_>, budget: &Budget) -> Result<Run, Box<Failed>> {
             overlay: overlay.clone(),
         })
     };
-    let so = seamless::seamless_stage(input.tm, input.steps, input.seamless, budget)
+    let so = seamless::integrate_stage(input.field, input.seamless, budget)
         .map_err(|p| fail(Failure::Stopped(p), &report, &overlay))?;
-    report.timings.extend([
-        (Stage::Field, so.timings.field_ms),
-        (Stage::Topology, so.timings.topology_ms),
-        (Stage::Integration, so.timings.integration_ms),
-    ]);
+    report
+        .timings
+        .push((Stage::Integration, so.timings.integration_ms));
     if input.overlay {
         overlay = Some(Overlay {
             isolines: isolines(&so.mesh, &so.uv),

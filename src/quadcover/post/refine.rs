@@ -216,7 +216,7 @@ fn refine_round(
         let mut in_class: HashSet<(u32, u32)> = class.iter().copied().collect();
         let mut quads: HashSet<usize> = HashSet::new();
         let mut i = 0;
-        let mut ok = true;
+        let mut why: Option<&str> = None;
         while i < class.len() {
             let e = class[i];
             i += 1;
@@ -224,11 +224,17 @@ fn refine_round(
             // interior (two quads) nor on a loop (one quad)
             let around = edge_quads.get(&e).map_or(0, |v| v.len());
             let on_loop = loop_dir.contains_key(&e);
-            if feature_edges.contains(&e)
-                || (loop_edge_keys.contains(&e) && !on_loop)
-                || !((around == 2 && !on_loop) || (around == 1 && on_loop))
-            {
-                ok = false;
+            if feature_edges.contains(&e) {
+                why = Some("crosses a feature");
+                break;
+            }
+            let strip = if on_loop {
+                around == 1
+            } else {
+                around == 2 && !loop_edge_keys.contains(&e)
+            };
+            if !strip {
+                why = Some("not a strip of quads");
                 break;
             }
             for &(k, j) in edge_quads.get(&e).into_iter().flatten() {
@@ -240,15 +246,17 @@ fn refine_round(
                 }
             }
             if quads.len() > tier.room {
-                ok = false;
+                why = Some("longer than the room left");
                 break;
             }
         }
-        if !ok || quads.is_empty() {
+        if why.is_some() || quads.is_empty() {
             tracing::debug!(
                 dev = ledges[&(a, b)].dev / h,
                 quads = quads.len(),
-                "chord not split: longer than the room left, on a feature, or not a strip of quads"
+                room = tier.room,
+                why = why.unwrap_or("no quads"),
+                "chord not split"
             );
             refused.insert((a, b));
             continue;

@@ -184,6 +184,7 @@ fn apply_size_field(mesh: &TriMesh, topo: &mut Topology) {
 }
 
 /// The topology edits a field report counts.
+#[derive(Debug, Clone)]
 struct Edits {
     corners_fixed: usize,
     corners_fixed_to_valence5: usize,
@@ -244,15 +245,22 @@ fn field_report(
     }
 }
 
-/// Prepared mesh → cross field → topology → seamless map, with diagnostics and timings. With `steps`
-/// (multi-geometry, `steps` per vertex of `tm`), the boundary counts come from the steps' angles and the
-/// integration targets the steps' models.
-pub fn seamless_stage(
-    tm: &TriMesh,
-    steps: Option<Steps<'_>>,
-    params: SeamlessParams,
-    budget: &Budget,
-) -> Result<SeamlessOutcome> {
+/// The cross field and its topology on the prepared triangulation (§3–§5: field, period jumps, corner fixes,
+/// snaps, multi-geometry counts, size field): what every seamless map of one triangulation shares, whatever its
+/// boundary weight or seed, so that the driver's variants of one triangulation compute it once.
+#[derive(Debug, Clone)]
+pub struct FieldStage {
+    /// The prepared triangulation (`field::prep`) the topology refers to.
+    pub mesh: TriMesh,
+    pub topology: Topology,
+    edits: Edits,
+    pub field_ms: f64,
+    pub topology_ms: f64,
+}
+
+/// Prepared mesh → cross field → topology. With `steps` (multi-geometry, `steps` per vertex of `tm`), the boundary
+/// counts come from the steps' angles and the integration targets the steps' models.
+pub fn field_stage(tm: &TriMesh, steps: Option<Steps<'_>>, budget: &Budget) -> Result<FieldStage> {
     let t0 = Instant::now();
     budget.check(crate::budget::Stage::Field)?;
     let mut mesh = try_prepare(tm.clone())?;
@@ -296,7 +304,46 @@ pub fn seamless_stage(
         steps_count_edits,
         snaps,
     };
+    Ok(FieldStage {
+        mesh,
+        topology: topo,
+        edits,
+        field_ms,
+        topology_ms,
+    })
+}
 
+/// Prepared mesh → cross field → topology → seamless map (`field_stage`, then `integrate_stage`).
+pub fn seamless_stage(
+    tm: &TriMesh,
+    steps: Option<Steps<'_>>,
+    params: SeamlessParams,
+    budget: &Budget,
+) -> Result<SeamlessOutcome> {
+    integrate_stage(&field_stage(tm, steps, budget)?, params, budget)
+}
+
+/// A field stage's topology → seamless map with `params`, with diagnostics and timings (the field stage's own
+/// times among them).
+pub fn integrate_stage(
+    fs: &FieldStage,
+    params: SeamlessParams,
+    budget: &Budget,
+) -> Result<SeamlessOutcome> {
+    let FieldStage {
+        mesh,
+        topology,
+        edits,
+        field_ms,
+        topology_ms,
+    } = fs;
+    let (mesh, topo, edits, field_ms, topology_ms) = (
+        mesh.clone(),
+        topology.clone(),
+        edits,
+        *field_ms,
+        *topology_ms,
+    );
     let t2 = Instant::now();
     let Integrated {
         topo,
@@ -317,7 +364,7 @@ pub fn seamless_stage(
     let uv = best.uv.clone();
     let max_seam_error = integrate::max_seam_error(&mesh, &lay, &uv);
     let translation = integrate::translations(&mesh, &lay, &uv);
-    let field = field_report(&mesh, &topo, &edits, dipoles);
+    let field = field_report(&mesh, &topo, edits, dipoles);
     let seamless = SeamlessDiagnostics {
         flipped: best.flipped,
         iterations: best.iterations,
