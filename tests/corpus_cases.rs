@@ -1,0 +1,42 @@
+//! Sections of the random CAD-like generator (`tests/tools/corpus.py`, family `mixed`, the seed in the file name)
+//! that once fell back to tri-split, each kept for the mechanism that made it mesh. Every one must now be a valid
+//! quadcover mesh: no fallback, every corner a quad vertex (the check the answer passed), the boundary within
+//! 0.05 h, all quads positive.
+//!
+//! - `mixed_806`: a chamfer 0.036 h long between two corners. Under the size field's old 0.05 h floor the grid
+//!   map kept a flip at it after every refinement; the short-chain rule now goes down to the chain's length
+//!   (`input::sizing`, MIN_CHAIN_FRACTION).
+
+mod common;
+use common::*;
+
+#[tokio::test]
+async fn kept_corpus_sections_mesh_with_quadcover_on_the_boundary() {
+    let app = app();
+    let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/data/corpus");
+    let mut names: Vec<_> = std::fs::read_dir(&dir)
+        .expect("tests/data/corpus")
+        .map(|e| e.expect("entry").path())
+        .filter(|p| p.extension().is_some_and(|x| x == "json"))
+        .collect();
+    names.sort();
+    assert!(!names.is_empty());
+    for path in names {
+        let body = std::fs::read_to_string(&path).expect("case");
+        let j = post(&app, "/quadmesh", body).await.ok_json();
+        let (q, d) = (&j["quality"], &j["diagnostics"]);
+        let name = path.display();
+        assert_eq!(
+            d["algorithm"], "quadcover",
+            "{name}: {}",
+            d["fallback_reason"]
+        );
+        let hd = q["boundary_hausdorff_rel"].as_f64().expect("hausdorff");
+        assert!(hd <= 0.05, "{name}: boundary {hd:.3} h");
+        assert!(
+            q["min_scaled_jacobian"].as_f64().expect("sj") > 0.0,
+            "{name}"
+        );
+        assert_eq!(q["inverted"], 0, "{name}");
+    }
+}
