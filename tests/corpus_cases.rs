@@ -6,6 +6,9 @@
 //! - `mixed_806`: a chamfer 0.036 h long between two corners. Under the size field's old 0.05 h floor the grid
 //!   map kept a flip at it after every refinement; the short-chain rule now goes down to the chain's length
 //!   (`input::sizing`, MIN_CHAIN_FRACTION).
+//! - `mixed_747`: fillets and bolt holes whose chord splits ran out of room at 1.5 area / h² with boundary edges
+//!   still 0.05–0.07 h off; the last tier of the chord refinement (up to 2 area / h², kept only when every edge
+//!   then fits, `post::refine`) brings it within 0.05 h.
 
 mod common;
 use common::*;

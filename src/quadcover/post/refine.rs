@@ -14,8 +14,9 @@
 //! in two tiers: edges more than `TOLERANCE`·h off while the mesh has at most `MAX_PER_AREA` · area / h² quads (or
 //! `MIN_ADDED` more than before), then edges more than `MUST_FIT`·h off — the deviation a mesh on the boundary
 //! keeps — up to `MAX_PER_AREA_TO_FIT` · area / h². The boundary is part of a valid mesh, the quad count a soft
-//! expectation: the second tier spends quads only where the boundary would be missed. The interior smoothing
-//! follows.
+//! expectation: the second tier spends quads only where the boundary would be missed. A last tier goes on up to
+//! `MAX_PER_AREA_LAST` · area / h² where an edge is more than `OFF`·h off, and is kept only if it brings every
+//! boundary edge within `MUST_FIT`·h, so that no mesh pays those quads and still misses the boundary. The interior smoothing follows.
 
 use crate::budget::Budget;
 use crate::mesh::geom::{self, P2};
@@ -44,6 +45,15 @@ const MUST_FIT: f64 = 0.049;
 /// Most quads the second tier may leave, as a multiple of area / h²: on corpus seeds 0–999, 1.2 left 70 meshes
 /// 0.05–0.2 h off the boundary that 1.5 brings onto it.
 const MAX_PER_AREA_TO_FIT: f64 = 1.5;
+
+/// Most quads a last tier may leave, as a multiple of area / h², kept only when it brings every boundary edge within
+/// `MUST_FIT`: on corpus seeds 0–999 it brings 9 more meshes onto the boundary (952 → 961; kept regardless, 7 more
+/// with 55 meshes over 1.5 area / h²), and where it cannot, the quads it would spend are given back.
+const MAX_PER_AREA_LAST: f64 = 2.0;
+/// Deviation (in h) past which the last tier runs: a mesh off the boundary (`Policy::boundary_target`), not one a
+/// hair over `MUST_FIT` (corpus meshes over 1.5 area / h²: 51 with `MUST_FIT` as the trigger, 47 with this, the same
+/// 961 on the boundary).
+const OFF: f64 = 0.05;
 
 /// The most quads the splits may leave in q at `per_area` (and `MIN_ADDED`).
 fn quad_limit(q: &QuadMesh, h: f64, per_area: f64) -> usize {
@@ -82,19 +92,44 @@ pub fn refine_chords(
     ];
     let mut ctx: Option<Context> = None;
     for (tolerance, limit) in tiers {
-        // seeds (boundary edges) whose chord was refused in this tier: not tried again
-        let mut refused: HashSet<(u32, u32)> = HashSet::new();
-        while split < MAX_CHORDS {
-            budget.check(crate::budget::Stage::Smoothing)?;
-            let tier = Tier {
-                tolerance,
-                room: limit.saturating_sub(q.quads.len()),
-            };
-            if !refine_round(q, tm, steps, tier, &mut ctx, &mut refused, budget)? {
-                break;
-            }
-            split += 1;
+        split += refine_tier(q, tm, steps, (tolerance, limit), split, &mut ctx, budget)?;
+    }
+    let off =
+        |q: &QuadMesh, tolerance: f64| loop_edges(q, tm).values().any(|e| e.dev > tolerance * tm.h);
+    if split < MAX_CHORDS && off(q, OFF) {
+        let before = (q.clone(), split);
+        let limit = quad_limit(q, tm.h, MAX_PER_AREA_LAST);
+        split += refine_tier(q, tm, steps, (MUST_FIT, limit), split, &mut ctx, budget)?;
+        if off(q, MUST_FIT) {
+            (*q, split) = before;
         }
+    }
+    Ok(split)
+}
+
+/// The chord splits of one tier (tolerance in h, most quads), after `done` splits before it; how many.
+fn refine_tier(
+    q: &mut QuadMesh,
+    tm: &TriMesh,
+    steps: &[Vec<P2>],
+    (tolerance, limit): (f64, usize),
+    done: usize,
+    ctx: &mut Option<Context>,
+    budget: &Budget,
+) -> Result<usize, Problem> {
+    // seeds (boundary edges) whose chord was refused in this tier: not tried again
+    let mut refused: HashSet<(u32, u32)> = HashSet::new();
+    let mut split = 0;
+    while done + split < MAX_CHORDS {
+        budget.check(crate::budget::Stage::Smoothing)?;
+        let tier = Tier {
+            tolerance,
+            room: limit.saturating_sub(q.quads.len()),
+        };
+        if !refine_round(q, tm, steps, tier, ctx, &mut refused, budget)? {
+            break;
+        }
+        split += 1;
     }
     Ok(split)
 }
