@@ -16,7 +16,8 @@
 //! keeps — up to `MAX_PER_AREA_TO_FIT` · area / h². The boundary is part of a valid mesh, the quad count a soft
 //! expectation: the second tier spends quads only where the boundary would be missed. A last tier goes on up to
 //! `MAX_PER_AREA_LAST` · area / h² where an edge is more than `OFF`·h off, and is kept only if it brings every
-//! boundary edge within `MUST_FIT`·h, so that no mesh pays those quads and still misses the boundary. The interior smoothing follows.
+//! boundary edge within `MUST_FIT`·h, so that no mesh pays those quads and still misses the boundary. The interior
+//! smoothing follows.
 
 use crate::budget::Budget;
 use crate::mesh::geom::{self, P2};

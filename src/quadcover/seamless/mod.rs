@@ -330,20 +330,7 @@ pub fn integrate_stage(
     params: SeamlessParams,
     budget: &Budget,
 ) -> Result<SeamlessOutcome> {
-    let FieldStage {
-        mesh,
-        topology,
-        edits,
-        field_ms,
-        topology_ms,
-    } = fs;
-    let (mesh, topo, edits, field_ms, topology_ms) = (
-        mesh.clone(),
-        topology.clone(),
-        edits,
-        *field_ms,
-        *topology_ms,
-    );
+    let (mesh, topo) = (fs.mesh.clone(), fs.topology.clone());
     let t2 = Instant::now();
     let Integrated {
         topo,
@@ -364,7 +351,7 @@ pub fn integrate_stage(
     let uv = best.uv.clone();
     let max_seam_error = integrate::max_seam_error(&mesh, &lay, &uv);
     let translation = integrate::translations(&mesh, &lay, &uv);
-    let field = field_report(&mesh, &topo, edits, dipoles);
+    let field = field_report(&mesh, &topo, &fs.edits, dipoles);
     let seamless = SeamlessDiagnostics {
         flipped: best.flipped,
         iterations: best.iterations,
@@ -386,8 +373,8 @@ pub fn integrate_stage(
         field,
         seamless,
         timings: StageTimings {
-            field_ms,
-            topology_ms,
+            field_ms: fs.field_ms,
+            topology_ms: fs.topology_ms,
             integration_ms,
         },
     })
