@@ -47,6 +47,8 @@ struct Outcome {
     quadcover: bool,
     /// The variant and refinement retries of the quadcover mesh ("v0 r1").
     attempt: String,
+    /// Wall time by stage over every attempt of the request (the answer's `timings_ms`).
+    stage_ms: BTreeMap<String, f64>,
 }
 
 /// Meshes every case with `workers` threads (each job's deadline `deadline`) and reports (see the module doc).
@@ -103,6 +105,7 @@ fn mesh_case(path: &Path, deadline: Duration) -> Outcome {
         ms: 0.0,
         quadcover: false,
         attempt: String::new(),
+        stage_ms: BTreeMap::new(),
     };
     let req = match std::fs::read(path)
         .map_err(|e| e.to_string())
@@ -134,6 +137,7 @@ fn mesh_case(path: &Path, deadline: Duration) -> Outcome {
             o.irregular = q.irregular_interior + q.irregular_boundary;
             o.hd = q.boundary_hausdorff_rel;
             o.quadcover = a.diagnostics.algorithm == Algorithm::Quadcover;
+            o.stage_ms = a.timings_ms.clone();
             if let Some(at) = &a.diagnostics.attempts {
                 o.attempt = format!("v{} r{}", at.variant, at.refinement_retries);
             }
@@ -437,6 +441,25 @@ fn report(out: &[Outcome], workers: usize, wall: f64) -> String {
         fb_ms.len(),
         percentile(&fb_ms, 0.5),
         percentile(&fb_ms, 1.0)
+    );
+    let mut by_stage: BTreeMap<&str, f64> = BTreeMap::new();
+    for o in out {
+        for (k, v) in &o.stage_ms {
+            *by_stage.entry(k).or_insert(0.0) += v;
+        }
+    }
+    let total: f64 = by_stage.values().sum();
+    let mut stages: Vec<(&str, f64)> = by_stage.into_iter().collect();
+    stages.sort_by(|a, b| b.1.total_cmp(&a.1));
+    let shares: Vec<String> = stages
+        .iter()
+        .map(|(k, v)| format!("{k} {:.0} %", 100.0 * v / total.max(1e-9)))
+        .collect();
+    let _ = writeln!(
+        s,
+        "time by stage (sum over cases, every attempt): {:.1} s; {}",
+        total / 1e3,
+        shares.join(", ")
     );
     let mut classes: BTreeMap<&str, Vec<&str>> = BTreeMap::new();
     for o in out.iter().filter(|o| o.class != OK) {

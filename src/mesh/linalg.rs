@@ -156,9 +156,62 @@ pub mod mat2 {
     }
 }
 
+/// Solves the dense symmetric positive definite system a·x = b of order m (row-major, overwritten by its Cholesky
+/// factor); `None` when a pivot is not positive relative to the diagonal (a singular or indefinite system).
+pub fn dense_spd_solve(a: &mut [f64], b: &[f64], m: usize) -> Option<Vec<f64>> {
+    debug_assert!(a.len() == m * m && b.len() == m);
+    let scale = (0..m).map(|i| a[i * m + i].abs()).fold(0.0, f64::max);
+    for j in 0..m {
+        let mut d = a[j * m + j];
+        for k in 0..j {
+            d -= a[j * m + k] * a[j * m + k];
+        }
+        // NaN fails too
+        if d.is_nan() || d <= 1e-12 * scale {
+            return None;
+        }
+        let d = d.sqrt();
+        a[j * m + j] = d;
+        for i in j + 1..m {
+            let mut s = a[i * m + j];
+            for k in 0..j {
+                s -= a[i * m + k] * a[j * m + k];
+            }
+            a[i * m + j] = s / d;
+        }
+    }
+    let mut x = b.to_vec();
+    for i in 0..m {
+        for k in 0..i {
+            x[i] -= a[i * m + k] * x[k];
+        }
+        x[i] /= a[i * m + i];
+    }
+    for i in (0..m).rev() {
+        for k in i + 1..m {
+            x[i] -= a[k * m + i] * x[k];
+        }
+        x[i] /= a[i * m + i];
+    }
+    Some(x)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn dense_cholesky_solves_and_refuses_a_singular_system() {
+        let a0 = [4.0, 2.0, 0.6, 2.0, 5.0, 1.0, 0.6, 1.0, 3.0];
+        let b = [1.0, -2.0, 0.5];
+        let x = dense_spd_solve(&mut a0.clone(), &b, 3).expect("positive definite");
+        for i in 0..3 {
+            let r: f64 = (0..3).map(|j| a0[i * 3 + j] * x[j]).sum();
+            assert!((r - b[i]).abs() < 1e-12, "row {i}: {r}");
+        }
+        let mut singular = [1.0, 2.0, 2.0, 4.0];
+        assert!(dense_spd_solve(&mut singular, &[1.0, 1.0], 2).is_none());
+    }
     #[test]
     fn laplacian_1d_refactor() {
         // tridiagonal 2,-1 plus sigma on the diagonal, solved twice with different sigma on one pattern

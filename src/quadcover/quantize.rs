@@ -1,7 +1,8 @@
 //! SeamlessMap -> IntegerGridMap (docs/design.md §6): integer unknowns (boundary and feature chain constants, both
 //! coordinates of singular vertices and corners, cut translations), an independent subset found by a rank test in
-//! the reduced variables (priority order), greedy rounding in batches with a re-solve after each batch, then the
-//! final solve with every integer held and reweighting against flips.
+//! the reduced variables (priority order), greedy rounding in batches with a re-solve after each batch (a Woodbury
+//! update of the last factorisation while few integers are held on top of it), then the final solve with every
+//! integer held and reweighting against flips.
 
 use crate::budget::Budget;
 use crate::mesh::trimesh::{TriMesh, NONE};
@@ -474,7 +475,25 @@ struct Rounding<'a> {
     flips_now: usize,
     todo: Vec<usize>,
     diag: &'a mut QuantDiagnostics,
+    /// Counts the factorisations; `base` is the one the held state builds on (when it is the last one), `top` the
+    /// slots held exactly on top of it (`PenalizedIntegrator::solve_held`).
+    factorisations: u64,
+    base: Option<u64>,
+    top: Vec<usize>,
 }
+
+/// A map tried with some more integers held: its flips, and whether it was solved on top of the held state's
+/// factorisation (`schur`) or by factorisation number `factor`.
+struct Trial {
+    flips: usize,
+    x: Vec<f64>,
+    schur: bool,
+    factor: u64,
+}
+
+/// Most integers held exactly on top of one factorisation: the dense system is this order at most, and
+/// refactorising with them penalised costs about one such batch's sparse solves.
+const SCHUR_MAX: usize = 96;
 
 impl<'a> Rounding<'a> {
     /// Nothing held yet, the map at x0, every free candidate to round.
@@ -513,13 +532,79 @@ impl<'a> Rounding<'a> {
             flips_now,
             todo,
             diag,
+            factorisations: 0,
+            base: None,
+            top: Vec::new(),
         })
     }
 
-    /// The map with stiffnesses mu and targets, and how many triangles it flips.
+    /// The map with stiffnesses mu and targets (a factorisation), and how many triangles it flips.
     fn solve(&mut self, mu: &[f64], target: &[f64]) -> Result<(usize, Vec<f64>)> {
+        self.factorisations += 1;
         let x = self.pint.solve(self.w, mu, target)?;
         Ok((flipped(&corner_uv(self.lay, &x)).len(), x))
+    }
+
+    /// Takes (mu, target) as the held state after the solve that gave x with f flips.
+    fn accept_solved(&mut self, f: usize, x: Vec<f64>, mu: Vec<f64>, target: Vec<f64>) {
+        self.flips_now = f;
+        self.x = x;
+        self.mu = mu;
+        self.target = target;
+        self.base = Some(self.factorisations);
+        self.top.clear();
+    }
+
+    /// The map with the held integers and `add` ((slot, target)) held too, not taken yet: on top of the held
+    /// state's factorisation while few are held on top of it, otherwise by a refactorisation.
+    fn trial(&mut self, add: &[(usize, f64)]) -> Result<Trial> {
+        if self.top.len() + add.len() <= SCHUR_MAX.min(self.pint.max_columns()) {
+            if self.base != Some(self.factorisations) {
+                let (mu, target) = (self.mu.clone(), self.target.clone());
+                let (f, x) = self.solve(&mu, &target)?;
+                self.accept_solved(f, x, mu, target);
+            }
+            let mut held: Vec<(usize, f64)> =
+                self.top.iter().map(|&k| (k, self.target[k])).collect();
+            held.extend_from_slice(add);
+            if let Some(x) = self.pint.solve_held(&held, PENALTY)? {
+                return Ok(Trial {
+                    flips: flipped(&corner_uv(self.lay, &x)).len(),
+                    x,
+                    schur: true,
+                    factor: self.factorisations,
+                });
+            }
+        }
+        let (mut mu, mut target) = (self.mu.clone(), self.target.clone());
+        for &(k, t) in add {
+            mu[k] = PENALTY;
+            target[k] = t;
+        }
+        let (flips, x) = self.solve(&mu, &target)?;
+        Ok(Trial {
+            flips,
+            x,
+            schur: false,
+            factor: self.factorisations,
+        })
+    }
+
+    /// Takes a trial's map and its held integers as the held state.
+    fn commit(&mut self, add: &[(usize, f64)], t: Trial) {
+        for &(k, v) in add {
+            self.mu[k] = PENALTY;
+            self.target[k] = v;
+        }
+        self.flips_now = t.flips;
+        self.x = t.x;
+        if t.schur && self.base == Some(t.factor) {
+            self.top.extend(add.iter().map(|a| a.0));
+        } else {
+            // a refactorisation holds every integer penalised; it is the base only while it is the last one
+            self.base = (t.factor == self.factorisations && !t.schur).then_some(t.factor);
+            self.top.clear();
+        }
     }
 
     /// Every integer at once at t_all, with the soft vertices and then without them; returns the last map tried
@@ -542,10 +627,7 @@ impl<'a> Rounding<'a> {
             let (f, xa) = self.solve(&m, t_all)?;
             self.diag.rounding_batches += 1;
             if f <= self.flips_now {
-                self.flips_now = f;
-                self.x = xa;
-                self.mu = m;
-                self.target = t_all.to_vec();
+                self.accept_solved(f, xa, m, t_all.to_vec());
                 self.todo = if with_soft {
                     Vec::new()
                 } else {
@@ -595,10 +677,7 @@ impl<'a> Rounding<'a> {
         let (f2, x2) = self.solve(&m2, &t_all)?;
         self.diag.rounding_batches += 1;
         if f2 <= self.flips_now {
-            self.flips_now = f2;
-            self.x = x2;
-            self.mu = m2;
-            self.target = t_all;
+            self.accept_solved(f2, x2, m2, t_all);
             self.todo = self
                 .free
                 .iter()
@@ -657,17 +736,13 @@ impl<'a> Rounding<'a> {
         let cands = self.cands;
         let mut size = batch.len();
         loop {
-            let (mut m2, mut t2) = (self.mu.clone(), self.target.clone());
-            for &(i, v) in &batch[..size] {
-                m2[self.slot[&i]] = PENALTY;
-                t2[self.slot[&i]] = cands.round_to(i, v);
-            }
-            let (f, xn) = self.solve(&m2, &t2)?;
-            if f <= self.flips_now {
-                self.flips_now = f;
-                self.x = xn;
-                self.mu = m2;
-                self.target = t2;
+            let add: Vec<(usize, f64)> = batch[..size]
+                .iter()
+                .map(|&(i, v)| (self.slot[&i], cands.round_to(i, v)))
+                .collect();
+            let t = self.trial(&add)?;
+            if t.flips <= self.flips_now {
+                self.commit(&add, t);
                 return Ok(batch[..size].iter().map(|b| b.0).collect());
             }
             self.diag.undone_batches += 1;
@@ -686,18 +761,15 @@ impl<'a> Rounding<'a> {
             } else {
                 v.round() - 1.0
             };
-            let mut keep = (f, xn, v.round());
+            let mut keep = (add, t);
             if (v - far).abs() < 0.75 {
-                t2[self.slot[&i]] = far;
-                let (f2, x2) = self.solve(&m2, &t2)?;
-                if f2 < f {
-                    keep = (f2, x2, far);
+                let add2 = vec![(self.slot[&i], far)];
+                let t2 = self.trial(&add2)?;
+                if t2.flips < keep.1.flips {
+                    keep = (add2, t2);
                 }
             }
-            self.mu[self.slot[&i]] = PENALTY;
-            self.target[self.slot[&i]] = keep.2;
-            self.flips_now = keep.0;
-            self.x = keep.1;
+            self.commit(&keep.0, keep.1);
             return Ok(vec![i]);
         }
     }
@@ -707,8 +779,10 @@ impl<'a> Rounding<'a> {
 /// 30 shared shapes); a failure then costs no more than a few greedy batches.
 const AT_ONCE_REWEIGHTS: usize = 8;
 
-/// The final solve with every integer of `fixed` held, reweighting against flips, then the foldover-free
-/// optimiser around the flips left; returns x and its flipped triangle count.
+/// The final solve with every integer of `fixed` held, reweighting against flips from the initial weights, then the
+/// foldover-free optimiser on `UNTANGLE_RINGS` around the flips left; returns x and its flipped triangle count.
+/// Starting from the weights the rounding decided with instead gave 957 against 961 valid on the boundary (corpus
+/// seeds 0–999), though it keeps more of the rounded maps flip-free.
 fn hold_integers(
     tm: &TriMesh,
     lay: &Layout,
@@ -719,15 +793,17 @@ fn hold_integers(
     let mut integ = Integrator::new(tm, lay, fixed)?;
     let res = integrate(tm, lay, &mut integ, MAX_REWEIGHT, budget)?;
     let (mut xf, mut nflip) = (res.x, res.flipped);
-    // backstop: the foldover-free optimiser with every integer held, on 3 then 8 vertex rings around the flips
-    // (the whole mesh is too slow for a request: 50 s on seal_ucup in the dev profile)
-    for rings in [Some(3), Some(8)] {
-        if nflip == 0 {
-            break;
-        }
+    // backstop: the foldover-free optimiser with every integer held, on UNTANGLE_RINGS around the flips (the whole
+    // mesh is too slow for a request: 50 s on seal_ucup in the dev profile)
+    if nflip > 0 {
         budget.check(crate::budget::Stage::Quantization)?;
         let u = crate::quadcover::seamless::untangle::untangle(
-            tm, lay, &integ.red, &xf, rings, budget,
+            tm,
+            lay,
+            &integ.red,
+            &xf,
+            Some(UNTANGLE_RINGS),
+            budget,
         )?;
         diag.untangle_iterations += u.iterations;
         if u.flipped < nflip {
@@ -738,6 +814,10 @@ fn hold_integers(
     diag.flips_repaired = diag.flips_after_rounding.saturating_sub(nflip);
     Ok((xf, nflip))
 }
+
+/// Vertex rings around the flips that the final untangling moves. A second pass on 8 rings removed the last flip
+/// in none of 235 final solves on corpus seeds 0–299 and cost 28 s of their 96 s of quantization.
+const UNTANGLE_RINGS: usize = 3;
 
 /// `soft`: ask the polyline vertices that turn to be quad vertices (`soft_vertices`).
 pub fn quantize(so: &SeamlessOutcome, budget: &Budget, soft: bool) -> Result<Quantized> {

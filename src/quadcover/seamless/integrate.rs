@@ -615,10 +615,14 @@ pub fn integrate(
     best.ok_or_else(|| Problem::internal("no integration"))
 }
 
+/// Memory for the cached columns of `PenalizedIntegrator::solve_held` (64 MB: 800 columns at 10,000 unknowns).
+const COLUMN_BYTES: usize = 64 << 20;
+
 /// Soft integer targets for the greedy rounding of quantization: the same integration with penalty terms
 /// μ_k (g_k·y + c_k − target_k)² on linear forms of x, in one fixed sparsity pattern (explicit zeros while a
-/// form is not yet targeted), so that each rounding batch costs a numeric refactorisation, not a new elimination
-/// and symbolic analysis. The exact map is solved afterwards with the integers as relations.
+/// form is not yet targeted), so that a rounding batch costs a numeric refactorisation, not a new elimination
+/// and symbolic analysis, or less: a few more forms on top of the last factorisation (`solve_held`). The exact
+/// map is solved afterwards with the integers as relations.
 pub struct PenalizedIntegrator {
     base: Integrator,
     /// per form: its gradient in y and constant
@@ -627,6 +631,9 @@ pub struct PenalizedIntegrator {
     pen_entry: Vec<(u32, f64)>,
     solver: SpdSolver,
     n_tri_entries: usize,
+    /// y of the last factorisation's solve, and the columns K⁻¹ g_k computed with that factor (`solve_held`).
+    last_y: Option<Vec<f64>>,
+    columns: std::collections::HashMap<usize, Vec<f64>>,
 }
 
 impl PenalizedIntegrator {
@@ -684,6 +691,8 @@ impl PenalizedIntegrator {
             pen_entry,
             solver,
             n_tri_entries,
+            last_y: None,
+            columns: std::collections::HashMap::new(),
         })
     }
 
@@ -698,6 +707,8 @@ impl PenalizedIntegrator {
                 .map(|(v, &t)| v * w[t as usize]),
         );
         vals.extend(self.pen_entry.iter().map(|&(k, gg)| mu[k as usize] * gg));
+        self.last_y = None;
+        self.columns.clear();
         self.solver.factor(&vals)?;
         let mut rhs = b.rhs(w);
         for (k, (g, c0)) in self.forms.iter().enumerate() {
@@ -708,6 +719,77 @@ impl PenalizedIntegrator {
             }
         }
         self.solver.solve(&mut rhs)?;
-        Ok(b.red.expand(&rhs))
+        let x = b.red.expand(&rhs);
+        self.last_y = Some(rhs);
+        Ok(x)
+    }
+
+    /// Columns K⁻¹ g_k kept at most (`COLUMN_BYTES` of them, whatever the mesh size): more held forms than this
+    /// are refactorised instead.
+    pub fn max_columns(&self) -> usize {
+        (COLUMN_BYTES / (8 * self.base.red.n_y.max(1))).max(1)
+    }
+
+    /// The map of the last `solve` with, on top, the forms of `held` penalised by `mu` towards their targets
+    /// ((form, target) pairs, none among the forms that solve penalised), the same map as `solve` with them added
+    /// but by the Woodbury identity: y = y₀ + Z λ with Z = K⁻¹ G and (I/μ + Gᵀ Z) λ = t − c − Gᵀ y₀, so that
+    /// holding a few more integers costs one sparse solve per new form (cached until the next factorisation) and a
+    /// small dense system instead of a refactorisation. `None` when there is no factorisation to build on or the
+    /// small system is not positive definite.
+    pub fn solve_held(&mut self, held: &[(usize, f64)], mu: f64) -> Result<Option<Vec<f64>>> {
+        let Some(y0) = self.last_y.as_ref() else {
+            return Ok(None);
+        };
+        let n = y0.len();
+        if held.len() > self.max_columns() {
+            return Ok(None);
+        }
+        let missing: Vec<usize> = held
+            .iter()
+            .map(|h| h.0)
+            .filter(|k| !self.columns.contains_key(k))
+            .collect();
+        if self.columns.len() + missing.len() > self.max_columns() {
+            self.columns.retain(|k, _| held.iter().any(|h| h.0 == *k));
+        }
+        if !missing.is_empty() {
+            let mut rhs = vec![0.0; n * missing.len()];
+            for (c, &k) in missing.iter().enumerate() {
+                for &(y, a) in &self.forms[k].0 {
+                    rhs[c * n + y as usize] += a;
+                }
+            }
+            self.solver.solve_many(&mut rhs, missing.len())?;
+            for (c, &k) in missing.iter().enumerate() {
+                self.columns.insert(k, rhs[c * n..(c + 1) * n].to_vec());
+            }
+        }
+        let m = held.len();
+        let dot = |k: usize, v: &[f64]| -> f64 {
+            self.forms[k]
+                .0
+                .iter()
+                .map(|&(y, a)| a * v[y as usize])
+                .sum()
+        };
+        let mut a = vec![0.0; m * m];
+        let mut r = vec![0.0; m];
+        for (i, &(ki, ti)) in held.iter().enumerate() {
+            r[i] = ti - self.forms[ki].1 - dot(ki, y0);
+            for (j, &(kj, _)) in held.iter().enumerate() {
+                a[i * m + j] = dot(ki, &self.columns[&kj]);
+            }
+            a[i * m + i] += 1.0 / mu;
+        }
+        let Some(lambda) = crate::mesh::linalg::dense_spd_solve(&mut a, &r, m) else {
+            return Ok(None);
+        };
+        let mut y = y0.clone();
+        for (&(k, _), l) in held.iter().zip(&lambda) {
+            for (yi, zi) in y.iter_mut().zip(&self.columns[&k]) {
+                *yi += l * zi;
+            }
+        }
+        Ok(Some(self.base.red.expand(&y)))
     }
 }

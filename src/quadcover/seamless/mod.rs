@@ -557,6 +557,49 @@ mod tests {
     }
 
     #[test]
+    fn penalties_added_on_top_of_a_factorisation_give_the_refactorised_map() {
+        // the greedy rounding's Woodbury update against the penalised refactorisation it replaces
+        let (tm, topo) = topo_of("l_shape");
+        let lay = layout(&tm, &topo).expect("layout");
+        // single-variable forms of a few vertices far from the pinned one, each at an offset target
+        let vars: Vec<u32> = (0..tm.n_verts())
+            .step_by(tm.n_verts() / 5)
+            .skip(1)
+            .map(|v| {
+                let c = (0..tm.opp.len())
+                    .find(|&c| tm.from(c as u32) as usize == v)
+                    .expect("corner");
+                lay.corner_var[c][v % 2]
+            })
+            .collect();
+        let forms: Vec<Vec<(u32, f64)>> = vars.iter().map(|&v| vec![(v, 1.0)]).collect();
+        let mut pint = integrate::PenalizedIntegrator::new(&tm, &lay, &forms).expect("pint");
+        let w = vec![1.0; tm.n_tris()];
+        let n = forms.len();
+        let target: Vec<f64> = (0..n).map(|k| k as f64 - 1.5).collect();
+        let pen = 1e7;
+        let all = vec![pen; n];
+        let x_all = pint.solve(&w, &all, &target).expect("all");
+        let mut first = vec![0.0; n];
+        first[0] = pen;
+        pint.solve(&w, &first, &target).expect("first");
+        let held: Vec<(usize, f64)> = (1..n).map(|k| (k, target[k])).collect();
+        let x_top = pint
+            .solve_held(&held, pen)
+            .expect("held")
+            .expect("a factorisation to build on");
+        let scale = x_all.iter().fold(1.0_f64, |m, v| m.max(v.abs()));
+        let diff = x_all
+            .iter()
+            .zip(&x_top)
+            .fold(0.0_f64, |m, (a, b)| m.max((a - b).abs()));
+        assert!(diff < 1e-8 * scale, "max difference {diff} (scale {scale})");
+        for (k, &v) in vars.iter().enumerate() {
+            assert!((x_top[v as usize] - target[k]).abs() < 1e-4, "form {k} off");
+        }
+    }
+
+    #[test]
     #[ignore]
     fn bench_print() {
         let dir = crate::quadcover::field::topology::tests::shapes_dir();
