@@ -9,6 +9,10 @@
 //! - `mixed_747`: fillets and bolt holes whose chord splits ran out of room at 1.5 area / h² with boundary edges
 //!   still 0.05–0.07 h off; the last tier of the chord refinement (up to 2 area / h², kept only when every edge
 //!   then fits, `post::refine`) brings it within 0.05 h.
+//! - `mixed_408`: a seal lip with a sharp tip, thinner than 0.5 h along its whole length. Its low-angle corner fix
+//!   found no end 0.5 h deep, so it ended on a shallow vertex next to the tip, and the valence-3 vertex there kept
+//!   a flip after every refinement; the end's room is now measured against the local size
+//!   (`quadcover::field::topology`, END_DEPTH).
 
 mod common;
 use common::*;

@@ -347,7 +347,7 @@ impl Topology {
 
     /// One more quad in the sector `sector` of boundary vertex v (current count n) by a path edit into the domain
     /// along the sector's bisector: to a valence-5 vertex within 3h (it becomes regular), else to a regular interior
-    /// vertex 1–2 h inside (it becomes valence 3).
+    /// vertex about 1.5 h inside with room for its quads at the local size, `END_DEPTH` (it becomes valence 3).
     pub fn raise_sector(
         &mut self,
         tm: &TriMesh,
@@ -384,6 +384,7 @@ impl Topology {
             .map(|&(s, _)| tm.verts[s as usize])
             .collect();
         let depth = self.boundary_depth(tm);
+        let local_size = |x: u32| tm.size.get(x as usize).copied().unwrap_or(h);
         let mut choice: Option<(u32, bool)> = None;
         let mut radius = 10.0 * h;
         let mut par = Vec::new();
@@ -421,7 +422,7 @@ impl Topology {
                     if best4.is_none_or(|(bs, _)| score < bs) {
                         best4 = Some((score, x));
                     }
-                    if depth[x as usize] >= END_DEPTH * h
+                    if depth[x as usize] >= END_DEPTH * local_size(x)
                         && best4_deep.is_none_or(|(bs, _)| score < bs)
                     {
                         best4_deep = Some((score, x));
@@ -805,9 +806,12 @@ impl ThetaSystem {
     }
 }
 
-/// A low-angle corner fix ends on a regular vertex at least this many h from the boundary when one is reachable:
-/// the valence-3 vertex it becomes needs room for its quads, which a thin part (a seal lip near its tip) does not
-/// have, so the path runs along the thin part to where it has.
+/// A low-angle corner fix ends on a regular vertex at least this many local sizes (`TriMesh::size`) from the
+/// boundary when one is reachable: the valence-3 vertex it becomes needs room for its quads, which a thin part (a
+/// seal lip near its tip) does not have at the size h, so the path runs along the thin part to where it has. The
+/// size field shrinks the quads of a thin part to its thickness, so a lip thinner than h everywhere still has room
+/// at its own size; measured in h, its fix took a shallow end next to the tip and kept a flip there (corpus seeds
+/// 0–999: on the boundary 961 → 968, sharp-tip flips 16 → 12).
 const END_DEPTH: f64 = 0.5;
 /// How far (path length, in h) a corner fix looks for an end with room before it takes a shallow one.
 const DEEP_SEARCH: f64 = 40.0;
