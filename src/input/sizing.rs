@@ -19,6 +19,12 @@ use crate::mesh::geom::{self, P2};
 use crate::problem::{Problem, ProblemKind, Result};
 use std::collections::HashMap;
 
+/// An acute corner whose sides both run at least this many h to the next corner is a wedge whose sides are not a
+/// thin part (the corner takes one quad, and the field turns across the wedge); a shorter one (a lip between two
+/// nearby corners) is a thin part like any other (corpus seeds 0–999: 968 → 969 on the boundary, 2 won, 1 lost;
+/// the 30 shapes' meshes unchanged). Treating every wedge as a thin part meshed 6 more of the 25 flip failures
+/// but took dart_10deg from 33 ms to 1.6 s and sliver_wedge to 1.32 area/h² quads.
+const WEDGE_MIN_SIDE: f64 = 1.0;
 /// Quads across a thin part before rounding.
 const THIN: f64 = 1.6;
 /// Growth of the size per unit distance.
@@ -129,6 +135,26 @@ pub struct Ring<'a> {
 }
 
 impl Ring<'_> {
+    /// Length along the ring from corner i to the next corner forwards (or backwards).
+    fn side_to_corner(&self, i: usize, forwards: bool) -> f64 {
+        let n = self.points.len();
+        let mut len = 0.0;
+        let mut j = i;
+        for _ in 0..n {
+            let k = if forwards {
+                (j + 1) % n
+            } else {
+                (j + n - 1) % n
+            };
+            len += geom::dist(self.points[j], self.points[k]);
+            j = k;
+            if self.corner[j] {
+                break;
+            }
+        }
+        len
+    }
+
     /// Point i and the signed angle the ring turns by there (left turns positive).
     fn turn(&self, i: usize) -> (P2, f64) {
         let n = self.points.len();
@@ -442,7 +468,9 @@ fn thickness_sources(
             }
             let (b, turn) = r.turn(i);
             let beta = std::f64::consts::PI - turn;
-            if beta < std::f64::consts::FRAC_PI_2 {
+            if beta < std::f64::consts::FRAC_PI_2
+                && r.side_to_corner(i, true).min(r.side_to_corner(i, false)) >= WEDGE_MIN_SIDE * h
+            {
                 wedges.push((ri, i, b, (0.5 * beta).sin()));
             }
         }

@@ -451,6 +451,15 @@ impl Topology {
             ));
         };
         let path = Self::path_to(tm, &par, v, w);
+        tracing::debug!(
+            corner = ?tm.verts[v as usize],
+            end = ?tm.verts[w as usize],
+            distance_h = geom::dist(tm.verts[w as usize], pv) / h,
+            depth_h = depth[w as usize] / h,
+            local_size_h = local_size(w) / h,
+            to_valence5 = to5,
+            "low-angle corner fix"
+        );
         #[cfg(debug_assertions)]
         let (nv0, nw0) = (self.count(tm, v), self.count(tm, w));
         self.edit_path(tm, &path, 1);
