@@ -816,7 +816,7 @@ fn hold_integers(
 }
 
 /// Vertex rings around the flips that the final untangling moves. A second pass on 8 rings removed the last flip
-/// in none of 235 final solves on corpus seeds 0–299 and cost 28 s of their 96 s of quantization.
+/// in none of 235 final solves on corpus seeds 0–299 and cost 28 of their 103 s of quantization (1 worker).
 const UNTANGLE_RINGS: usize = 3;
 
 /// `soft`: ask the polyline vertices that turn to be quad vertices (`soft_vertices`).
