@@ -13,9 +13,9 @@
 //!   found no end 0.5 h deep, so it ended on a shallow vertex next to the tip, and the valence-3 vertex there kept
 //!   a flip after every refinement; the end's room is now measured against the local size
 //!   (`quadcover::field::topology`, END_DEPTH).
-//! - `mixed_277`: a 15° seal lip narrower than h where its shorter side meets the next corner. The size field took
-//!   it for a wedge and gave its sides no thickness refinement, so its corner fix found no room at any size and kept
-//!   a flip at the tip; a wedge is now one at least h wide there (`input::sizing`, WEDGE_MIN_WIDTH).
+//! - `mixed_935`: a sharp seal lip whose sides reach the next corner within h. The size field took it for a wedge
+//!   and gave its sides no thickness refinement, so its corner fix found no room and kept a flip at the tip; only
+//!   an acute corner with both sides at least h long is a wedge now (`input::sizing`, WEDGE_MIN_SIDE).
 
 mod common;
 use common::*;

@@ -4,7 +4,7 @@
 //! - short chains: two corners less than h apart along the boundary get L ≤ that length (down to MIN_CHAIN_FRACTION·h);
 //! - thickness: a boundary point whose inward normal meets the boundary again at distance t < THIN·h gets
 //!   L ≤ t/THIN, so that the part has at least THIN quads across before rounding (and one after); the two sides of
-//!   a wedge (an acute corner at least WEDGE_MIN_WIDTH·h wide where its shorter side ends) are not a thin part;
+//!   a wedge (an acute corner whose sides both reach WEDGE_MIN_SIDE·h) are not a thin part;
 //! - curvature: a polyline vertex on a curve of radius R gets L ≤ √(8·SAGITTA·h·R), so that a quad edge there cuts
 //!   the curve by at most SAGITTA·h.
 //!
@@ -20,14 +20,14 @@ use crate::mesh::geom::{self, P2};
 use crate::problem::{Problem, ProblemKind, Result};
 use std::collections::HashMap;
 
-/// An acute corner is a wedge whose sides are not a thin part (the corner takes one quad, and the field turns
-/// across the wedge) when the wedge is at least this many h wide where its shorter side reaches the next corner:
-/// there the valence-3 end of its corner fix has room. A narrower one (a seal lip) is a thin part like any other,
-/// so its quads shrink towards the tip. Corpus seeds 0–999, one after the other: 968 on the boundary with every
-/// wedge excluded, 969 with the sides at least 1 h long, 972 with this width (5 won, 2 lost against the side rule;
-/// p95 per case 1.45 → 1.38 s); the 30 shapes' meshes unchanged. Every acute corner as a thin part meshed more of
-/// the flip failures but took dart_10deg from 33 ms to 1.6 s and sliver_wedge to 1.32 area/h².
-const WEDGE_MIN_WIDTH: f64 = 1.0;
+/// An acute corner whose sides both run at least this many h to the next corner is a wedge whose sides are not a
+/// thin part (the corner takes one quad, and the field turns across the wedge); a shorter one (a lip between two
+/// nearby corners) is a thin part like any other, so its quads shrink towards the tip (corpus seeds 0–999: 968 →
+/// 969 on the boundary, 2 won, 1 lost; the 30 shapes' meshes unchanged). Every acute corner as a thin part meshed
+/// more of the flip failures but took dart_10deg from 33 ms to 1.6 s and sliver_wedge to 1.32 area/h². A rule on
+/// the wedge's width where its shorter side ends (at least h) gave 972, but refined the whole of a 1:128 sliver
+/// triangle (tests/hostile.rs): 10 s → 118 s to its fallback.
+const WEDGE_MIN_SIDE: f64 = 1.0;
 /// Quads across a thin part before rounding.
 const THIN: f64 = 1.6;
 /// Growth of the size per unit distance.
@@ -461,8 +461,8 @@ fn thickness_sources(
             }
         }
     }
-    // acute corners (domain angle β < 90°) at least WEDGE_MIN_WIDTH·h wide where the shorter side ends: the sides
-    // of a wedge are not a thin part (the corner takes one quad)
+    // acute corners (domain angle β < 90°) with both sides at least WEDGE_MIN_SIDE·h long: the sides of a wedge
+    // are not a thin part (the corner takes one quad)
     let mut wedges: Vec<(usize, usize, P2, f64)> = Vec::new();
     for (ri, r) in rings.iter().enumerate() {
         let n = r.points.len();
@@ -473,10 +473,7 @@ fn thickness_sources(
             let (b, turn) = r.turn(i);
             let beta = std::f64::consts::PI - turn;
             if beta < std::f64::consts::FRAC_PI_2
-                && r.side_to_corner(i, true).min(r.side_to_corner(i, false))
-                    * 2.0
-                    * (0.5 * beta).sin()
-                    >= WEDGE_MIN_WIDTH * h
+                && r.side_to_corner(i, true).min(r.side_to_corner(i, false)) >= WEDGE_MIN_SIDE * h
             {
                 wedges.push((ri, i, b, (0.5 * beta).sin()));
             }
