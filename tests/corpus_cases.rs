@@ -16,6 +16,10 @@
 //! - `mixed_935`: a sharp seal lip whose sides reach the next corner within h. The size field took it for a wedge
 //!   and gave its sides no thickness refinement, so its corner fix found no room and kept a flip at the tip; only
 //!   an acute corner with both sides at least h long is a wedge now (`input::sizing`, WEDGE_MIN_SIDE).
+//! - `mixed_500`: a rounded plate whose fillet edges stayed 0.12 h off: every chord split across them left a new
+//!   quad under the 0.3 scaled Jacobian a split must keep before smoothing. A mesh that strict splits leave off the
+//!   boundary is post-processed again with splits that need only not invert a quad, and answered with that when no
+//!   strict mesh is on the boundary (`quadcover::post`, `refine::Splits::UnlessInverted`).
 
 mod common;
 use common::*;

@@ -149,6 +149,9 @@ struct Search {
     /// Size sources (internal point, size) added by refinement and boundary re-runs.
     extra: Vec<(P2, f64)>,
     best: Option<Best>,
+    /// The best run on the boundary only with relaxed chord splits (`quadcover::post::Relaxed`): the answer when
+    /// no strict mesh is on the boundary, and nothing else (the search goes on as if it were not there).
+    relaxed_best: Option<Best>,
     fallback_reason: Option<String>,
     partial: Option<Report>,
     overlay: Option<Overlay>,
@@ -166,6 +169,7 @@ impl Search {
             quality_run: false,
             extra: Vec::new(),
             best: None,
+            relaxed_best: None,
             fallback_reason: None,
             partial: None,
             overlay: None,
@@ -231,7 +235,7 @@ impl Search {
             e.kind,
             ProblemKind::DeadlineExceeded | ProblemKind::Cancelled
         );
-        match self.best.take() {
+        match self.answer() {
             Some(b) if e.kind != ProblemKind::Cancelled => Ok(Ending::Answer(Box::new(b.answer))),
             _ if stops => Err(e),
             _ => Ok(Ending::Fallback(Box::new(Fallback {
@@ -244,6 +248,16 @@ impl Search {
                     at: Vec::new(),
                 }),
             }))),
+        }
+    }
+
+    /// The answer so far: the best mesh, unless it is off the boundary and a relaxed one is on it.
+    fn answer(&mut self) -> Option<Best> {
+        let target = self.policy.boundary_target;
+        match (self.best.take(), self.relaxed_best.take()) {
+            (Some(b), Some(r)) if b.hd > target => Some(r),
+            (None, r) => r,
+            (b, _) => b,
         }
     }
 
@@ -303,7 +317,7 @@ pub fn run(job: &Job<'_>, budget: &Budget, timer: &mut Timer) -> Result<Ending> 
             s.variant += 1;
             continue;
         }
-        if let Some(b) = s.best.take() {
+        if let Some(b) = s.answer() {
             return Ok(Ending::Answer(Box::new(b.answer)));
         }
         break;
@@ -431,11 +445,14 @@ impl Search {
         &mut self,
         job: &Job<'_>,
         p: &Prepared,
-        run: quadcover::Run,
+        mut run: quadcover::Run,
         (optimize, cap): (bool, f64),
         timer: &mut Timer,
         budget: &Budget,
     ) -> Result<bool> {
+        if let Some(relaxed) = run.relaxed.take() {
+            self.judge_relaxed(job, p, &run, relaxed, timer, budget)?;
+        }
         let check = finish::validate_quads(
             &run.quads,
             &run.mesh,
@@ -471,12 +488,59 @@ impl Search {
         }
     }
 
+    /// Validates a run's relaxed post-processing and keeps it if it is on the boundary and the best such so far.
+    fn judge_relaxed(
+        &mut self,
+        job: &Job<'_>,
+        p: &Prepared,
+        run: &quadcover::Run,
+        relaxed: quadcover::post::Relaxed,
+        timer: &mut Timer,
+        budget: &Budget,
+    ) -> Result<()> {
+        let mut report = run.report.clone();
+        report.post_processing = Some(relaxed.diagnostics);
+        let alt = quadcover::Run {
+            mesh: run.mesh.clone(),
+            quads: relaxed.quads,
+            report,
+            overlay: run.overlay.clone(),
+            relaxed: None,
+        };
+        let check = finish::validate_quads(
+            &alt.quads,
+            &alt.mesh,
+            &p.input_boundary,
+            self.policy.max_hausdorff,
+            crate::mesh::quadmesh::MIN_CORNER_SJ,
+            budget,
+        )?;
+        timer.lap(Stage::Validate);
+        let target = self.policy.boundary_target;
+        if let Some(hd) = check.ok().filter(|&hd| hd <= target) {
+            let best = valid_mesh(job, p, alt, hd, self, timer, budget)?;
+            tracing::debug!(
+                variant = self.variant,
+                hd,
+                "quadcover valid mesh (relaxed chord splits)"
+            );
+            if self
+                .relaxed_best
+                .as_ref()
+                .is_none_or(|b| best.better_than(b, target))
+            {
+                self.relaxed_best = Some(best);
+            }
+        }
+        Ok(())
+    }
+
     /// Records a failed run; at the deadline or on cancellation, the search's end (the best mesh so far at the
     /// deadline, else the problem).
     fn failed(&mut self, f: Failed, p: &Prepared) -> Option<Result<Ending>> {
         if let quadcover::Failure::Stopped(e) = &f.failure {
             if f.failure.ends_the_job() {
-                return Some(match self.best.take() {
+                return Some(match self.answer() {
                     Some(b) if e.kind == ProblemKind::DeadlineExceeded => {
                         Ok(Ending::Answer(Box::new(b.answer)))
                     }

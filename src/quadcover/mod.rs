@@ -89,6 +89,8 @@ pub struct Run {
     pub quads: QuadMesh,
     pub report: Report,
     pub overlay: Option<Overlay>,
+    /// The same quads post-processed with relaxed chord splits, when only those bring them onto the boundary.
+    pub relaxed: Option<post::Relaxed>,
 }
 
 /// Why a run gave no quads.
@@ -244,8 +246,9 @@ pub fn run(input: &Input<'_>, budget: &Budget) -> Result<Run, Box<Failed>> {
         .steps
         .map(|s| crate::multi::steps::extend_steps(input.tm, s.positions, &so.mesh))
         .unwrap_or_default();
-    let post = post::post_process(&mut quads, &so.mesh, &steps, SMOOTHING_PASSES, budget)
-        .map_err(|p| fail(Failure::Stopped(p), &report, &overlay))?;
+    let (post, relaxed) =
+        post::post_process(&mut quads, &so.mesh, &steps, SMOOTHING_PASSES, budget)
+            .map_err(|p| fail(Failure::Stopped(p), &report, &overlay))?;
     report.timings.push((Stage::Smoothing, ms(t)));
     report.post_processing = Some(post);
     Ok(Run {
@@ -253,6 +256,7 @@ pub fn run(input: &Input<'_>, budget: &Budget) -> Result<Run, Box<Failed>> {
         quads,
         report,
         overlay,
+        relaxed,
     })
 }
 

@@ -128,6 +128,10 @@ pub struct PostDiagnostics {
     pub smoothing_moves: usize,
     /// Boundary quad vertices moved along the polyline for the quality of their quads.
     pub quality_slides: usize,
+    /// Whether the chord splits were the relaxed ones (new quads only not inverted before smoothing), run because
+    /// the strict ones left the mesh off the boundary.
+    #[serde(default)]
+    pub relaxed_splits: bool,
 }
 
 /// Which quadcover run produced the mesh.

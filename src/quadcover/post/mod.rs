@@ -14,17 +14,75 @@ use crate::mesh::trimesh::TriMesh;
 use crate::problem::Result;
 use crate::request::diagnostics::PostDiagnostics;
 
+/// A second post-processing of the same extracted quads, with relaxed chord splits.
+#[derive(Debug, Clone)]
+pub struct Relaxed {
+    pub quads: QuadMesh,
+    pub diagnostics: PostDiagnostics,
+}
+
 /// The post-processing steps in order, each judged over the initial geometry and every step (`steps` per
-/// vertex of `tm`; none in single geometry).
+/// vertex of `tm`; none in single geometry). When strict chord splits leave the mesh off the boundary, the steps
+/// also run again from the boundary fit with splits that need only not invert a quad
+/// (`refine::Splits::UnlessInverted`), the smoothing after them being what evens out their new quads; that mesh
+/// comes back beside the strict one when it is on the boundary, for the search to answer with only where no strict
+/// mesh is (it is on the boundary at some cost in quality).
 pub fn post_process(
     q: &mut QuadMesh,
     tm: &TriMesh,
     steps: &[Vec<P2>],
     smoothing_passes: usize,
     budget: &Budget,
-) -> Result<PostDiagnostics> {
+) -> Result<(PostDiagnostics, Option<Relaxed>)> {
     let boundary_slides = boundary_fit::fit_boundary(q, tm, steps);
-    let chord_splits = refine::refine_chords(q, tm, steps, budget)?;
+    let fitted = q.clone();
+    let post = after_fit(
+        q,
+        tm,
+        steps,
+        smoothing_passes,
+        refine::Splits::Strict,
+        budget,
+    )?;
+    let mut relaxed = None;
+    if refine::is_off(q, tm, refine::OFF_BOUNDARY) {
+        let mut quads = fitted;
+        let again = after_fit(
+            &mut quads,
+            tm,
+            steps,
+            smoothing_passes,
+            refine::Splits::UnlessInverted,
+            budget,
+        )?;
+        if !refine::is_off(&quads, tm, refine::MUST_FIT_BOUNDARY) {
+            relaxed = Some(Relaxed {
+                quads,
+                diagnostics: PostDiagnostics {
+                    boundary_slides,
+                    relaxed_splits: true,
+                    ..again
+                },
+            });
+        }
+    }
+    let post = PostDiagnostics {
+        boundary_slides,
+        ..post
+    };
+    Ok((post, relaxed))
+}
+
+/// The steps after the boundary fit: chord splits, smoothing, quality slides and the smoothing after them.
+fn after_fit(
+    q: &mut QuadMesh,
+    tm: &TriMesh,
+    steps: &[Vec<P2>],
+    smoothing_passes: usize,
+    splits: refine::Splits,
+    budget: &Budget,
+) -> Result<PostDiagnostics> {
+    let chord_splits = refine::refine_chords(q, tm, steps, splits, budget)?;
     let mut smoothing_moves = smooth::smooth(q, tm, steps, smoothing_passes);
     budget.check(crate::budget::Stage::Smoothing)?;
     let quality_slides = boundary_fit::slide_for_quality(q, tm, steps);
@@ -33,9 +91,29 @@ pub fn post_process(
         smoothing_moves += smooth::smooth(q, tm, steps, smoothing_passes);
     }
     Ok(PostDiagnostics {
-        boundary_slides,
+        boundary_slides: 0,
         chord_splits,
         smoothing_moves,
         quality_slides,
+        relaxed_splits: false,
     })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_mesh_on_the_boundary_has_no_relaxed_post_processing() {
+        let (tm, mut q) = boundary_fit::test_support::extracted("bracket", 1.0, true);
+        let (post, relaxed) =
+            post_process(&mut q, &tm, &[], 20, &Budget::unlimited()).expect("in time");
+        assert!(!refine::is_off(&q, &tm, refine::MUST_FIT_BOUNDARY));
+        assert!(
+            post.chord_splits > 0,
+            "bracket's round ends need chord splits"
+        );
+        assert!(!post.relaxed_splits);
+        assert!(relaxed.is_none());
+    }
 }

@@ -34,6 +34,16 @@ use std::collections::{HashMap, HashSet};
 /// Smallest scaled Jacobian a split may leave in its new quads (before smoothing), or the worst of the quads it
 /// replaces if that is lower.
 const MIN_SJ: f64 = 0.3;
+/// The same bound for the splits of a mesh that `MIN_SJ` leaves off the boundary (`Splits::UnlessInverted`): a
+/// split only may not invert a quad. The new boundary vertex goes onto the polyline while its inner neighbours sit
+/// at edge midpoints, so the new quads of a split across a tight curve or a tapered lip start poor (0.0–0.3) and
+/// the smoothing after it evens them out; on corpus seeds 0–999 this brings 8 of the 9 meshes that `MIN_SJ` left
+/// 0.06–0.24 h off onto the boundary.
+const MIN_SJ_TO_FIT: f64 = 0.0;
+/// How far below the bound a split's worst new quad may fall and still pass: a split keeps each old corner's angle,
+/// but the new vertices are placed through their triangulation origins, which moves that corner's scaled Jacobian
+/// by up to ~1e-7.
+const SJ_SLACK: f64 = 1e-6;
 /// Most chords split in one mesh (each after a fresh look at the deviating edges).
 const MAX_CHORDS: usize = 64;
 /// Most quads the splits may leave, as a multiple of area / h² (a user expects the quad count within ±25 % of area/h²)...
@@ -84,36 +94,60 @@ pub fn refine_chords(
     q: &mut QuadMesh,
     tm: &TriMesh,
     steps: &[Vec<P2>],
+    splits: Splits,
     budget: &Budget,
 ) -> Result<usize, Problem> {
     let mut split = 0;
+    let min_sj = match splits {
+        Splits::Strict => MIN_SJ,
+        Splits::UnlessInverted => MIN_SJ_TO_FIT,
+    };
     let tiers = [
         (TOLERANCE, quad_limit(q, tm.h, MAX_PER_AREA)),
         (MUST_FIT, quad_limit(q, tm.h, MAX_PER_AREA_TO_FIT)),
     ];
     let mut ctx: Option<Context> = None;
     for (tolerance, limit) in tiers {
-        split += refine_tier(q, tm, steps, (tolerance, limit), split, &mut ctx, budget)?;
+        let tier = (tolerance, limit, min_sj);
+        split += refine_tier(q, tm, steps, tier, split, &mut ctx, budget)?;
     }
-    let off =
-        |q: &QuadMesh, tolerance: f64| loop_edges(q, tm).values().any(|e| e.dev > tolerance * tm.h);
-    if split < MAX_CHORDS && off(q, OFF) {
+    if split < MAX_CHORDS && is_off(q, tm, OFF) {
         let before = (q.clone(), split);
-        let limit = quad_limit(q, tm.h, MAX_PER_AREA_LAST);
-        split += refine_tier(q, tm, steps, (MUST_FIT, limit), split, &mut ctx, budget)?;
-        if off(q, MUST_FIT) {
+        let tier = (MUST_FIT, quad_limit(q, tm.h, MAX_PER_AREA_LAST), min_sj);
+        split += refine_tier(q, tm, steps, tier, split, &mut ctx, budget)?;
+        if is_off(q, tm, MUST_FIT) {
             (*q, split) = before;
         }
     }
     Ok(split)
 }
 
-/// The chord splits of one tier (tolerance in h, most quads), after `done` splits before it; how many.
+/// How strict a chord split is about the quads it leaves before smoothing.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Splits {
+    /// New quads at a scaled Jacobian of at least `MIN_SJ` (or the worst they replace).
+    Strict,
+    /// New quads only not inverted (`MIN_SJ_TO_FIT`): for a mesh that strict splits leave off the boundary.
+    UnlessInverted,
+}
+
+/// Whether a boundary edge of q is more than `tolerance`·h off the polyline.
+pub fn is_off(q: &QuadMesh, tm: &TriMesh, tolerance: f64) -> bool {
+    loop_edges(q, tm).values().any(|e| e.dev > tolerance * tm.h)
+}
+
+/// The deviation (in h) past which a mesh is off the boundary (`OFF`).
+pub const OFF_BOUNDARY: f64 = OFF;
+/// The deviation (in h) a mesh on the boundary keeps (`MUST_FIT`).
+pub const MUST_FIT_BOUNDARY: f64 = MUST_FIT;
+
+/// The chord splits of one tier (tolerance in h, most quads, the splits' quality bound), after `done` splits
+/// before it; how many.
 fn refine_tier(
     q: &mut QuadMesh,
     tm: &TriMesh,
     steps: &[Vec<P2>],
-    (tolerance, limit): (f64, usize),
+    (tolerance, limit, min_sj): (f64, usize, f64),
     done: usize,
     ctx: &mut Option<Context>,
     budget: &Budget,
@@ -126,6 +160,7 @@ fn refine_tier(
         let tier = Tier {
             tolerance,
             room: limit.saturating_sub(q.quads.len()),
+            min_sj,
         };
         if !refine_round(q, tm, steps, tier, ctx, &mut refused, budget)? {
             break;
@@ -140,6 +175,8 @@ fn refine_tier(
 struct Tier {
     tolerance: f64,
     room: usize,
+    /// The least scaled Jacobian of a split's new quads (or the worst they replace).
+    min_sj: f64,
 }
 
 /// What the splits look up in the triangulation, built on the first split tried.
@@ -302,6 +339,7 @@ fn refine_round(
             class: &class,
             quads: &quads,
             room: tier.room,
+            min_sj: tier.min_sj,
         };
         if split_chord(q, tm, steps, ctx, &chord, &ledges, &loop_dir) {
             tracing::debug!(
@@ -321,6 +359,7 @@ struct Chord<'a> {
     class: &'a [(u32, u32)],
     quads: &'a HashSet<usize>,
     room: usize,
+    min_sj: f64,
 }
 
 /// Splits every edge of the chord's class and every quad of it; keeps the split when it adds at most `room` quads
@@ -356,7 +395,7 @@ fn split_chord(
     };
     let before = at_steps.worst(&mut split.replaced.iter().map(|&k| q.quads[k]));
     let after = at_steps.worst(&mut split.quads.iter().copied());
-    if after < MIN_SJ.min(before) - 1e-9 {
+    if after < chord.min_sj.min(before) - SJ_SLACK {
         tracing::debug!(
             before,
             after,
@@ -712,7 +751,7 @@ mod tests {
         crate::quadcover::post::boundary_fit::fit_boundary(&mut q, &mesh, &[]);
         let (before, irr, nq) = (deviation(&q, &mesh), irregular(&q), q.quads.len());
         assert!(before > 0.05, "nothing to refine: {before:.3} h");
-        let chords = refine_chords(&mut q, &mesh, &[], &b).expect("in time");
+        let chords = refine_chords(&mut q, &mesh, &[], Splits::Strict, &b).expect("in time");
         let after = deviation(&q, &mesh);
         assert!(chords > 0);
         assert!(
@@ -786,7 +825,7 @@ mod tests {
             "the dip is off the quad edge"
         );
         assert_eq!(
-            refine_chords(&mut q, &tm, &[], &Budget::unlimited()).expect("in time"),
+            refine_chords(&mut q, &tm, &[], Splits::Strict, &Budget::unlimited()).expect("in time"),
             1
         );
         assert_eq!(q.quads.len(), 2);
