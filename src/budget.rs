@@ -115,6 +115,13 @@ impl Budget {
         self.inject_panic = Some(stage);
         self
     }
+    /// The same budget (cancel flag included) with its deadline brought forward to `t` if that is earlier.
+    pub fn until(&self, t: Instant) -> Budget {
+        Budget {
+            deadline: self.deadline.min(t),
+            ..self.clone()
+        }
+    }
     pub fn cancel_flag(&self) -> Arc<AtomicBool> {
         self.cancel.clone()
     }

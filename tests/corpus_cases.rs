@@ -18,8 +18,11 @@
 //!   an acute corner with both sides at least h long is a wedge now (`input::sizing`, WEDGE_MIN_SIDE).
 //! - `mixed_500`: a rounded plate whose fillet edges stayed 0.12 h off: every chord split across them left a new
 //!   quad under the 0.3 scaled Jacobian a split must keep before smoothing. A mesh that strict splits leave off the
-//!   boundary is post-processed again with splits that need only not invert a quad, and answered with that when no
-//!   strict mesh is on the boundary (`quadcover::post`, `refine::Splits::UnlessInverted`).
+//!   boundary is post-processed again with splits bound by nothing before smoothing, and answered with that when no
+//!   strict mesh is on the boundary (`quadcover::post`, `refine::Splits::Relaxed`).
+//! - `mixed_37`: a 0.04 h chain between two corners whose flip stayed through every refinement: the sources
+//!   there were held at the 0.05 h size floor, so each retry prepared the same triangulation. A search that finds
+//!   no mesh runs a deep round with sources down to 0.01 h (`pipeline::strategy`, `Search::deepen`).
 
 mod common;
 use common::*;

@@ -39,6 +39,11 @@ pub const MIN_FRACTION: f64 = 0.05;
 /// (chains of 0.016–0.06 h between two corners) kept a flipped triangle at the chain in 18 of 1000; at the chain's
 /// own length 8 of them mesh (seeds 0–999: 945 → 952 valid on the boundary).
 const MIN_CHAIN_FRACTION: f64 = 0.01;
+/// Smallest size of the search's own sources (local refinement around flips, boundary re-runs), in h: below
+/// `MIN_FRACTION` like a short chain's, for trouble at a feature far below h (a 0.18 h lip whose tip already sits at
+/// the floor kept its flip through every refinement retry, the retries changing nothing). The search keeps its
+/// sources at `MIN_FRACTION` until it has found no mesh that way (`pipeline::strategy`, the deep round).
+pub const MIN_REFINED_FRACTION: f64 = MIN_CHAIN_FRACTION;
 /// Largest sagitta (in h) of a quad edge along a curved boundary, below the 0.05 h a mesh on the boundary keeps.
 const SAGITTA: f64 = 0.04;
 /// Quads around a small hole.
@@ -191,7 +196,10 @@ impl SizeField {
         requested: &[Source],
         budget: &Budget,
     ) -> Result<SizeField> {
-        let mut sources: Vec<(P2, f64)> = extra.iter().map(|&(p, l)| (p, clamp(l, h))).collect();
+        let mut sources: Vec<(P2, f64)> = extra
+            .iter()
+            .map(|&(p, l)| (p, l.clamp(MIN_REFINED_FRACTION * h, h)))
+            .collect();
         small_loop_sources(rings, h, &mut sources);
         short_chain_sources(rings, h, &mut sources);
         thickness_sources(rings, h, budget, &mut sources)?;

@@ -6,13 +6,17 @@
 //! size reduced where it is off (boundary re-runs), then the next variant is tried. The first variant's mesh on
 //! the boundary but below `quality_rerun_sj` is compared with the second's. Another run starts only while
 //! `runs_ahead` more like the last one fit before the deadline. The best valid mesh (`Best::better_than`) is the
-//! answer; without one, the driver falls back to tri-split and says why.
+//! answer; a mesh on the boundary only with relaxed chord splits answers where no other is on it. A search that
+//! found no mesh, where a refinement was held at the size floor, runs a deep round within `deep_round` (the
+//! variants again, sources allowed below the floor); without a mesh after it, the driver falls back to tri-split
+//! and says why.
 
 use super::finish::{self, Origin, Provenance};
 use super::job::{Job, Meshed};
 use super::prepare::{prepare, Prepared, Purpose};
 use super::timer::Timer;
 use crate::budget::{Budget, Stage};
+use crate::input::sizing;
 use crate::mesh::geom::P2;
 use crate::mesh::quadmesh::QuadMesh;
 use crate::mesh::trimesh::TriMesh;
@@ -61,6 +65,9 @@ pub struct Policy {
     pub cap_margin: f64,
     /// Another run starts only while this many more like the last one fit before the deadline.
     pub runs_ahead: u32,
+    /// Time the deep round (`Search::deepen`) may take: it runs only for a search that found no mesh, whose
+    /// answer is then the fallback, and a fallback should come within about 3 s.
+    pub deep_round: std::time::Duration,
 }
 
 pub const POLICY: Policy = Policy {
@@ -92,6 +99,7 @@ pub const POLICY: Policy = Policy {
     quality_rerun_sj: 0.7,
     cap_margin: 0.02,
     runs_ahead: 3,
+    deep_round: std::time::Duration::from_secs(6),
 };
 
 /// A valid quadcover mesh and what chose it.
@@ -148,6 +156,13 @@ struct Search {
     quality_run: bool,
     /// Size sources (internal point, size) added by refinement and boundary re-runs.
     extra: Vec<(P2, f64)>,
+    /// The deep round: refinement sources may go below `sizing::MIN_FRACTION`, down to
+    /// `sizing::MIN_REFINED_FRACTION` (see `deepen`).
+    deep: bool,
+    /// A refinement source was held at `sizing::MIN_FRACTION` (so a deep round would refine further).
+    floor_held: bool,
+    /// The last failed run's trouble spots and the triangulation's size at each.
+    last_trouble: Vec<(P2, f64)>,
     best: Option<Best>,
     /// The best run on the boundary only with relaxed chord splits (`quadcover::post::Relaxed`): the answer when
     /// no strict mesh is on the boundary, and nothing else (the search goes on as if it were not there).
@@ -168,6 +183,9 @@ impl Search {
             boundary_runs: 0,
             quality_run: false,
             extra: Vec::new(),
+            deep: false,
+            floor_held: false,
+            last_trouble: Vec::new(),
             best: None,
             relaxed_best: None,
             fallback_reason: None,
@@ -186,11 +204,63 @@ impl Search {
             && time_for_more
             && self.retries < self.policy.refine_retries
             && !self.quality_run;
+        if spots.len() <= self.policy.refine_max_spots {
+            self.last_trouble = spots.iter().map(|&x| (x, local_size(tm, x))).collect();
+        }
+        if !allowed {
+            return false;
+        }
+        let sources = self.refined(tm.h, self.policy.refine_size);
+        if sources.iter().all(|s| self.extra.contains(s)) {
+            // every source is already there (held at the floor at the same spots): the run would be the same
+            // triangulation and the same failure, and so would every retry after it
+            self.retries = self.policy.refine_retries;
+            return false;
+        }
+        self.extra.extend(sources);
+        self.retries += 1;
+        true
+    }
+
+    /// Sources at `k` times the size at the last trouble spots, held at the floor of the round.
+    fn refined(&mut self, h: f64, k: f64) -> Vec<(P2, f64)> {
+        let floor = h * if self.deep {
+            sizing::MIN_REFINED_FRACTION
+        } else {
+            sizing::MIN_FRACTION
+        };
+        let mut held = false;
+        let out = self
+            .last_trouble
+            .iter()
+            .map(|&(x, l)| {
+                held |= k * l < floor;
+                (x, (k * l).max(floor))
+            })
+            .collect();
+        self.floor_held |= held;
+        out
+    }
+
+    /// The deep round, once, when the search found no mesh, time is left, and a refinement was held at
+    /// `sizing::MIN_FRACTION`: the variants run again from the first, after one more refinement at the last trouble
+    /// spots, with sources allowed down to `sizing::MIN_REFINED_FRACTION` (features far below h: a lip of 0.2 h, a
+    /// chain of 0.04 h between two corners). Only a search that would fall back runs it, so every mesh found without
+    /// it stays as it was.
+    fn deepen(&mut self, h: f64, time_for_more: bool) -> bool {
+        let allowed = !self.deep
+            && time_for_more
+            && self.floor_held
+            && self.best.is_none()
+            && self.relaxed_best.is_none()
+            && !self.last_trouble.is_empty();
         if allowed {
-            let k = self.policy.refine_size;
-            self.extra
-                .extend(spots.iter().map(|&x| (x, k * local_size(tm, x))));
-            self.retries += 1;
+            self.deep = true;
+            self.quality_run = false;
+            self.variant = 0;
+            self.retries = 1;
+            let sources = self.refined(h, self.policy.refine_size);
+            self.extra.extend(sources);
         }
         allowed
     }
@@ -209,8 +279,17 @@ impl Search {
         }
         self.boundary_runs += 1;
         let k = self.policy.boundary_size;
-        self.extra
-            .extend(b.off.iter().map(|&x| (x, k * local_size(tm, x))));
+        let floor = tm.h
+            * if self.deep {
+                sizing::MIN_REFINED_FRACTION
+            } else {
+                sizing::MIN_FRACTION
+            };
+        self.extra.extend(
+            b.off
+                .iter()
+                .map(|&x| (x, (k * local_size(tm, x)).max(floor))),
+        );
         self.variant = b.variant;
         true
     }
@@ -277,17 +356,32 @@ impl Search {
 pub fn run(job: &Job<'_>, budget: &Budget, timer: &mut Timer) -> Result<Ending> {
     let mut s = Search::new(POLICY);
     let mut shared: Option<Shared> = None;
+    // the deadline of the current round: the request's, then the deep round's allowance
+    let mut round = budget.clone();
+    // the deep round's allowance is over (not the request's deadline): the search ends with the fallback
+    let round_over = |round: &Budget| {
+        let now = Instant::now();
+        now >= round.deadline()
+            && now < budget.deadline()
+            && !budget
+                .cancel_flag()
+                .load(std::sync::atomic::Ordering::Relaxed)
+    };
     while s.variant < s.policy.variants.len() {
         let started = Instant::now();
-        let a = match attempt(job, &s, &mut shared, budget, timer) {
+        let a = match attempt(job, &s, &mut shared, &round, timer) {
             Ok(a) => a,
             // the first preparation is the input's: its refusal is the answer
             Err(e) if s.runs == 0 => return Err(e),
+            Err(_) if s.deep && round_over(&round) => break,
             Err(e) => return s.end_early(e),
         };
         s.runs += 1;
         let stop = matches!(&a.result, Err(f) if f.failure.ends_the_job());
-        let time_for_more = budget
+        if stop && s.deep && round_over(&round) {
+            break;
+        }
+        let time_for_more = round
             .deadline()
             .checked_duration_since(Instant::now())
             .is_some_and(|left| left > s.policy.runs_ahead * started.elapsed());
@@ -298,8 +392,9 @@ pub fn run(job: &Job<'_>, budget: &Budget, timer: &mut Timer) -> Result<Ending> 
         }
         let mut next = !stop && time_for_more && s.variant + 1 < s.policy.variants.len();
         match a.result {
-            Ok(run) => match s.judge(job, &a.p, run, (a.optimize, a.cap), timer, budget) {
+            Ok(run) => match s.judge(job, &a.p, run, (a.optimize, a.cap), timer, &round) {
                 Ok(more) => next &= more,
+                Err(_) if s.deep && round_over(&round) => break,
                 Err(e) => return s.end_early(e),
             },
             Err(f) => {
@@ -319,6 +414,10 @@ pub fn run(job: &Job<'_>, budget: &Budget, timer: &mut Timer) -> Result<Ending> 
         }
         if let Some(b) = s.answer() {
             return Ok(Ending::Answer(Box::new(b.answer)));
+        }
+        if s.deepen(a.p.tm.h, time_for_more && !stop) {
+            round = budget.until(Instant::now() + s.policy.deep_round);
+            continue;
         }
         break;
     }

@@ -107,10 +107,13 @@ pub enum Failure {
 }
 
 impl Failure {
-    /// The places a finer size could mend: the integer grid map's flipped triangles.
+    /// The places a finer size could mend: the integer grid map's flipped triangles, and where extraction found
+    /// the grid inconsistent (a grid point or isoline on a sliver of the map, which a finer triangulation there
+    /// moves off it).
     pub fn trouble(&self) -> &[P2] {
         match self {
             Failure::GridFlips { near, .. } => near,
+            Failure::Extraction(e) => &e.at,
             _ => &[],
         }
     }

@@ -128,7 +128,7 @@ pub struct PostDiagnostics {
     pub smoothing_moves: usize,
     /// Boundary quad vertices moved along the polyline for the quality of their quads.
     pub quality_slides: usize,
-    /// Whether the chord splits were the relaxed ones (new quads only not inverted before smoothing), run because
+    /// Whether the chord splits were the relaxed ones (no bound on their new quads before smoothing; the finished mesh passed the same check), run because
     /// the strict ones left the mesh off the boundary.
     #[serde(default)]
     pub relaxed_splits: bool,

@@ -23,8 +23,7 @@ pub struct Relaxed {
 
 /// The post-processing steps in order, each judged over the initial geometry and every step (`steps` per
 /// vertex of `tm`; none in single geometry). When strict chord splits leave the mesh off the boundary, the steps
-/// also run again from the boundary fit with splits that need only not invert a quad
-/// (`refine::Splits::UnlessInverted`), the smoothing after them being what evens out their new quads; that mesh
+/// also run again from the boundary fit with splits bound by nothing before smoothing (`refine::Splits::Relaxed`), the smoothing after them being what evens out their new quads; that mesh
 /// comes back beside the strict one when it is on the boundary, for the search to answer with only where no strict
 /// mesh is (it is on the boundary at some cost in quality).
 pub fn post_process(
@@ -52,7 +51,7 @@ pub fn post_process(
             tm,
             steps,
             smoothing_passes,
-            refine::Splits::UnlessInverted,
+            refine::Splits::Relaxed,
             budget,
         )?;
         if !refine::is_off(&quads, tm, refine::MUST_FIT_BOUNDARY) {

@@ -34,12 +34,12 @@ use std::collections::{HashMap, HashSet};
 /// Smallest scaled Jacobian a split may leave in its new quads (before smoothing), or the worst of the quads it
 /// replaces if that is lower.
 const MIN_SJ: f64 = 0.3;
-/// The same bound for the splits of a mesh that `MIN_SJ` leaves off the boundary (`Splits::UnlessInverted`): a
-/// split only may not invert a quad. The new boundary vertex goes onto the polyline while its inner neighbours sit
-/// at edge midpoints, so the new quads of a split across a tight curve or a tapered lip start poor (0.0–0.3) and
-/// the smoothing after it evens them out; on corpus seeds 0–999 this brings 8 of the 9 meshes that `MIN_SJ` left
-/// 0.06–0.24 h off onto the boundary.
-const MIN_SJ_TO_FIT: f64 = 0.0;
+/// The same bound for the splits of a mesh that `MIN_SJ` leaves off the boundary (`Splits::Relaxed`): none (every
+/// scaled Jacobian is at least -1); the check of the finished mesh judges it. The new boundary vertex goes onto the
+/// polyline while its inner neighbours sit at edge midpoints, so the new quads of a split across a tight curve or a
+/// tapered lip start poor (-0.2 to 0.3) and the smoothing after it evens them out. On corpus seeds 0–999 this
+/// brings all 9 meshes that `MIN_SJ` left 0.06–0.24 h off onto the boundary (a bound of 0 brings 8).
+const MIN_SJ_TO_FIT: f64 = -1.0;
 /// How far below the bound a split's worst new quad may fall and still pass: a split keeps each old corner's angle,
 /// but the new vertices are placed through their triangulation origins, which moves that corner's scaled Jacobian
 /// by up to ~1e-7.
@@ -100,7 +100,7 @@ pub fn refine_chords(
     let mut split = 0;
     let min_sj = match splits {
         Splits::Strict => MIN_SJ,
-        Splits::UnlessInverted => MIN_SJ_TO_FIT,
+        Splits::Relaxed => MIN_SJ_TO_FIT,
     };
     let tiers = [
         (TOLERANCE, quad_limit(q, tm.h, MAX_PER_AREA)),
@@ -127,8 +127,9 @@ pub fn refine_chords(
 pub enum Splits {
     /// New quads at a scaled Jacobian of at least `MIN_SJ` (or the worst they replace).
     Strict,
-    /// New quads only not inverted (`MIN_SJ_TO_FIT`): for a mesh that strict splits leave off the boundary.
-    UnlessInverted,
+    /// No bound on the new quads before smoothing (`MIN_SJ_TO_FIT`): for a mesh that strict splits leave off the
+    /// boundary.
+    Relaxed,
 }
 
 /// Whether a boundary edge of q is more than `tolerance`·h off the polyline.
