@@ -224,11 +224,7 @@ impl Search {
 
     /// Sources at `k` times the size at the last trouble spots, held at the floor of the round.
     fn refined(&mut self, h: f64, k: f64) -> Vec<(P2, f64)> {
-        let floor = h * if self.deep {
-            sizing::MIN_REFINED_FRACTION
-        } else {
-            sizing::MIN_FRACTION
-        };
+        let floor = self.floor(h);
         let mut held = false;
         let out = self
             .last_trouble
@@ -240,6 +236,15 @@ impl Search {
             .collect();
         self.floor_held |= held;
         out
+    }
+
+    /// The smallest size of the search's sources in this round.
+    fn floor(&self, h: f64) -> f64 {
+        h * if self.deep {
+            sizing::MIN_REFINED_FRACTION
+        } else {
+            sizing::MIN_FRACTION
+        }
     }
 
     /// The deep round, once, when the search found no mesh, time is left, and a refinement was held at
@@ -279,12 +284,7 @@ impl Search {
         }
         self.boundary_runs += 1;
         let k = self.policy.boundary_size;
-        let floor = tm.h
-            * if self.deep {
-                sizing::MIN_REFINED_FRACTION
-            } else {
-                sizing::MIN_FRACTION
-            };
+        let floor = self.floor(tm.h);
         self.extra.extend(
             b.off
                 .iter()
@@ -552,16 +552,7 @@ impl Search {
         if let Some(relaxed) = run.relaxed.take() {
             self.judge_relaxed(job, p, &run, relaxed, timer, budget)?;
         }
-        let check = finish::validate_quads(
-            &run.quads,
-            &run.mesh,
-            &p.input_boundary,
-            self.policy.max_hausdorff,
-            crate::mesh::quadmesh::MIN_CORNER_SJ,
-            budget,
-        )?;
-        timer.lap(Stage::Validate);
-        match check {
+        match self.check(p, &run, timer, budget)? {
             Ok(hd) => {
                 let best = valid_mesh(job, p, run, hd, self, timer, budget)?;
                 tracing::debug!(variant = self.variant, hd, "quadcover valid mesh");
@@ -587,6 +578,26 @@ impl Search {
         }
     }
 
+    /// The check of a run's quads (`finish::validate_quads`): Ok(boundary deviation / h) or the defect.
+    fn check(
+        &self,
+        p: &Prepared,
+        run: &quadcover::Run,
+        timer: &mut Timer,
+        budget: &Budget,
+    ) -> Result<std::result::Result<f64, crate::mesh::quadmesh::Defect>> {
+        let check = finish::validate_quads(
+            &run.quads,
+            &run.mesh,
+            &p.input_boundary,
+            self.policy.max_hausdorff,
+            crate::mesh::quadmesh::MIN_CORNER_SJ,
+            budget,
+        )?;
+        timer.lap(Stage::Validate);
+        Ok(check)
+    }
+
     /// Validates a run's relaxed post-processing and keeps it if it is on the boundary and the best such so far.
     fn judge_relaxed(
         &mut self,
@@ -606,15 +617,7 @@ impl Search {
             overlay: run.overlay.clone(),
             relaxed: None,
         };
-        let check = finish::validate_quads(
-            &alt.quads,
-            &alt.mesh,
-            &p.input_boundary,
-            self.policy.max_hausdorff,
-            crate::mesh::quadmesh::MIN_CORNER_SJ,
-            budget,
-        )?;
-        timer.lap(Stage::Validate);
+        let check = self.check(p, &alt, timer, budget)?;
         let target = self.policy.boundary_target;
         if let Some(hd) = check.ok().filter(|&hd| hd <= target) {
             let best = valid_mesh(job, p, alt, hd, self, timer, budget)?;

@@ -44,7 +44,7 @@ pub fn post_process(
         budget,
     )?;
     let mut relaxed = None;
-    if refine::is_off(q, tm, refine::OFF_BOUNDARY) {
+    if refine::is_off(q, tm, refine::OFF) {
         let mut quads = fitted;
         let again = after_fit(
             &mut quads,
@@ -54,7 +54,7 @@ pub fn post_process(
             refine::Splits::Relaxed,
             budget,
         )?;
-        if !refine::is_off(&quads, tm, refine::MUST_FIT_BOUNDARY) {
+        if !refine::is_off(&quads, tm, refine::MUST_FIT) {
             relaxed = Some(Relaxed {
                 quads,
                 diagnostics: PostDiagnostics {
@@ -107,7 +107,7 @@ mod tests {
         let (tm, mut q) = boundary_fit::test_support::extracted("bracket", 1.0, true);
         let (post, relaxed) =
             post_process(&mut q, &tm, &[], 20, &Budget::unlimited()).expect("in time");
-        assert!(!refine::is_off(&q, &tm, refine::MUST_FIT_BOUNDARY));
+        assert!(!refine::is_off(&q, &tm, refine::MUST_FIT));
         assert!(
             post.chord_splits > 0,
             "bracket's round ends need chord splits"

@@ -52,7 +52,7 @@ const MAX_PER_AREA: f64 = 1.2;
 const MIN_ADDED: f64 = 0.05;
 /// Deviation (in h) past which the second tier splits: the 0.05 h a mesh on the boundary keeps
 /// (`Policy::boundary_target`), less a margin for the sampled Hausdorff distance that measures it.
-const MUST_FIT: f64 = 0.049;
+pub const MUST_FIT: f64 = 0.049;
 /// Most quads the second tier may leave, as a multiple of area / h²: on corpus seeds 0–999, 1.2 left 70 meshes
 /// 0.05–0.2 h off the boundary that 1.5 brings onto it.
 const MAX_PER_AREA_TO_FIT: f64 = 1.5;
@@ -64,7 +64,7 @@ const MAX_PER_AREA_LAST: f64 = 2.0;
 /// Deviation (in h) past which the last tier runs: a mesh off the boundary (`Policy::boundary_target`), not one a
 /// hair over `MUST_FIT` (corpus meshes over 1.5 area / h²: 51 with `MUST_FIT` as the trigger, 47 with this, the same
 /// 961 on the boundary).
-const OFF: f64 = 0.05;
+pub const OFF: f64 = 0.05;
 
 /// The most quads the splits may leave in q at `per_area` (and `MIN_ADDED`).
 fn quad_limit(q: &QuadMesh, h: f64, per_area: f64) -> usize {
@@ -136,11 +136,6 @@ pub enum Splits {
 pub fn is_off(q: &QuadMesh, tm: &TriMesh, tolerance: f64) -> bool {
     loop_edges(q, tm).values().any(|e| e.dev > tolerance * tm.h)
 }
-
-/// The deviation (in h) past which a mesh is off the boundary (`OFF`).
-pub const OFF_BOUNDARY: f64 = OFF;
-/// The deviation (in h) a mesh on the boundary keeps (`MUST_FIT`).
-pub const MUST_FIT_BOUNDARY: f64 = MUST_FIT;
 
 /// The chord splits of one tier (tolerance in h, most quads, the splits' quality bound), after `done` splits
 /// before it; how many.
