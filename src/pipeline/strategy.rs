@@ -106,7 +106,11 @@ pub const POLICY: Policy = Policy {
 pub struct Best {
     /// Its boundary deviation / h.
     pub hd: f64,
-    /// Its min scaled Jacobian (initial geometry).
+    /// Its min scaled Jacobian (initial geometry) before the polish (`quadcover::post::smooth::polish`): the
+    /// polish lifts the worst quads of whichever mesh it is given, so comparing before it compares what the maps
+    /// gave, and a first variant's mesh that only the polish lifts over `quality_rerun_sj` is still compared with
+    /// the second's (on seal_xring the second has 0.98 quads per area/h² against the first's 1.32, with its
+    /// chord splits).
     pub sj: f64,
     pub answer: Meshed,
     /// The index in `Policy::variants` that produced it.
@@ -696,6 +700,12 @@ fn valid_mesh(
         },
     );
     let steps = crate::multi::steps::extend_steps(&p.tm, &p.steps, &run.mesh);
+    // meshes are compared before the polish, which finishes whichever is chosen (`Best::sj`)
+    let before_polish = run
+        .report
+        .post_processing
+        .as_ref()
+        .map(|post| post.min_sj_before_polish);
     let target = s.policy.boundary_target;
     let off = if hd > target {
         deviating_points(&run.quads, &p.input_boundary, target * p.tm.h)
@@ -718,9 +728,10 @@ fn valid_mesh(
     m.overlays = run
         .overlay
         .map(|o| finish::overlays(&p.transform, &o, p.h_user));
+    let polished = m.answer.quality.figures.min_scaled_jacobian;
     Ok(Best {
         hd,
-        sj: m.answer.quality.figures.min_scaled_jacobian,
+        sj: before_polish.map_or(polished, |b| b.min(polished)),
         answer: m,
         variant: s.variant,
         off,

@@ -132,6 +132,14 @@ pub struct PostDiagnostics {
     /// the strict ones left the mesh off the boundary.
     #[serde(default)]
     pub relaxed_splits: bool,
+    /// Interior vertex moves of the polish, the last step: a pattern search at the vertices of the quads below
+    /// scaled Jacobian 0.9 that raises the worst of their quads.
+    #[serde(default)]
+    pub polish_moves: usize,
+    /// The mesh's min scaled Jacobian before the polish (initial geometry): what the search compares meshes by, so
+    /// that the polish finishes whichever mesh is chosen and changes no choice.
+    #[serde(default)]
+    pub min_sj_before_polish: f64,
 }
 
 /// Which quadcover run produced the mesh.

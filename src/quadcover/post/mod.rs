@@ -1,7 +1,8 @@
 //! After extraction: boundary quad vertices onto the input polyline (`boundary_fit`), quad chords split where a
 //! boundary edge still cuts across the input (`refine`), quality-monotone smoothing (`smooth`), then boundary
-//! vertices of poor quads slid along the polyline (`boundary_fit::slide_for_quality`) and the interior smoothed
-//! again after them.
+//! vertices of poor quads slid along the polyline (`boundary_fit::slide_for_quality`), the interior smoothed
+//! again after them, and last the free vertices of the poor quads polished by a pattern search
+//! (`smooth::polish`).
 
 pub mod boundary_fit;
 pub mod refine;
@@ -72,7 +73,8 @@ pub fn post_process(
     Ok((post, relaxed))
 }
 
-/// The steps after the boundary fit: chord splits, smoothing, quality slides and the smoothing after them.
+/// The steps after the boundary fit: chord splits, smoothing, quality slides, the smoothing after them and the
+/// polish.
 fn after_fit(
     q: &mut QuadMesh,
     tm: &TriMesh,
@@ -89,12 +91,21 @@ fn after_fit(
         // the interior follows the boundary vertices that moved
         smoothing_moves += smooth::smooth(q, tm, steps, smoothing_passes);
     }
+    let min_sj_before_polish = q
+        .quads
+        .iter()
+        .map(|quad| crate::quality::quad_min_sj(quad.map(|i| q.verts[i as usize])))
+        .fold(f64::INFINITY, f64::min);
+    let polish_moves = smooth::polish(q, tm, steps);
+    budget.check(crate::budget::Stage::Smoothing)?;
     Ok(PostDiagnostics {
         boundary_slides: 0,
         chord_splits,
         smoothing_moves,
         quality_slides,
         relaxed_splits: false,
+        polish_moves,
+        min_sj_before_polish,
     })
 }
 

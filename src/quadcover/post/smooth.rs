@@ -33,14 +33,7 @@ pub fn smooth(
 ) -> usize {
     let n = q.verts.len();
     let around = Around::new(&q.quads, n);
-    let topo = crate::quality::topology(n, &q.quads);
-    // boundary, feature and corner vertices stay: they lie on the input's loops and feature curves
-    let mut fixed = topo.on_boundary.clone();
-    for &v in q.features.iter().flatten().chain(&q.corners) {
-        if let Some(f) = fixed.get_mut(v as usize) {
-            *f = true;
-        }
-    }
+    let fixed = fixed_vertices(q);
     let mut g = Geometry::new(q, tm, steps);
     let mut clock = Clock::new(n);
     // per vertex: the deformation gradient of its origin triangle at every step (k = 0: the identity)
@@ -74,6 +67,164 @@ pub fn smooth(
     }
     relocate(q, tm, &g.x[0], &clock.moved);
     moves
+}
+
+/// The pattern search over the free vertices of the quads below `POLISH_BELOW` (`Polish`), over the initial
+/// geometry and every step; moved vertices are relocated as in `smooth`. Returns the number of moves.
+pub fn polish(q: &mut crate::mesh::quadmesh::QuadMesh, tm: &TriMesh, steps: &[Vec<P2>]) -> usize {
+    let n = q.verts.len();
+    let around = Around::new(&q.quads, n);
+    let fixed = fixed_vertices(q);
+    let mut g = Geometry::new(q, tm, steps);
+    let mut clock = Clock::new(n);
+    let mut grads: Vec<Vec<[[f64; 2]; 2]>> = vec![Vec::new(); n];
+    let mut fresh = Fresh::default();
+    let mut search = Polish {
+        around: &around,
+        fixed: &fixed,
+        grads: &mut grads,
+        fresh: &mut fresh,
+        tm,
+        steps,
+        origin: &q.origin,
+    };
+    let moves = search.run(&mut g, &mut clock);
+    relocate(q, tm, &g.x[0], &clock.moved);
+    moves
+}
+
+/// The vertices neither smoothing nor polish moves: boundary, feature and corner vertices, which lie on the
+/// input's loops and feature curves.
+fn fixed_vertices(q: &crate::mesh::quadmesh::QuadMesh) -> Vec<bool> {
+    let topo = crate::quality::topology(q.verts.len(), &q.quads);
+    let mut fixed = topo.on_boundary;
+    for &v in q.features.iter().flatten().chain(&q.corners) {
+        if let Some(f) = fixed.get_mut(v as usize) {
+            *f = true;
+        }
+    }
+    fixed
+}
+
+/// Worst scaled Jacobian below which a quad's free vertices get a pattern search after the averaging passes (the
+/// quality slides' bar for boundary vertices): the average stops at a vertex whose quads it cannot all improve,
+/// which at a singularity or a thin part leaves the worst quads 0.1–0.3 under what moving their vertices one at a
+/// time reaches; the bar sits well above the worst quads so that the vertices of the quads beside them, which
+/// bound how far they rise, move too. A good mesh has few quads below it (gear at h/8: 159 vertices of 129k), so
+/// the search costs what the poor quads do, not what the mesh does.
+const POLISH_BELOW: f64 = 0.9;
+/// The pattern search's first step, as a fraction of the vertex's shortest edge, and its last (steps halve in
+/// between): the first is the largest the averaging's directional trials take, the last is where a gain is no
+/// longer visible.
+const POLISH_FIRST: f64 = 0.25;
+const POLISH_LAST: f64 = 1.0 / 128.0;
+/// At most this many moves per vertex and search, and searches over the worst quads' vertices (each search after
+/// the first looks again at the quads below `POLISH_BELOW`, whose vertices' neighbours may have moved).
+const POLISH_MOVES: usize = 32;
+const POLISH_ROUNDS: usize = 4;
+
+/// The pattern search over the free vertices of the quads below `POLISH_BELOW`: each vertex, worst quads first,
+/// takes the best of eight steps of its current length that raises the worst scaled Jacobian of its quads over
+/// every step, and halves the length when none does. Monotone like the averaging: no quad's worst falls below the
+/// worst of the quads it shares a moved vertex with before the move.
+struct Polish<'a> {
+    around: &'a Around<'a>,
+    fixed: &'a [bool],
+    grads: &'a mut Vec<Vec<[[f64; 2]; 2]>>,
+    fresh: &'a mut Fresh,
+    tm: &'a TriMesh,
+    steps: &'a [Vec<P2>],
+    origin: &'a [(u32, [f64; 3])],
+}
+
+impl Polish<'_> {
+    /// The searches; returns the number of moves.
+    fn run(&mut self, g: &mut Geometry, clock: &mut Clock) -> usize {
+        let mut moves = 0;
+        for _ in 0..POLISH_ROUNDS {
+            let mut todo: Vec<(f64, u32)> = Vec::new();
+            for (qk, quad) in self.around.quads.iter().enumerate() {
+                if g.qmin[qk] < POLISH_BELOW {
+                    todo.extend(
+                        quad.iter()
+                            .filter(|&&v| !self.fixed[v as usize])
+                            .map(|&v| (g.qmin[qk], v)),
+                    );
+                }
+            }
+            todo.sort_by(|a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)));
+            let mut seen = vec![false; self.fixed.len()];
+            let mut changed = 0;
+            for (_, v) in todo {
+                let v = v as usize;
+                if std::mem::replace(&mut seen[v], true) {
+                    continue;
+                }
+                changed += self.search(g, clock, v);
+            }
+            moves += changed;
+            if changed == 0 {
+                break;
+            }
+        }
+        moves
+    }
+
+    /// The pattern search at v; returns its number of moves.
+    fn search(&mut self, g: &mut Geometry, clock: &mut Clock, v: usize) -> usize {
+        if self.grads[v].is_empty() {
+            self.grads[v] = gradients(self.tm, self.steps, self.origin[v].0 as usize);
+        }
+        let f = &self.grads[v];
+        let around = self.around;
+        let first = POLISH_FIRST * shortest_edge(around, g, v);
+        let mut r = first;
+        let mut moves = 0;
+        while r >= first * POLISH_LAST / POLISH_FIRST && moves < POLISH_MOVES {
+            let before = around.incident[v]
+                .iter()
+                .map(|&(k, _)| g.qmin[k as usize])
+                .fold(f64::INFINITY, f64::min);
+            let mut best: Option<(f64, P2)> = None;
+            for j in 0..8 {
+                let a = j as f64 * std::f64::consts::FRAC_PI_4;
+                let d = [r * a.cos(), r * a.sin()];
+                if above(around, g, f, v, d, before + MIN_GAIN, self.fresh) {
+                    let after = self
+                        .fresh
+                        .worst
+                        .iter()
+                        .map(|w| w.0)
+                        .fold(f64::INFINITY, f64::min);
+                    if best.is_none_or(|(b, _)| after > b) {
+                        best = Some((after, d));
+                    }
+                }
+            }
+            match best {
+                Some((_, d)) if above(around, g, f, v, d, before + MIN_GAIN, self.fresh) => {
+                    g.apply(around, f, v, d, self.fresh);
+                    clock.moved(v);
+                    moves += 1;
+                }
+                _ => r *= 0.5,
+            }
+        }
+        moves
+    }
+}
+
+/// The shortest quad edge at v, in the initial geometry.
+fn shortest_edge(around: &Around, g: &Geometry, v: usize) -> f64 {
+    let ns = g.ns;
+    around.incident[v]
+        .iter()
+        .map(|&(qk, i)| {
+            let base = qk as usize * ns * 4;
+            let (i, ip) = (i as usize, (i as usize + 3) % 4);
+            g.len[base + i].min(g.len[base + ip])
+        })
+        .fold(f64::INFINITY, f64::min)
 }
 
 /// The quads around each vertex, as the trials look at them.
@@ -287,7 +438,6 @@ fn parallelogram_target(around: &Around, g: &Geometry, v: usize) -> P2 {
 /// The displacements v tries, in order, towards the parallelogram average (`to_target` away) and, when its quads'
 /// worst `before` is below `BAD_QUAD`, in eight directions.
 fn trials(around: &Around, g: &Geometry, v: usize, to_target: P2, before: f64) -> Vec<P2> {
-    let ns = g.ns;
     // the parallelogram average, then shorter steps towards it; for a vertex of a bad quad also steps in
     // eight directions, a fraction of its shortest edge long (untangles a corner the extraction left
     // folded, as beside a tiny step)
@@ -296,14 +446,7 @@ fn trials(around: &Around, g: &Geometry, v: usize, to_target: P2, before: f64) -
         .map(|&s| geom::scale(to_target, s))
         .collect();
     if before < BAD_QUAD {
-        let rmin = around.incident[v]
-            .iter()
-            .map(|&(qk, i)| {
-                let base = qk as usize * ns * 4;
-                let (i, ip) = (i as usize, (i as usize + 3) % 4);
-                g.len[base + i].min(g.len[base + ip])
-            })
-            .fold(f64::INFINITY, f64::min);
+        let rmin = shortest_edge(around, g, v);
         for r in [0.5, 0.25, 0.1] {
             for j in 0..8 {
                 let a = j as f64 * std::f64::consts::FRAC_PI_4;
@@ -396,3 +539,55 @@ fn relocate(q: &mut crate::mesh::quadmesh::QuadMesh, tm: &TriMesh, x0: &[P2], mo
 
 /// Worst scaled Jacobian below which a vertex the parallelogram average cannot improve tries directional steps.
 const BAD_QUAD: f64 = 0.2;
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::mesh::geom;
+    use crate::quadcover::post::boundary_fit::{fit_boundary, slide_for_quality, test_support};
+    use crate::quality::quad_min_sj;
+
+    /// slotted_plate (boundary weight 50, soft integers) after the fit, the smoothing and the quality slides: the
+    /// averaging has stopped, and the polish still raises the worst quad (through the pipeline 0.722 → 0.865)
+    /// with every fixed vertex in place and every moved one exactly on its origin.
+    #[test]
+    fn polish_raises_the_worst_quad_where_the_averaging_stopped() {
+        let (tm, mut q) = test_support::extracted("slotted_plate", 50.0, true);
+        fit_boundary(&mut q, &tm, &[]);
+        smooth(&mut q, &tm, &[], 20);
+        slide_for_quality(&mut q, &tm, &[]);
+        // the averaging to its end, not only the pipeline's 20 passes
+        let rounds = (0..50)
+            .take_while(|_| smooth(&mut q, &tm, &[], 20) > 0)
+            .count();
+        assert!(rounds < 50, "the averaging has stopped");
+        let worst = |q: &crate::mesh::quadmesh::QuadMesh| {
+            q.quads
+                .iter()
+                .map(|quad| quad_min_sj(quad.map(|i| q.verts[i as usize])))
+                .fold(f64::INFINITY, f64::min)
+        };
+        let (before, fixed, kept) = (worst(&q), fixed_vertices(&q), q.verts.clone());
+        let moves = polish(&mut q, &tm, &[]);
+        let after = worst(&q);
+        assert!(
+            after > before + 0.05,
+            "worst quad {before:.3} -> {after:.3} after {moves} moves"
+        );
+        for (v, &f) in fixed.iter().enumerate() {
+            if f {
+                assert_eq!(q.verts[v], kept[v], "fixed vertex {v} moved");
+            }
+        }
+        for (v, &(t, bary)) in q.origin.iter().enumerate() {
+            let tri = tm.tris[t as usize];
+            let p = (0..3).fold([0.0, 0.0], |acc, i| {
+                geom::add(acc, geom::scale(tm.verts[tri[i] as usize], bary[i]))
+            });
+            assert!(
+                geom::dist(p, q.verts[v]) < 1e-9 * tm.h,
+                "vertex {v} off its origin"
+            );
+        }
+    }
+}
