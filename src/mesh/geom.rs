@@ -26,8 +26,16 @@ pub fn dot(a: P2, b: P2) -> f64 {
 pub fn cross(a: P2, b: P2) -> f64 {
     a[0] * b[1] - a[1] * b[0]
 }
+/// The length of a: √(x² + y²) where the squares neither overflow nor underflow (every length inside the
+/// pipeline's normalised frame), `hypot` elsewhere (raw input coordinates up to f64's range). `hypot` everywhere
+/// took 5–6 % of a typical request's time.
 pub fn norm(a: P2) -> f64 {
-    a[0].hypot(a[1])
+    let s = a[0] * a[0] + a[1] * a[1];
+    if s.is_finite() && s >= f64::MIN_POSITIVE {
+        s.sqrt()
+    } else {
+        a[0].hypot(a[1])
+    }
 }
 pub fn dist(a: P2, b: P2) -> f64 {
     norm(sub(a, b))
