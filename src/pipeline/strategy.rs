@@ -106,7 +106,7 @@ pub const POLICY: Policy = Policy {
 pub struct Best {
     /// Its boundary deviation / h.
     pub hd: f64,
-    /// Its min scaled Jacobian (initial geometry) before the polish (`quadcover::post::smooth::polish`): the
+    /// Its min scaled Jacobian (initial geometry) before the polish (`quadcover::post::smooth::smooth_and_polish`): the
     /// polish lifts the worst quads of whichever mesh it is given, so comparing before it compares what the maps
     /// gave, and a first variant's mesh that only the polish lifts over `quality_rerun_sj` is still compared with
     /// the second's (on seal_xring the second has 0.98 quads per area/h² against the first's 1.32, with its

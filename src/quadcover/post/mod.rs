@@ -2,7 +2,7 @@
 //! boundary edge still cuts across the input (`refine`), quality-monotone smoothing (`smooth`), then boundary
 //! vertices of poor quads slid along the polyline (`boundary_fit::slide_for_quality`), the interior smoothed
 //! again after them, and last the free vertices of the poor quads polished by a pattern search
-//! (`smooth::polish`).
+//! (`smooth::smooth_and_polish`).
 
 pub mod boundary_fit;
 pub mod refine;
@@ -87,16 +87,15 @@ fn after_fit(
     let mut smoothing_moves = smooth::smooth(q, tm, steps, smoothing_passes);
     budget.check(crate::budget::Stage::Smoothing)?;
     let quality_slides = boundary_fit::slide_for_quality(q, tm, steps);
-    if quality_slides > 0 {
-        // the interior follows the boundary vertices that moved
-        smoothing_moves += smooth::smooth(q, tm, steps, smoothing_passes);
-    }
-    let min_sj_before_polish = q
-        .quads
-        .iter()
-        .map(|quad| crate::quality::quad_min_sj(quad.map(|i| q.verts[i as usize])))
-        .fold(f64::INFINITY, f64::min);
-    let polish_moves = smooth::polish(q, tm, steps);
+    // the interior follows the boundary vertices that moved, then the polish
+    let again = if quality_slides > 0 {
+        smoothing_passes
+    } else {
+        0
+    };
+    let last = smooth::smooth_and_polish(q, tm, steps, again);
+    smoothing_moves += last.moves;
+    let (min_sj_before_polish, polish_moves) = (last.min_sj_before_polish, last.polish_moves);
     budget.check(crate::budget::Stage::Smoothing)?;
     Ok(PostDiagnostics {
         boundary_slides: 0,

@@ -31,6 +31,40 @@ pub fn smooth(
     steps: &[Vec<P2>],
     passes: usize,
 ) -> usize {
+    run(q, tm, steps, passes, false).moves
+}
+
+/// What `smooth_and_polish` did.
+#[derive(Debug, Clone, Copy)]
+pub struct Smoothed {
+    /// Moves of the averaging passes.
+    pub moves: usize,
+    /// The mesh's min scaled Jacobian (initial geometry) after them, before the polish.
+    pub min_sj_before_polish: f64,
+    /// Moves of the polish.
+    pub polish_moves: usize,
+}
+
+/// `smooth` (`passes` may be 0), then the pattern search over the free vertices of the quads below
+/// `POLISH_BELOW` (`Polish`) on the relocated vertices, over the initial geometry and every step. The two share
+/// the mesh's adjacency, which on a large mesh costs as much to build as the polish does to run.
+pub fn smooth_and_polish(
+    q: &mut crate::mesh::quadmesh::QuadMesh,
+    tm: &TriMesh,
+    steps: &[Vec<P2>],
+    passes: usize,
+) -> Smoothed {
+    run(q, tm, steps, passes, true)
+}
+
+/// The averaging passes, then (with `polish`) the polish.
+fn run(
+    q: &mut crate::mesh::quadmesh::QuadMesh,
+    tm: &TriMesh,
+    steps: &[Vec<P2>],
+    passes: usize,
+    polish: bool,
+) -> Smoothed {
     let n = q.verts.len();
     let around = Around::new(&q.quads, n);
     let fixed = fixed_vertices(q);
@@ -65,32 +99,42 @@ pub fn smooth(
             break;
         }
     }
-    relocate(q, tm, &g.x[0], &clock.moved);
-    moves
-}
-
-/// The pattern search over the free vertices of the quads below `POLISH_BELOW` (`Polish`), over the initial
-/// geometry and every step; moved vertices are relocated as in `smooth`. Returns the number of moves.
-pub fn polish(q: &mut crate::mesh::quadmesh::QuadMesh, tm: &TriMesh, steps: &[Vec<P2>]) -> usize {
-    let n = q.verts.len();
-    let around = Around::new(&q.quads, n);
-    let fixed = fixed_vertices(q);
-    let mut g = Geometry::new(q, tm, steps);
-    let mut clock = Clock::new(n);
-    let mut grads: Vec<Vec<[[f64; 2]; 2]>> = vec![Vec::new(); n];
-    let mut fresh = Fresh::default();
-    let mut search = Polish {
-        around: &around,
-        fixed: &fixed,
-        grads: &mut grads,
-        fresh: &mut fresh,
-        tm,
-        steps,
-        origin: &q.origin,
+    relocate(&mut q.verts, &mut q.origin, tm, &g.x[0], &clock.moved);
+    let mut out = Smoothed {
+        moves,
+        min_sj_before_polish: q
+            .quads
+            .iter()
+            .map(|quad| crate::quality::quad_min_sj(quad.map(|i| q.verts[i as usize])))
+            .fold(f64::INFINITY, f64::min),
+        polish_moves: 0,
     };
-    let moves = search.run(&mut g, &mut clock);
-    relocate(q, tm, &g.x[0], &clock.moved);
-    moves
+    if polish {
+        // from the relocated positions and origins, as a separate pass would see them
+        for (v, &m) in clock.moved.iter().enumerate() {
+            if m {
+                grads[v].clear();
+            }
+        }
+        let mut g = if moves > 0 {
+            Geometry::new(q, tm, steps)
+        } else {
+            g
+        };
+        let mut clock = Clock::new(n);
+        let mut search = Polish {
+            around: &around,
+            fixed: &fixed,
+            grads: &mut grads,
+            fresh: &mut fresh,
+            tm,
+            steps,
+            origin: &q.origin,
+        };
+        out.polish_moves = search.run(&mut g, &mut clock);
+        relocate(&mut q.verts, &mut q.origin, tm, &g.x[0], &clock.moved);
+    }
+    out
 }
 
 /// The vertices neither smoothing nor polish moves: boundary, feature and corner vertices, which lie on the
@@ -522,7 +566,13 @@ fn above(
 
 /// Gives the moved vertices their new positions with a new (triangle, barycentric) origin; a vertex that has none
 /// (outside the triangulation) stays where it was.
-fn relocate(q: &mut crate::mesh::quadmesh::QuadMesh, tm: &TriMesh, x0: &[P2], moved: &[bool]) {
+fn relocate(
+    verts: &mut [P2],
+    origin: &mut [(u32, [f64; 3])],
+    tm: &TriMesh,
+    x0: &[P2],
+    moved: &[bool],
+) {
     let n = moved.len();
     let idx: Vec<usize> = (0..n).filter(|&v| moved[v]).collect();
     if !idx.is_empty() {
@@ -530,8 +580,8 @@ fn relocate(q: &mut crate::mesh::quadmesh::QuadMesh, tm: &TriMesh, x0: &[P2], mo
         let loc = locate(tm, &pts);
         for (&v, &(t, b)) in idx.iter().zip(&loc) {
             if b.iter().all(|&y| y >= -1e-9) {
-                q.origin[v] = (t, b);
-                q.verts[v] = x0[v];
+                origin[v] = (t, b);
+                verts[v] = x0[v];
             }
         }
     }
@@ -568,7 +618,7 @@ mod tests {
                 .fold(f64::INFINITY, f64::min)
         };
         let (before, fixed, kept) = (worst(&q), fixed_vertices(&q), q.verts.clone());
-        let moves = polish(&mut q, &tm, &[]);
+        let moves = smooth_and_polish(&mut q, &tm, &[], 0).polish_moves;
         let after = worst(&q);
         assert!(
             after > before + 0.05,
