@@ -542,6 +542,20 @@ pub(crate) mod test_support {
             / tm.h
     }
 
+    /// Asserts that every quad vertex sits exactly (1e-9 h) on its (triangle, barycentric) origin.
+    pub fn assert_on_origins(q: &QuadMesh, tm: &TriMesh) {
+        for (v, &(t, bary)) in q.origin.iter().enumerate() {
+            let tri = tm.tris[t as usize];
+            let p = (0..3).fold([0.0, 0.0], |acc, i| {
+                geom::add(acc, geom::scale(tm.verts[tri[i] as usize], bary[i]))
+            });
+            assert!(
+                geom::dist(p, q.verts[v]) < 1e-9 * tm.h,
+                "vertex {v} off its origin"
+            );
+        }
+    }
+
     /// The extracted quads of shared shape `name` (uniform triangulation, the given boundary weight and soft
     /// integers), with the triangulation they lie on.
     pub fn extracted(name: &str, boundary_weight: f64, soft: bool) -> (TriMesh, QuadMesh) {
@@ -568,7 +582,7 @@ pub(crate) mod test_support {
 
 #[cfg(test)]
 mod tests {
-    use super::test_support::{deviation, extracted};
+    use super::test_support::{assert_on_origins, deviation, extracted};
     use super::*;
 
     /// seal_ucup's chamfered corners (30° polyline vertices, not corners) are cut by the extracted quad edges; the
@@ -586,13 +600,7 @@ mod tests {
             assert!(sj > 0.0, "quad {k} has SJ {sj}");
         }
         // the moved vertices sit exactly on their origins
-        for (v, &(t, bary)) in q.origin.iter().enumerate() {
-            let tri = mesh.tris[t as usize];
-            let p = (0..3).fold([0.0, 0.0], |acc, i| {
-                geom::add(acc, geom::scale(mesh.verts[tri[i] as usize], bary[i]))
-            });
-            assert!(geom::dist(p, q.verts[v]) < 1e-9 * mesh.h);
-        }
+        assert_on_origins(&q, &mesh);
     }
 
     /// slotted_plate (boundary weight 50, soft integers) after the fit and the smoothing: the quality slides raise
@@ -625,16 +633,7 @@ mod tests {
         for (&c, p) in q.corners.iter().zip(&corners) {
             assert_eq!(q.verts[c as usize], *p, "a corner moved");
         }
-        for (v, &(t, bary)) in q.origin.iter().enumerate() {
-            let tri = mesh.tris[t as usize];
-            let p = (0..3).fold([0.0, 0.0], |acc, i| {
-                geom::add(acc, geom::scale(mesh.verts[tri[i] as usize], bary[i]))
-            });
-            assert!(
-                geom::dist(p, q.verts[v]) < 1e-9 * mesh.h,
-                "vertex {v} off its origin"
-            );
-        }
+        assert_on_origins(&q, &mesh);
         // each loop still runs forward along its polyline
         for (li, l) in q.loops.iter().enumerate() {
             let lp = LoopParam::new(&mesh, li);

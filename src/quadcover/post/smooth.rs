@@ -593,7 +593,6 @@ const BAD_QUAD: f64 = 0.2;
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::mesh::geom;
     use crate::quadcover::post::boundary_fit::{fit_boundary, slide_for_quality, test_support};
     use crate::quality::quad_min_sj;
 
@@ -629,15 +628,6 @@ mod tests {
                 assert_eq!(q.verts[v], kept[v], "fixed vertex {v} moved");
             }
         }
-        for (v, &(t, bary)) in q.origin.iter().enumerate() {
-            let tri = tm.tris[t as usize];
-            let p = (0..3).fold([0.0, 0.0], |acc, i| {
-                geom::add(acc, geom::scale(tm.verts[tri[i] as usize], bary[i]))
-            });
-            assert!(
-                geom::dist(p, q.verts[v]) < 1e-9 * tm.h,
-                "vertex {v} off its origin"
-            );
-        }
+        test_support::assert_on_origins(&q, &tm);
     }
 }
