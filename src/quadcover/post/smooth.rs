@@ -39,7 +39,7 @@ pub fn smooth(
 pub struct Smoothed {
     /// Moves of the averaging passes.
     pub moves: usize,
-    /// The mesh's min scaled Jacobian (initial geometry) after them, before the polish.
+    /// The mesh's min scaled Jacobian (initial geometry) after them, before the polish (NaN without it).
     pub min_sj_before_polish: f64,
     /// Moves of the polish.
     pub polish_moves: usize,
@@ -102,14 +102,15 @@ fn run(
     relocate(&mut q.verts, &mut q.origin, tm, &g.x[0], &clock.moved);
     let mut out = Smoothed {
         moves,
-        min_sj_before_polish: q
-            .quads
-            .iter()
-            .map(|quad| crate::quality::quad_min_sj(quad.map(|i| q.verts[i as usize])))
-            .fold(f64::INFINITY, f64::min),
+        min_sj_before_polish: f64::NAN,
         polish_moves: 0,
     };
     if polish {
+        out.min_sj_before_polish = q
+            .quads
+            .iter()
+            .map(|quad| crate::quality::quad_min_sj(quad.map(|i| q.verts[i as usize])))
+            .fold(f64::INFINITY, f64::min);
         // from the relocated positions and origins, as a separate pass would see them
         for (v, &m) in clock.moved.iter().enumerate() {
             if m {
@@ -127,6 +128,7 @@ fn run(
             fixed: &fixed,
             grads: &mut grads,
             fresh: &mut fresh,
+            best: Fresh::default(),
             tm,
             steps,
             origin: &q.origin,
@@ -176,6 +178,8 @@ struct Polish<'a> {
     fixed: &'a [bool],
     grads: &'a mut Vec<Vec<[[f64; 2]; 2]>>,
     fresh: &'a mut Fresh,
+    /// The figures of the best trial of a step length.
+    best: Fresh,
     tm: &'a TriMesh,
     steps: &'a [Vec<P2>],
     origin: &'a [(u32, [f64; 3])],
@@ -229,10 +233,9 @@ impl Polish<'_> {
                 .iter()
                 .map(|&(k, _)| g.qmin[k as usize])
                 .fold(f64::INFINITY, f64::min);
+            // the best trial so far; its figures in `self.best`
             let mut best: Option<(f64, P2)> = None;
-            for j in 0..8 {
-                let a = j as f64 * std::f64::consts::FRAC_PI_4;
-                let d = [r * a.cos(), r * a.sin()];
+            for d in compass(r) {
                 if above(around, g, f, v, d, before + MIN_GAIN, self.fresh) {
                     let after = self
                         .fresh
@@ -242,20 +245,29 @@ impl Polish<'_> {
                         .fold(f64::INFINITY, f64::min);
                     if best.is_none_or(|(b, _)| after > b) {
                         best = Some((after, d));
+                        std::mem::swap(self.fresh, &mut self.best);
                     }
                 }
             }
             match best {
-                Some((_, d)) if above(around, g, f, v, d, before + MIN_GAIN, self.fresh) => {
-                    g.apply(around, f, v, d, self.fresh);
+                Some((_, d)) => {
+                    g.apply(around, f, v, d, &self.best);
                     clock.moved(v);
                     moves += 1;
                 }
-                _ => r *= 0.5,
+                None => r *= 0.5,
             }
         }
         moves
     }
+}
+
+/// Steps of length r in the eight compass directions, east first, counter-clockwise.
+fn compass(r: f64) -> [P2; 8] {
+    std::array::from_fn(|j| {
+        let a = j as f64 * std::f64::consts::FRAC_PI_4;
+        [r * a.cos(), r * a.sin()]
+    })
 }
 
 /// The shortest quad edge at v, in the initial geometry.
@@ -492,10 +504,7 @@ fn trials(around: &Around, g: &Geometry, v: usize, to_target: P2, before: f64) -
     if before < BAD_QUAD {
         let rmin = shortest_edge(around, g, v);
         for r in [0.5, 0.25, 0.1] {
-            for j in 0..8 {
-                let a = j as f64 * std::f64::consts::FRAC_PI_4;
-                trials.push([r * rmin * a.cos(), r * rmin * a.sin()]);
-            }
+            trials.extend(compass(r * rmin));
         }
     }
     trials
