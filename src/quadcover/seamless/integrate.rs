@@ -566,7 +566,7 @@ pub fn vertex_triangles(tm: &TriMesh) -> Vec<Vec<u32>> {
     vt
 }
 
-/// Solves (boundary triangles at `lay.boundary_weight`), then raises the weights of flipped triangles and their
+/// Solves (at `initial_weights`), then raises the weights of flipped triangles and their
 /// vertex ring (`REWEIGHT_FLIPPED`, `REWEIGHT_RING`, capped) for up to `max_reweight` passes, until none is
 /// flipped; keeps the solve with fewest flips.
 pub fn integrate(
@@ -577,15 +577,7 @@ pub fn integrate(
     budget: &Budget,
 ) -> Result<Integration> {
     let vt = vertex_triangles(tm);
-    let mut w: Vec<f64> = (0..tm.n_tris())
-        .map(|t| {
-            if (0..3).any(|i| tm.constrained[3 * t + i]) {
-                lay.boundary_weight
-            } else {
-                1.0
-            }
-        })
-        .collect();
+    let mut w = initial_weights(tm, lay.boundary_weight, &vt);
     let mut best: Option<Integration> = None;
     for it in 0..=max_reweight {
         budget.check(crate::budget::Stage::Integration)?;
@@ -613,6 +605,98 @@ pub fn integrate(
         }
     }
     best.ok_or_else(|| Problem::internal("no integration"))
+}
+
+/// Initial weight of the boundary triangles near a reflex corner (`REFLEX_ANGLE`, `REFLEX_RADIUS`), where the
+/// boundary is softer: the stiff variants' boundary weight.
+pub const REFLEX_WEIGHT: f64 = 50.0;
+/// A corner's sector (the angle between two constrained edges at a corner vertex) over this many π is reflex:
+/// polyline joints of a convex or straight boundary stay under it.
+pub const REFLEX_ANGLE: f64 = 1.1;
+/// Boundary triangles whose centroid is within this many local sizes of a reflex corner get `REFLEX_WEIGHT`: the
+/// first row of quads around it.
+pub const REFLEX_RADIUS: f64 = 1.0;
+
+/// The integration's initial weights: the triangles on a boundary or feature edge at `boundary_weight`, and
+/// those near a reflex corner at least at `REFLEX_WEIGHT`, the others 1. Around a sector of angle α > π the map
+/// that fits the field grows like r^(π/α − 1) towards the corner; with a soft boundary its spacing along the
+/// boundary edges is compressed there, the more the finer the triangulation resolves it (gear at h/8: the keyway's
+/// corners' boundary quads a quarter of the size, min SJ 0.68 before the polish; the stiff corners give 0.84).
+fn initial_weights(tm: &TriMesh, boundary_weight: f64, vt: &[Vec<u32>]) -> Vec<f64> {
+    let on_boundary = |t: usize| (0..3).any(|i| tm.constrained[3 * t + i]);
+    let mut w: Vec<f64> = (0..tm.n_tris())
+        .map(|t| if on_boundary(t) { boundary_weight } else { 1.0 })
+        .collect();
+    if boundary_weight >= REFLEX_WEIGHT {
+        return w;
+    }
+    let mut seen = vec![false; tm.n_tris()];
+    let mut stack = Vec::new();
+    for &c in tm.corners.iter().filter(|&&c| reflex(tm, vt, c)) {
+        let x = tm.verts[c as usize];
+        let reach = REFLEX_RADIUS * tm.size.get(c as usize).copied().unwrap_or(tm.h);
+        stack.extend(vt[c as usize].iter().copied());
+        let mut visited = Vec::new();
+        while let Some(t) = stack.pop() {
+            let t = t as usize;
+            if seen[t] || geom::dist(tm.centroid(t), x) > reach {
+                continue;
+            }
+            seen[t] = true;
+            visited.push(t);
+            if on_boundary(t) {
+                w[t] = w[t].max(REFLEX_WEIGHT);
+            }
+            for &v in &tm.tris[t] {
+                stack.extend(vt[v as usize].iter().copied());
+            }
+        }
+        for t in visited {
+            seen[t] = false;
+        }
+    }
+    w
+}
+
+/// Whether a corner vertex has a sector over `REFLEX_ANGLE`·π: its triangles grouped across the unconstrained
+/// edges at it, each group's angles summed.
+fn reflex(tm: &TriMesh, vt: &[Vec<u32>], c: u32) -> bool {
+    let ts = &vt[c as usize];
+    // the halfedge of each of c's triangles that leaves c
+    let out = |t: u32| {
+        (0..3)
+            .map(|i| 3 * t + i)
+            .find(|&h| tm.from(h) == c)
+            .unwrap_or(3 * t)
+    };
+    let mut group: Vec<usize> = (0..ts.len()).collect();
+    fn root(g: &mut [usize], mut i: usize) -> usize {
+        while g[i] != i {
+            g[i] = g[g[i]];
+            i = g[i];
+        }
+        i
+    }
+    for (i, &t) in ts.iter().enumerate() {
+        // the edge c → to(h) and the one into c, prev(h): across each unconstrained one the neighbour is in i's sector
+        let h = out(t);
+        for e in [h, TriMesh::prev(h)] {
+            let o = tm.opp[e as usize];
+            if tm.constrained[e as usize] || o == NONE {
+                continue;
+            }
+            if let Some(j) = ts.iter().position(|&s| s == TriMesh::he_tri(o)) {
+                let (a, b) = (root(&mut group, i), root(&mut group, j));
+                group[a] = b;
+            }
+        }
+    }
+    let mut sum = vec![0.0; ts.len()];
+    for (i, &t) in ts.iter().enumerate() {
+        let r = root(&mut group, i);
+        sum[r] += crate::quadcover::field::corner_angle(tm, out(t));
+    }
+    sum.iter().any(|&a| a > REFLEX_ANGLE * std::f64::consts::PI)
 }
 
 /// Memory for the cached columns of `PenalizedIntegrator::solve_held` (64 MB: 800 columns at 10,000 unknowns).
@@ -791,5 +875,43 @@ impl PenalizedIntegrator {
             }
         }
         Ok(Some(self.base.red.expand(&y)))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::bench::seamless::load_shape;
+    use crate::quadcover::field::prep::prepare;
+
+    /// On l_shape (one reflex corner, five convex ones) the soft variant's weights are 1 but on the boundary
+    /// triangles within one size of the reflex corner; the stiff variant's are its boundary weight on every boundary
+    /// triangle.
+    #[test]
+    fn the_boundary_is_stiff_around_the_reflex_corner_only() {
+        let path = crate::quadcover::field::topology::tests::shapes_dir().join("l_shape.json");
+        let tm = prepare(load_shape(&path).expect("load").1);
+        let vt = vertex_triangles(&tm);
+        let reflex_corners: Vec<u32> = tm
+            .corners
+            .iter()
+            .copied()
+            .filter(|&c| reflex(&tm, &vt, c))
+            .collect();
+        assert_eq!(reflex_corners.len(), 1, "l_shape has one reflex corner");
+        let x = tm.verts[reflex_corners[0] as usize];
+        let on_boundary = |t: usize| (0..3).any(|i| tm.constrained[3 * t + i]);
+        let w = initial_weights(&tm, 1.0, &vt);
+        let stiff: Vec<usize> = (0..tm.n_tris()).filter(|&t| w[t] > 1.0).collect();
+        assert!(stiff.len() >= 2, "both edges at the corner are stiff");
+        for &t in &stiff {
+            assert_eq!(w[t], REFLEX_WEIGHT);
+            assert!(on_boundary(t));
+            assert!(geom::dist(tm.centroid(t), x) <= REFLEX_RADIUS * tm.h);
+        }
+        let w = initial_weights(&tm, 50.0, &vt);
+        for t in 0..tm.n_tris() {
+            assert_eq!(w[t], if on_boundary(t) { 50.0 } else { 1.0 });
+        }
     }
 }
