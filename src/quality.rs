@@ -137,21 +137,48 @@ pub struct QuadTopology {
 
 pub fn topology(n_verts: usize, quads: &[[u32; 4]]) -> QuadTopology {
     let mut incident = vec![0u32; n_verts];
-    let mut count: FastMap<(u32, u32), u32> =
-        FastMap::with_capacity_and_hasher(quads.len() * 4, Default::default());
     for q in quads {
-        for i in 0..4 {
-            incident[q[i] as usize] += 1;
-            let (a, b) = (q[i], q[(i + 1) % 4]);
-            *count.entry((a, b)).or_insert(0) += 1;
+        for &v in q {
+            incident[v as usize] += 1;
         }
     }
-    let mut boundary_edges: Vec<(u32, u32)> = count
-        .keys()
-        .filter(|&&(a, b)| !count.contains_key(&(b, a)))
-        .copied()
-        .collect();
-    boundary_edges.sort_unstable();
+    // the directed edges a → b of the quads by a (compressed rows, each row sorted and without repeats): an edge
+    // is on the boundary when b's row has no b → a
+    let mut start = vec![0usize; n_verts + 1];
+    for (v, &c) in incident.iter().enumerate() {
+        start[v + 1] = start[v] + c as usize;
+    }
+    let mut fill = start.clone();
+    let mut to = vec![0u32; start[n_verts]];
+    for q in quads {
+        for i in 0..4 {
+            let a = q[i] as usize;
+            to[fill[a]] = q[(i + 1) % 4];
+            fill[a] += 1;
+        }
+    }
+    let mut len = vec![0usize; n_verts];
+    for v in 0..n_verts {
+        let row = &mut to[start[v]..start[v + 1]];
+        row.sort_unstable();
+        let mut k = 0;
+        for j in 0..row.len() {
+            if k == 0 || row[j] != row[k - 1] {
+                row[k] = row[j];
+                k += 1;
+            }
+        }
+        len[v] = k;
+    }
+    let row = |v: usize| &to[start[v]..start[v] + len[v]];
+    let mut boundary_edges: Vec<(u32, u32)> = Vec::new();
+    for a in 0..n_verts {
+        for &b in row(a) {
+            if row(b as usize).binary_search(&(a as u32)).is_err() {
+                boundary_edges.push((a as u32, b));
+            }
+        }
+    }
     let mut on_boundary = vec![false; n_verts];
     for &(a, b) in &boundary_edges {
         on_boundary[a as usize] = true;

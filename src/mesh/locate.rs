@@ -3,7 +3,6 @@
 
 use crate::mesh::geom::{self, P2};
 use crate::mesh::trimesh::TriMesh;
-use std::collections::HashMap;
 
 /// The point with origin (t, b) at per-vertex positions `pos` (the triangulation's own vertices or a step's):
 /// Σ b_k pos[tri_k], summed from zero in corner order (every caller gets the same bits).
@@ -30,7 +29,9 @@ pub struct Locator {
     lo: P2,
     cell: (f64, f64),
     n: usize,
-    grid: HashMap<(usize, usize), Vec<u32>>,
+    /// The triangles of cell (x, y) = `cells[at[y·n + x]..at[y·n + x + 1]]`, in triangle order.
+    at: Vec<u32>,
+    cells: Vec<u32>,
 }
 
 impl Locator {
@@ -49,15 +50,36 @@ impl Locator {
             lo,
             cell: (cw, ch),
             n,
-            grid: HashMap::new(),
+            at: vec![0; n * n + 1],
+            cells: Vec::new(),
         };
-        for t in 0..l.tris.len() {
-            let (a, b) = geom::bbox(l.tris[t].iter().copied());
-            let (x0, y0) = l.cell_of(a);
-            let (x1, y1) = l.cell_of(b);
-            for x in x0..=x1 {
-                for y in y0..=y1 {
-                    l.grid.entry((x, y)).or_default().push(t as u32);
+        // each triangle's cell range, counted, then filled in triangle order
+        let ranges: Vec<((usize, usize), (usize, usize))> = l
+            .tris
+            .iter()
+            .map(|t| {
+                let (a, b) = geom::bbox(t.iter().copied());
+                (l.cell_of(a), l.cell_of(b))
+            })
+            .collect();
+        for &((x0, y0), (x1, y1)) in &ranges {
+            for y in y0..=y1 {
+                for x in x0..=x1 {
+                    l.at[y * n + x + 1] += 1;
+                }
+            }
+        }
+        for c in 0..n * n {
+            l.at[c + 1] += l.at[c];
+        }
+        let mut fill: Vec<u32> = l.at[..n * n].to_vec();
+        l.cells = vec![0; l.at[n * n] as usize];
+        for (t, &((x0, y0), (x1, y1))) in ranges.iter().enumerate() {
+            for y in y0..=y1 {
+                for x in x0..=x1 {
+                    let c = &mut fill[y * n + x];
+                    l.cells[*c as usize] = t as u32;
+                    *c += 1;
                 }
             }
         }
@@ -84,11 +106,13 @@ impl Locator {
         pts.iter()
             .map(|&p| {
                 let mut best = (f64::NEG_INFINITY, 0u32, [1.0, 0.0, 0.0]);
-                for t in self.grid.get(&self.cell_of(p)).into_iter().flatten() {
-                    let b = bary(*t as usize, p);
+                let (x, y) = self.cell_of(p);
+                let c = y * self.n + x;
+                for &t in &self.cells[self.at[c] as usize..self.at[c + 1] as usize] {
+                    let b = bary(t as usize, p);
                     let m = b[0].min(b[1]).min(b[2]);
                     if m > best.0 {
-                        best = (m, *t, b);
+                        best = (m, t, b);
                     }
                 }
                 (best.1, best.2)

@@ -77,7 +77,7 @@ fn run(
     for _ in 0..passes {
         let mut changed = 0;
         for v in 0..n {
-            if fixed[v] || around.incident[v].is_empty() {
+            if fixed[v] || around.incident(v).is_empty() {
                 continue;
             }
             if !clock.due(&around, v) {
@@ -229,7 +229,8 @@ impl Polish<'_> {
         let mut r = first;
         let mut moves = 0;
         while r >= first * POLISH_LAST / POLISH_FIRST && moves < POLISH_MOVES {
-            let before = around.incident[v]
+            let before = around
+                .incident(v)
                 .iter()
                 .map(|&(k, _)| g.qmin[k as usize])
                 .fold(f64::INFINITY, f64::min);
@@ -273,7 +274,8 @@ fn compass(r: f64) -> [P2; 8] {
 /// The shortest quad edge at v, in the initial geometry.
 fn shortest_edge(around: &Around, g: &Geometry, v: usize) -> f64 {
     let ns = g.ns;
-    around.incident[v]
+    around
+        .incident(v)
         .iter()
         .map(|&(qk, i)| {
             let base = qk as usize * ns * 4;
@@ -286,35 +288,68 @@ fn shortest_edge(around: &Around, g: &Geometry, v: usize) -> f64 {
 /// The quads around each vertex, as the trials look at them.
 struct Around<'q> {
     quads: &'q [[u32; 4]],
-    /// incident[v]: (quad, position of v in it)
-    incident: Vec<Vec<(u32, u8)>>,
-    /// star[v]: the vertices of v's quads (v included)
-    star: Vec<Vec<u32>>,
+    /// (quad, position of v in it) of every vertex v, in compressed rows (`incident_at`)
+    incident: Vec<(u32, u8)>,
+    incident_at: Vec<u32>,
+    /// the vertices of v's quads (v included), in compressed rows (`star_at`)
+    star: Vec<u32>,
+    star_at: Vec<u32>,
 }
 
 impl<'q> Around<'q> {
     /// The incident quads and stars of the `n` vertices of `quads`.
     fn new(quads: &'q [[u32; 4]], n: usize) -> Self {
-        let mut incident: Vec<Vec<(u32, u8)>> = vec![Vec::new(); n];
-        for (k, quad) in quads.iter().enumerate() {
-            for (i, &v) in quad.iter().enumerate() {
-                incident[v as usize].push((k as u32, i as u8));
+        let mut incident_at = vec![0u32; n + 1];
+        for quad in quads {
+            for &v in quad {
+                incident_at[v as usize + 1] += 1;
             }
         }
-        let star: Vec<Vec<u32>> = incident
-            .iter()
-            .map(|qs| {
-                let mut s: Vec<u32> = qs.iter().flat_map(|&(k, _)| quads[k as usize]).collect();
-                s.sort_unstable();
-                s.dedup();
-                s
-            })
-            .collect();
+        for v in 0..n {
+            incident_at[v + 1] += incident_at[v];
+        }
+        let mut fill: Vec<u32> = incident_at[..n].to_vec();
+        let mut incident = vec![(0u32, 0u8); incident_at[n] as usize];
+        for (k, quad) in quads.iter().enumerate() {
+            for (i, &v) in quad.iter().enumerate() {
+                incident[fill[v as usize] as usize] = (k as u32, i as u8);
+                fill[v as usize] += 1;
+            }
+        }
+        // each vertex once (in quad order): the last vertex whose star took w
+        let mut last = vec![u32::MAX; n];
+        let mut star = Vec::with_capacity(incident.len() * 3);
+        let mut star_at = Vec::with_capacity(n + 1);
+        star_at.push(0u32);
+        for v in 0..n {
+            let (a, b) = (incident_at[v] as usize, incident_at[v + 1] as usize);
+            for &(k, _) in &incident[a..b] {
+                for w in quads[k as usize] {
+                    if last[w as usize] != v as u32 {
+                        last[w as usize] = v as u32;
+                        star.push(w);
+                    }
+                }
+            }
+            star_at.push(star.len() as u32);
+        }
         Around {
             quads,
             incident,
+            incident_at,
             star,
+            star_at,
         }
+    }
+
+    /// v's (quad, position of v in it).
+    fn incident(&self, v: usize) -> &[(u32, u8)] {
+        &self.incident[self.incident_at[v] as usize..self.incident_at[v + 1] as usize]
+    }
+
+    /// The vertices of v's quads, v included.
+    fn star(&self, v: usize) -> &[u32] {
+        &self.star[self.star_at[v] as usize..self.star_at[v + 1] as usize]
     }
 }
 
@@ -373,7 +408,7 @@ impl Geometry {
         for k in 0..ns {
             self.x[k][v] = geom::add(self.x[k][v], mat2::vec(&f[k], d));
         }
-        for (j, &(qk, i)) in around.incident[v].iter().enumerate() {
+        for (j, &(qk, i)) in around.incident(v).iter().enumerate() {
             (self.qmin[qk as usize], self.qarg[qk as usize]) = fresh.worst[j];
             let (i, ip) = (i as usize, (i as usize + 3) % 4);
             for k in 0..ns {
@@ -418,7 +453,8 @@ impl Clock {
     /// Whether v has not been tried yet or a vertex of its quads (or itself) moved since its last trial.
     fn due(&self, around: &Around, v: usize) -> bool {
         if let Some(t0) = self.tried_at[v] {
-            if around.star[v]
+            if around
+                .star(v)
                 .iter()
                 .all(|&w| self.moved_at[w as usize] <= t0)
             {
@@ -464,7 +500,8 @@ fn best_move(
     fresh: &mut Fresh,
 ) -> Option<P2> {
     let old = g.x[0][v];
-    let before = around.incident[v]
+    let before = around
+        .incident(v)
         .iter()
         .map(|&(k, _)| g.qmin[k as usize])
         .fold(f64::INFINITY, f64::min);
@@ -478,7 +515,7 @@ fn best_move(
 fn parallelogram_target(around: &Around, g: &Geometry, v: usize) -> P2 {
     let x = &g.x;
     let mut target = [0.0, 0.0];
-    for &(k, i) in &around.incident[v] {
+    for &(k, i) in around.incident(v) {
         let quad = around.quads[k as usize];
         let i = i as usize;
         let (a, b, c) = (
@@ -488,7 +525,7 @@ fn parallelogram_target(around: &Around, g: &Geometry, v: usize) -> P2 {
         );
         target = geom::add(target, geom::sub(geom::add(a, c), b));
     }
-    geom::scale(target, 1.0 / around.incident[v].len() as f64)
+    geom::scale(target, 1.0 / around.incident(v).len() as f64)
 }
 
 /// The displacements v tries, in order, towards the parallelogram average (`to_target` away) and, when its quads'
@@ -525,8 +562,8 @@ fn above(
     use crate::quality::{quad_edges, quad_min_sj_of};
     let (x, len, qarg, ns) = (&g.x, &g.len, &g.qarg, g.ns);
     let (out, out_len) = (&mut fresh.worst, &mut fresh.len);
-    let incident = &around.incident;
-    let m = incident[v].len();
+    let incident = around.incident(v);
+    let m = incident.len();
     let sj_at = |k: usize, qk: u32, i: u8, pv: P2| -> ([P2; 4], [f64; 4]) {
         let xk = &x[k];
         let quad = around.quads[qk as usize];
@@ -544,7 +581,7 @@ fn above(
         (e, l)
     };
     // first each quad at its current worst step, where a trial that fails mostly fails
-    for &(qk, i) in &incident[v] {
+    for &(qk, i) in incident {
         let k = qarg[qk as usize] as usize;
         let (e, l) = sj_at(k, qk, i, geom::add(x[k][v], mat2::vec(&f[k], d)));
         if quad_min_sj_of(&e, &l) <= bar {
@@ -557,7 +594,7 @@ fn above(
     for k in 0..ns {
         let xk = &x[k];
         let pv = geom::add(xk[v], mat2::vec(&f[k], d));
-        for (j, &(qk, i)) in incident[v].iter().enumerate() {
+        for (j, &(qk, i)) in incident.iter().enumerate() {
             let (e, l) = sj_at(k, qk, i, pv);
             let s = quad_min_sj_of(&e, &l);
             if s <= bar {
