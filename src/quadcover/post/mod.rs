@@ -84,7 +84,8 @@ fn after_fit(
     budget: &Budget,
 ) -> Result<PostDiagnostics> {
     let chord_splits = refine::refine_chords(q, tm, steps, splits, budget)?;
-    let mut smoothing_moves = smooth::smooth(q, tm, steps, smoothing_passes);
+    let averaged = smooth::smooth(q, tm, steps, smoothing_passes);
+    let mut smoothing_moves = averaged.moves;
     budget.check(crate::budget::Stage::Smoothing)?;
     let quality_slides = boundary_fit::slide_for_quality(q, tm, steps);
     // the interior follows the boundary vertices that moved, then the polish
@@ -93,7 +94,7 @@ fn after_fit(
     } else {
         0
     };
-    let last = smooth::smooth_and_polish(q, tm, steps, again);
+    let last = smooth::smooth_and_polish(q, tm, steps, again, Some(&averaged.resume));
     smoothing_moves += last.moves;
     let (min_sj_before_polish, polish_moves) = (last.min_sj_before_polish, last.polish_moves);
     budget.check(crate::budget::Stage::Smoothing)?;

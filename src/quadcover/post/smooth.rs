@@ -30,8 +30,30 @@ pub fn smooth(
     tm: &TriMesh,
     steps: &[Vec<P2>],
     passes: usize,
-) -> usize {
-    run(q, tm, steps, passes, false).moves
+) -> Averaged {
+    let (s, resume) = run(q, tm, steps, passes, false, None);
+    Averaged {
+        moves: s.moves,
+        resume,
+    }
+}
+
+/// What `smooth` did and where it stopped.
+pub struct Averaged {
+    pub moves: usize,
+    pub resume: Resume,
+}
+
+/// Where an averaging stopped: the vertices whose last trial is stale (never tried, or a vertex of their quads
+/// moved after it), the vertices it moved (their origins, and so their deformation gradients, are new), and the
+/// positions at every step all this refers to. An averaging resumed from it (`smooth_and_polish`) tries only those
+/// and the vertices around one that has moved since (the quality slides' boundary vertices, a vertex `relocate`
+/// left where it was): every other trial would fail again, so it decides as a fresh one would, and a large mesh is
+/// not tried vertex by vertex again.
+pub struct Resume {
+    due: Vec<bool>,
+    moved: Vec<bool>,
+    x: Vec<Vec<P2>>,
 }
 
 /// What `smooth_and_polish` did.
@@ -45,16 +67,18 @@ pub struct Smoothed {
     pub polish_moves: usize,
 }
 
-/// `smooth` (`passes` may be 0), then the pattern search over the free vertices of the quads below
-/// `POLISH_BELOW` (`Polish`) on the relocated vertices, over the initial geometry and every step. The two share
-/// the mesh's adjacency, which on a large mesh costs as much to build as the polish does to run.
+/// `smooth` (`passes` may be 0; resumed where an earlier one stopped, if given), then the pattern search over the
+/// free vertices of the quads below `POLISH_BELOW` (`Polish`) on the relocated vertices, over the initial geometry
+/// and every step. The two share the mesh's adjacency, which on a large mesh costs as much to build as the polish
+/// does to run.
 pub fn smooth_and_polish(
     q: &mut crate::mesh::quadmesh::QuadMesh,
     tm: &TriMesh,
     steps: &[Vec<P2>],
     passes: usize,
+    resume: Option<&Resume>,
 ) -> Smoothed {
-    run(q, tm, steps, passes, true)
+    run(q, tm, steps, passes, true, resume).0
 }
 
 /// The averaging passes, then (with `polish`) the polish.
@@ -64,12 +88,19 @@ fn run(
     steps: &[Vec<P2>],
     passes: usize,
     polish: bool,
-) -> Smoothed {
+    resume: Option<&Resume>,
+) -> (Smoothed, Resume) {
     let n = q.verts.len();
     let around = Around::new(&q.quads, n);
     let fixed = fixed_vertices(q);
     let mut g = Geometry::new(q, tm, steps);
     let mut clock = Clock::new(n);
+    if let Some(r) = resume.filter(|r| r.due.len() == n && r.x.len() == g.x.len()) {
+        let since = |v: usize| {
+            (!steps.is_empty() && r.moved[v]) || g.x.iter().zip(&r.x).any(|(a, b)| a[v] != b[v])
+        };
+        clock.resume(&r.due, (0..n).filter(|&v| since(v)));
+    }
     // per vertex: the deformation gradient of its origin triangle at every step (k = 0: the identity)
     let mut grads: Vec<Vec<[[f64; 2]; 2]>> = vec![Vec::new(); n];
     let mut fresh = Fresh::default();
@@ -99,6 +130,15 @@ fn run(
             break;
         }
     }
+    let stopped = Resume {
+        due: if polish {
+            Vec::new()
+        } else {
+            (0..n).map(|v| clock.due(&around, v)).collect()
+        },
+        moved: clock.moved.clone(),
+        x: if polish { Vec::new() } else { g.x.clone() },
+    };
     relocate(&mut q.verts, &mut q.origin, tm, &g.x[0], &clock.moved);
     let mut out = Smoothed {
         moves,
@@ -136,7 +176,7 @@ fn run(
         out.polish_moves = search.run(&mut g, &mut clock);
         relocate(&mut q.verts, &mut q.origin, tm, &g.x[0], &clock.moved);
     }
-    out
+    (out, stopped)
 }
 
 /// The vertices neither smoothing nor polish moves: boundary, feature and corner vertices, which lie on the
@@ -464,6 +504,18 @@ impl Clock {
         true
     }
 
+    /// The clock of an averaging resumed where one stopped: the vertices not `due` then tried at 0, those in
+    /// `since` moved after it.
+    fn resume(&mut self, due: &[bool], since: impl Iterator<Item = usize>) {
+        self.now = 1;
+        for (v, _) in due.iter().enumerate().filter(|(_, &d)| !d) {
+            self.tried_at[v] = Some(0);
+        }
+        for v in since {
+            self.moved_at[v] = 1;
+        }
+    }
+
     /// Records a move of v.
     fn moved(&mut self, v: usize) {
         self.now += 1;
@@ -653,7 +705,7 @@ mod tests {
         slide_for_quality(&mut q, &tm, &[]);
         // the averaging to its end, not only the pipeline's 20 passes
         let rounds = (0..50)
-            .take_while(|_| smooth(&mut q, &tm, &[], 20) > 0)
+            .take_while(|_| smooth(&mut q, &tm, &[], 20).moves > 0)
             .count();
         assert!(rounds < 50, "the averaging has stopped");
         let worst = |q: &crate::mesh::quadmesh::QuadMesh| {
@@ -663,7 +715,7 @@ mod tests {
                 .fold(f64::INFINITY, f64::min)
         };
         let (before, fixed, kept) = (worst(&q), fixed_vertices(&q), q.verts.clone());
-        let moves = smooth_and_polish(&mut q, &tm, &[], 0).polish_moves;
+        let moves = smooth_and_polish(&mut q, &tm, &[], 0, None).polish_moves;
         let after = worst(&q);
         assert!(
             after > before + 0.05,
@@ -675,5 +727,29 @@ mod tests {
             }
         }
         test_support::assert_on_origins(&q, &tm);
+    }
+
+    /// slotted_plate after the fit, 20 passes of averaging (which stop short of the end) and the quality slides:
+    /// the averaging resumed where it stopped moves the same vertices to the same bits as one that tries every
+    /// vertex again, and so does the polish after it.
+    #[test]
+    fn a_resumed_averaging_decides_as_a_fresh_one() {
+        let (tm, mut q) = test_support::extracted("slotted_plate", 50.0, true);
+        fit_boundary(&mut q, &tm, &[]);
+        let first = smooth(&mut q, &tm, &[], 20);
+        assert!(
+            first.resume.due.iter().any(|&d| d),
+            "20 passes leave vertices to try"
+        );
+        let slid = slide_for_quality(&mut q, &tm, &[]);
+        assert!(slid > 0, "slotted_plate has quality slides");
+        let mut fresh = q.clone();
+        let resumed = smooth_and_polish(&mut q, &tm, &[], 20, Some(&first.resume));
+        let again = smooth_and_polish(&mut fresh, &tm, &[], 20, None);
+        assert!(resumed.moves > 0);
+        assert_eq!(resumed.moves, again.moves);
+        assert_eq!(resumed.polish_moves, again.polish_moves);
+        assert_eq!(q.verts, fresh.verts);
+        assert_eq!(q.origin, fresh.origin);
     }
 }
