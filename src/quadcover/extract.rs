@@ -348,9 +348,66 @@ fn charts<'a>(igm: &IntegerGridMap<'a>, tr: Vec<Tr>) -> Result<Ctx<'a>, ExtractE
     Ok(ctx)
 }
 
+/// The id of each grid point's key, in arrays by vertex, canonical halfedge and triangle (the few points of one
+/// halfedge or triangle in a list): lookups in triangle order stay local in memory, as a hash map's do not.
+struct PointIds {
+    vertex: Vec<u32>,
+    edge_head: Vec<u32>,
+    tri_head: Vec<u32>,
+    /// (point in the chart, id, next in the same list)
+    list: Vec<(V2, u32, u32)>,
+}
+
+impl PointIds {
+    fn new(tm: &TriMesh) -> Self {
+        PointIds {
+            vertex: vec![NONE; tm.n_verts()],
+            edge_head: vec![NONE; 3 * tm.n_tris()],
+            tri_head: vec![NONE; tm.n_tris()],
+            list: Vec::new(),
+        }
+    }
+
+    fn get(&self, key: &Key) -> Option<u32> {
+        let (mut at, x) = match *key {
+            Key::V(v) => {
+                return self
+                    .vertex
+                    .get(v as usize)
+                    .copied()
+                    .filter(|&id| id != NONE)
+            }
+            Key::E(h, x) => (self.edge_head.get(h as usize).copied()?, x),
+            Key::T(t, x) => (self.tri_head.get(t as usize).copied()?, x),
+        };
+        while at != NONE {
+            let (y, id, next) = self.list[at as usize];
+            if y == x {
+                return Some(id);
+            }
+            at = next;
+        }
+        None
+    }
+
+    /// Records a key not yet recorded (`get` is None).
+    fn insert(&mut self, key: Key, id: u32) {
+        let (head, x) = match key {
+            Key::V(v) => {
+                self.vertex[v as usize] = id;
+                return;
+            }
+            Key::E(h, x) => (&mut self.edge_head[h as usize], x),
+            Key::T(t, x) => (&mut self.tri_head[t as usize], x),
+        };
+        self.list.push((x, id, *head));
+        *head = (self.list.len() - 1) as u32;
+    }
+}
+
 /// The grid points: their neighbourhoods by id, the id of each key, and per canonical halfedge the points on it.
 struct Grid {
-    ids: FastMap<Key, u32>,
+    ids: PointIds,
     points: Vec<GridPoint>,
     /// canonical halfedge -> (param from its from-vertex, id)
     edge_points: FastMap<u32, Vec<(f64, u32)>>,
@@ -365,7 +422,7 @@ impl Grid {
 
 /// The grid points (integer uv) of every triangle, each once: at vertices, on edges and inside triangles.
 fn grid_points(ctx: &Ctx) -> Result<Grid, ExtractError> {
-    let mut ids: FastMap<Key, u32> = FastMap::default();
+    let mut ids = PointIds::new(ctx.tm);
     let mut points: Vec<GridPoint> = Vec::new();
     let mut edge_points: FastMap<u32, Vec<(f64, u32)>> = FastMap::default(); // canonical halfedge -> (param from its from-vertex, id)
     for t in 0..ctx.tm.n_tris() as u32 {
@@ -401,7 +458,7 @@ fn grid_points(ctx: &Ctx) -> Result<Grid, ExtractError> {
                     continue;
                 }
                 let key = classify(ctx, t, x, &o);
-                if ids.contains_key(&key) {
+                if ids.get(&key).is_some() {
                     continue;
                 }
                 let gp = build_point(ctx, key, t, x, &o)?;
@@ -425,22 +482,31 @@ fn grid_points(ctx: &Ctx) -> Result<Grid, ExtractError> {
 /// The quad edges: every out-edge (point, sector index, direction in the sector's chart), the index of each, and
 /// its arrival (target point, triangle, direction in that triangle's chart).
 struct QuadEdges {
-    out_index: FastMap<(u32, u32, V2), u32>,
+    /// the out-edge of (point g, sector k, direction DIRS[j]) at `out_slot[(sector_at[g] + k)·4 + j]` (NONE: none)
+    sector_at: Vec<u32>,
+    out_slot: Vec<u32>,
     edges: Vec<(u32, u32, V2)>,
     arrival: Vec<(u32, u32, V2)>,
 }
 
+/// The four directions of a quad edge in a chart.
+const DIRS: [V2; 4] = [[S, 0], [0, S], [-S, 0], [0, -S]];
+
 /// The out-edges of every grid point in its ±u, ±v directions, each traced to the next grid point.
 fn quad_edges(ctx: &Ctx, grid: &Grid) -> Result<QuadEdges, ExtractError> {
-    const DIRS: [V2; 4] = [[S, 0], [0, S], [-S, 0], [0, -S]];
     // out-edge: (point, sector index, direction in sector chart)
-    let mut out_index: FastMap<(u32, u32, V2), u32> = FastMap::default();
+    let mut sector_at: Vec<u32> = Vec::with_capacity(grid.points.len() + 1);
+    sector_at.push(0);
+    for gp in &grid.points {
+        sector_at.push(sector_at[sector_at.len() - 1] + gp.sectors.len() as u32);
+    }
+    let mut out_slot = vec![NONE; 4 * sector_at[grid.points.len()] as usize];
     let mut edges: Vec<(u32, u32, V2)> = Vec::new();
     for (g, gp) in grid.points.iter().enumerate() {
         for (k, (s, _)) in gp.sectors.iter().enumerate() {
-            for d in DIRS {
+            for (j, d) in DIRS.into_iter().enumerate() {
                 if in_sector(s, d) {
-                    out_index.insert((g as u32, k as u32, d), edges.len() as u32);
+                    out_slot[(sector_at[g] as usize + k) * 4 + j] = edges.len() as u32;
                     edges.push((g as u32, k as u32, d));
                 }
             }
@@ -453,7 +519,8 @@ fn quad_edges(ctx: &Ctx, grid: &Grid) -> Result<QuadEdges, ExtractError> {
         arrival.push(trace(ctx, &grid.ids, s.t, x, d)?);
     }
     Ok(QuadEdges {
-        out_index,
+        sector_at,
+        out_slot,
         edges,
         arrival,
     })
@@ -484,8 +551,8 @@ fn next_edges(ctx: &Ctx, grid: &Grid, qe: &QuadEdges) -> Result<Vec<u32>, Extrac
             k = (k + gp.sectors.len() - 1) % gp.sectors.len();
         }
         if let Some((k, d)) = found {
-            if let Some(&n) = qe.out_index.get(&(g2, k as u32, d)) {
-                next[e] = n;
+            if let Some(j) = DIRS.iter().position(|&x| x == d) {
+                next[e] = qe.out_slot[(qe.sector_at[g2 as usize] as usize + k) * 4 + j];
             }
         }
     }
@@ -562,7 +629,7 @@ fn chain(
     let mut out = Vec::new();
     let m = c.len();
     for i in 0..m {
-        if let Some(&id) = grid.ids.get(&Key::V(c[i])) {
+        if let Some(id) = grid.ids.get(&Key::V(c[i])) {
             out.push(id);
         }
         if i + 1 == m && !closed {
@@ -615,7 +682,7 @@ fn quad_mesh(
     let mut corners = Vec::new();
     for &c in &tm.corners {
         match grid.ids.get(&Key::V(c)) {
-            Some(&id) => corners.push(id),
+            Some(id) => corners.push(id),
             None => return Err(format!("corner vertex {c} is not on the integer lattice").into()),
         }
     }
@@ -829,13 +896,7 @@ fn build_point(ctx: &Ctx, key: Key, t: u32, x: V2, _o: &[i128; 3]) -> Result<Gri
 
 /// Traces the isoline from x (in the chart of t) by d to the next grid point; returns (target, arrival triangle,
 /// direction in the arrival triangle's chart).
-fn trace(
-    ctx: &Ctx,
-    ids: &FastMap<Key, u32>,
-    t0: u32,
-    x0: V2,
-    d0: V2,
-) -> Result<(u32, u32, V2), String> {
+fn trace(ctx: &Ctx, ids: &PointIds, t0: u32, x0: V2, d0: V2) -> Result<(u32, u32, V2), String> {
     let tm = ctx.tm;
     let (mut t, mut x, mut d) = (t0, x0, d0);
     let mut y = add(x, d);
@@ -849,7 +910,7 @@ fn trace(
             // arrived: y in closed t
             let o = [oy[1], oy[2], oy[0]]; // against edges opposite corners 0, 1, 2
             let key = classify(ctx, t, y, &o);
-            let Some(&id) = ids.get(&key) else {
+            let Some(id) = ids.get(&key) else {
                 return Err("traced to an integer point that is not a grid point".into());
             };
             return Ok((id, t, d));
