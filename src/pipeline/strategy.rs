@@ -577,7 +577,8 @@ impl Search {
                 });
                 self.partial = Some(run.report);
                 self.overlay = run.overlay;
-                Ok(true)
+                // the deep round is a rescue from the fallback: a mesh on the boundary with relaxed splits ends it
+                Ok(!(self.deep && self.relaxed_best.is_some()))
             }
         }
     }
