@@ -50,6 +50,7 @@ pub struct Averaged {
 /// and the vertices around one that has moved since (the quality slides' boundary vertices, a vertex `relocate`
 /// left where it was): every other trial would fail again, so it decides as a fresh one would, and a large mesh is
 /// not tried vertex by vertex again.
+#[derive(Default)]
 pub struct Resume {
     due: Vec<bool>,
     moved: Vec<bool>,
@@ -130,14 +131,15 @@ fn run(
             break;
         }
     }
-    let stopped = Resume {
-        due: if polish {
-            Vec::new()
-        } else {
-            (0..n).map(|v| clock.due(&around, v)).collect()
-        },
-        moved: clock.moved.clone(),
-        x: if polish { Vec::new() } else { g.x.clone() },
+    // only a plain averaging is resumed (`smooth`); the polish ends a post-processing
+    let stopped = if polish {
+        Resume::default()
+    } else {
+        Resume {
+            due: (0..n).map(|v| clock.due(&around, v)).collect(),
+            moved: clock.moved.clone(),
+            x: g.x.clone(),
+        }
     };
     relocate(&mut q.verts, &mut q.origin, tm, &g.x[0], &clock.moved);
     let mut out = Smoothed {

@@ -16,6 +16,7 @@ use crate::mesh::trimesh::gradients;
 use crate::mesh::trimesh::{TriMesh, NONE};
 use crate::problem::{Problem, Result};
 use crate::quadcover::field::topology::Topology;
+use crate::quadcover::field::{corner_angle, Fans};
 use std::collections::VecDeque;
 use std::f64::consts::FRAC_PI_2;
 
@@ -627,12 +628,13 @@ fn initial_weights(tm: &TriMesh, boundary_weight: f64, vt: &[Vec<u32>]) -> Vec<f
     let mut w: Vec<f64> = (0..tm.n_tris())
         .map(|t| if on_boundary(t) { boundary_weight } else { 1.0 })
         .collect();
-    if boundary_weight >= REFLEX_WEIGHT {
+    if boundary_weight >= REFLEX_WEIGHT || tm.corners.is_empty() {
         return w;
     }
+    let fans = Fans::new(tm);
     let mut seen = vec![false; tm.n_tris()];
     let mut stack = Vec::new();
-    for &c in tm.corners.iter().filter(|&&c| reflex(tm, vt, c)) {
+    for &c in tm.corners.iter().filter(|&&c| reflex(tm, &fans, c)) {
         let x = tm.verts[c as usize];
         let reach = REFLEX_RADIUS * tm.size.get(c as usize).copied().unwrap_or(tm.h);
         stack.extend(vt[c as usize].iter().copied());
@@ -658,45 +660,12 @@ fn initial_weights(tm: &TriMesh, boundary_weight: f64, vt: &[Vec<u32>]) -> Vec<f
     w
 }
 
-/// Whether a corner vertex has a sector over `REFLEX_ANGLE`·π: its triangles grouped across the unconstrained
-/// edges at it, each group's angles summed.
-fn reflex(tm: &TriMesh, vt: &[Vec<u32>], c: u32) -> bool {
-    let ts = &vt[c as usize];
-    // the halfedge of each of c's triangles that leaves c
-    let out = |t: u32| {
-        (0..3)
-            .map(|i| 3 * t + i)
-            .find(|&h| tm.from(h) == c)
-            .unwrap_or(3 * t)
-    };
-    let mut group: Vec<usize> = (0..ts.len()).collect();
-    fn root(g: &mut [usize], mut i: usize) -> usize {
-        while g[i] != i {
-            g[i] = g[g[i]];
-            i = g[i];
-        }
-        i
-    }
-    for (i, &t) in ts.iter().enumerate() {
-        // the edge c → to(h) and the one into c, prev(h): across each unconstrained one the neighbour is in i's sector
-        let h = out(t);
-        for e in [h, TriMesh::prev(h)] {
-            let o = tm.opp[e as usize];
-            if tm.constrained[e as usize] || o == NONE {
-                continue;
-            }
-            if let Some(j) = ts.iter().position(|&s| s == TriMesh::he_tri(o)) {
-                let (a, b) = (root(&mut group, i), root(&mut group, j));
-                group[a] = b;
-            }
-        }
-    }
-    let mut sum = vec![0.0; ts.len()];
-    for (i, &t) in ts.iter().enumerate() {
-        let r = root(&mut group, i);
-        sum[r] += crate::quadcover::field::corner_angle(tm, out(t));
-    }
-    sum.iter().any(|&a| a > REFLEX_ANGLE * std::f64::consts::PI)
+/// Whether a corner vertex has a sector (`Fans::sectors`) over `REFLEX_ANGLE`·π.
+fn reflex(tm: &TriMesh, fans: &Fans, c: u32) -> bool {
+    fans.sectors(tm, c).iter().any(|sector| {
+        sector.iter().map(|&h| corner_angle(tm, h)).sum::<f64>()
+            > REFLEX_ANGLE * std::f64::consts::PI
+    })
 }
 
 /// Memory for the cached columns of `PenalizedIntegrator::solve_held` (64 MB: 800 columns at 10,000 unknowns).
@@ -892,11 +861,12 @@ mod tests {
         let path = crate::quadcover::field::topology::tests::shapes_dir().join("l_shape.json");
         let tm = prepare(load_shape(&path).expect("load").1);
         let vt = vertex_triangles(&tm);
+        let fans = Fans::new(&tm);
         let reflex_corners: Vec<u32> = tm
             .corners
             .iter()
             .copied()
-            .filter(|&c| reflex(&tm, &vt, c))
+            .filter(|&c| reflex(&tm, &fans, c))
             .collect();
         assert_eq!(reflex_corners.len(), 1, "l_shape has one reflex corner");
         let x = tm.verts[reflex_corners[0] as usize];
