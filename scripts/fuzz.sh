@@ -8,6 +8,10 @@
 # dxf crate, which panics on some inputs (one found and worked around: input::dxf::without_header_dates); the
 # service catches such a panic and answers 422, but under libFuzzer every panic aborts, so CI does not gate on it:
 #   FUZZ_TARGETS=dxf scripts/fuzz.sh 60
+# Built without cfg(fuzzing) (--no-cfg-fuzzing): spade checks its whole hull after every bulk insertion when built
+# for fuzzing, which is spade's own self-test and quadratic in the hull: a mutated u_channel at h = 0.97 took 22 s
+# there (0.18 s in a release build), past libFuzzer's time-out, inside spade where no deadline reaches. The
+# pipeline's own checks do not depend on cfg(fuzzing).
 # Installs cargo-fuzz when missing. A crash or a time-out (an input slower than 10 s) fails the run and prints
 # the input in base64: add it to fuzz/regressions/ (replayed by tests/fuzz_regressions.rs).
 set -euo pipefail
@@ -25,14 +29,14 @@ cp tests/data/dxf/*.dxf fuzz/corpus/dxf/
 cp tests/data/shapes/*.json fuzz/corpus/request/
 cp fuzz/regressions/*.json fuzz/corpus/request/ 2>/dev/null || true
 t0=$(date +%s)
-cargo fuzz build --release
+cargo fuzz build --release --no-cfg-fuzzing
 echo "fuzz build: $(( $(date +%s) - t0 )) s"
 rc=0
 for target in ${FUZZ_TARGETS:-request polygon}; do
   args=(-max_total_time="$secs" -timeout=10 -rss_limit_mb=4096 -print_final_stats=1)
   [ "$target" = request ] && args+=(-dict=fuzz/request.dict)
   echo "== fuzz $target for $secs s"
-  if ! cargo fuzz run --release "$target" "fuzz/corpus/$target" -- "${args[@]}" 2>"fuzz/$target.log"; then
+  if ! cargo fuzz run --release --no-cfg-fuzzing "$target" "fuzz/corpus/$target" -- "${args[@]}" 2>"fuzz/$target.log"; then
     rc=1
     tail -40 "fuzz/$target.log"
     for a in fuzz/artifacts/"$target"/*; do
