@@ -137,22 +137,45 @@ impl TriMesh {
     }
     /// Builds `opp` from `tris`; Err names a non-manifold or inconsistently oriented edge as (triangle, local edge).
     pub fn build_opp(tris: &[[u32; 3]]) -> Result<Vec<u32>, (usize, usize, &'static str)> {
-        let mut map: std::collections::HashMap<(u32, u32), u32> =
-            std::collections::HashMap::with_capacity(tris.len() * 3);
-        for (t, tri) in tris.iter().enumerate() {
-            for i in 0..3 {
-                let (a, b) = (tri[i], tri[(i + 1) % 3]);
-                if map.insert((a, b), (3 * t + i) as u32).is_some() {
-                    return Err((t, i, "the directed edge appears twice: non-manifold edge or inconsistent orientation"));
-                }
+        // halfedges bucketed by their first vertex (compressed rows): each opposite is found in the bucket of the
+        // other end, in time linear in the mesh
+        let nv = tris
+            .iter()
+            .flatten()
+            .map(|&v| v as usize + 1)
+            .max()
+            .unwrap_or(0);
+        let mut start = vec![0u32; nv + 1];
+        for tri in tris {
+            for &v in tri {
+                start[v as usize + 1] += 1;
             }
         }
+        for v in 0..nv {
+            start[v + 1] += start[v];
+        }
+        let mut fill = start.clone();
+        let mut out = vec![0u32; 3 * tris.len()];
+        for (t, tri) in tris.iter().enumerate() {
+            for i in 0..3 {
+                let a = tri[i] as usize;
+                out[fill[a] as usize] = (3 * t + i) as u32;
+                fill[a] += 1;
+            }
+        }
+        let to = |h: u32| tris[h as usize / 3][(h as usize % 3 + 1) % 3];
         let mut opp = vec![NONE; tris.len() * 3];
         for (t, tri) in tris.iter().enumerate() {
             for i in 0..3 {
                 let (a, b) = (tri[i], tri[(i + 1) % 3]);
-                if let Some(&o) = map.get(&(b, a)) {
-                    opp[3 * t + i] = o;
+                let h = (3 * t + i) as u32;
+                let bucket =
+                    |v: u32| &out[start[v as usize] as usize..start[v as usize + 1] as usize];
+                if bucket(a).iter().any(|&g| g != h && to(g) == b) {
+                    return Err((t, i, "the directed edge appears twice: non-manifold edge or inconsistent orientation"));
+                }
+                if let Some(&o) = bucket(b).iter().find(|&&g| to(g) == a) {
+                    opp[h as usize] = o;
                 }
             }
         }
