@@ -7,6 +7,7 @@ use faer::sparse::linalg::cholesky::{
     factorize_symbolic_cholesky, CholeskySymbolicParams, LltRef, SymbolicCholesky,
     SymmetricOrdering,
 };
+use faer::sparse::linalg::SupernodalThreshold;
 use faer::sparse::{Argsort, Pair, SparseColMat, SymbolicSparseColMat};
 use faer::{Conj, MatMut, Par, Side};
 
@@ -26,9 +27,31 @@ pub struct SpdSolver {
     factored: bool,
 }
 
+/// Above this many flops per factor entry the factorisation is supernodal (dense blocks), below simplicial. faer's
+/// default is 40: the pipeline's systems (a Laplacian per component over a triangulation, AMD order) have 10–40
+/// from about 15,000 unknowns on, and there the supernodal factorisation is 1.5–2× faster (gear at h/8, 61,000
+/// unknowns: 24–36 against 49–61 ms per factorisation, alternating runs); the default requests' systems (under
+/// 10,000 unknowns) stay below it and simplicial.
+const SUPERNODAL_FLOPS_PER_ENTRY: f64 = 10.0;
+
+/// faer's flops per entry at threshold 1 (its private `CHOLESKY_SUPERNODAL_RATIO_FACTOR`).
+const FAER_FLOPS_PER_ENTRY: f64 = 40.0;
+
 impl SpdSolver {
-    /// `entries`: (row, col) with row >= col. Every diagonal entry should be present.
+    /// `entries`: (row, col) with row >= col. Every diagonal entry should be present. The elimination order is
+    /// AMD's.
     pub fn new(n: usize, entries: &[(usize, usize)]) -> Result<Self> {
+        Self::with_order(n, entries, None)
+    }
+
+    /// `new` with the elimination order given (`order[k]`: the unknown eliminated k-th, a permutation of 0..n)
+    /// instead of computing AMD's: for a system whose graph is (nearly) that of one already analysed, which a
+    /// restriction of that system's order serves as well at a fraction of the cost.
+    pub fn with_order(
+        n: usize,
+        entries: &[(usize, usize)],
+        order: Option<&[usize]>,
+    ) -> Result<Self> {
         let pairs: Vec<Pair<usize, usize>> = entries
             .iter()
             .map(|&(r, c)| {
@@ -38,11 +61,36 @@ impl SpdSolver {
             .collect();
         let (pattern, argsort) = SymbolicSparseColMat::try_new_from_indices(n, n, &pairs)
             .map_err(|e| solver_error("pattern", e))?;
+        let inverse: Vec<usize> = match order {
+            Some(o) => {
+                let mut inv = vec![usize::MAX; n];
+                for (k, &v) in o.iter().enumerate() {
+                    if v >= n || inv[v] != usize::MAX {
+                        return Err(solver_error("order", "not a permutation"));
+                    }
+                    inv[v] = k;
+                }
+                if o.len() != n {
+                    return Err(solver_error("order", "not a permutation"));
+                }
+                inv
+            }
+            None => Vec::new(),
+        };
+        let ordering = match order {
+            Some(o) => SymmetricOrdering::Custom(faer::perm::PermRef::new_checked(o, &inverse, n)),
+            None => SymmetricOrdering::Amd,
+        };
         let symbolic = factorize_symbolic_cholesky(
             pattern.as_ref(),
             Side::Lower,
-            SymmetricOrdering::Amd,
-            CholeskySymbolicParams::default(),
+            ordering,
+            CholeskySymbolicParams {
+                supernodal_flop_ratio_threshold: SupernodalThreshold(
+                    SUPERNODAL_FLOPS_PER_ENTRY / FAER_FLOPS_PER_ENTRY,
+                ),
+                ..Default::default()
+            },
         )
         .map_err(|e| solver_error("symbolic factorisation", e))?;
         let lval = vec![0.0; symbolic.len_val()];
@@ -61,6 +109,13 @@ impl SpdSolver {
             mem,
             factored: false,
         })
+    }
+    /// The elimination order (`order[k]`: the unknown eliminated k-th).
+    pub fn order(&self) -> Vec<usize> {
+        match self.symbolic.perm() {
+            Some(p) => p.arrays().0.to_vec(),
+            None => (0..self.n).collect(),
+        }
     }
     pub fn n(&self) -> usize {
         self.n

@@ -514,7 +514,7 @@ impl<'a> Rounding<'a> {
         let slot: HashMap<usize, usize> = free.iter().enumerate().map(|(k, &i)| (i, k)).collect();
         let free_forms: Vec<Vec<(u32, f64)>> =
             free.iter().map(|&i| cands.forms[i].terms.clone()).collect();
-        let pint = PenalizedIntegrator::new(tm, lay, &free_forms)?;
+        let pint = PenalizedIntegrator::new(tm, lay, &free_forms, Some(&so.var_rank))?;
         let mu = vec![0.0; free.len()];
         let target = vec![0.0; free.len()];
         let flips_now = flipped(&corner_uv(lay, &x)).len();
@@ -786,11 +786,12 @@ const AT_ONCE_REWEIGHTS: usize = 8;
 fn hold_integers(
     tm: &TriMesh,
     lay: &Layout,
+    rank: &[u32],
     fixed: &[Relation],
     budget: &Budget,
     diag: &mut QuantDiagnostics,
 ) -> Result<(Vec<f64>, usize)> {
-    let mut integ = Integrator::new(tm, lay, fixed)?;
+    let mut integ = Integrator::ranked(tm, lay, fixed, Some(rank))?;
     let res = integrate(tm, lay, &mut integ, MAX_REWEIGHT, budget)?;
     let (mut xf, mut nflip) = (res.x, res.flipped);
     // backstop: the foldover-free optimiser with every integer held, on UNTANGLE_RINGS around the flips (the whole
@@ -845,7 +846,7 @@ pub fn quantize(so: &SeamlessOutcome, budget: &Budget, soft: bool) -> Result<Qua
     // after the build without the two later attempts on the same quiet machine): median time per case 264 →
     // 176 ms, on the boundary 939 → 943, fallbacks 37 → 35
     let is_soft = |i: usize| cands.forms[i].soft();
-    let (x, flips) = at_once(tm, lay, &cands, &free, &x0, budget)?;
+    let (x, flips) = at_once(tm, lay, &so.var_rank, &cands, &free, &x0, budget)?;
     let mut held = free.clone();
     let mut result = x;
     if result.is_none() {
@@ -860,7 +861,7 @@ pub fn quantize(so: &SeamlessOutcome, budget: &Budget, soft: bool) -> Result<Qua
         for next in [without_near, hard] {
             if next.len() < held.len() {
                 held = next;
-                result = at_once(tm, lay, &cands, &held, &x0, budget)?.0;
+                result = at_once(tm, lay, &so.var_rank, &cands, &held, &x0, budget)?.0;
                 if result.is_some() {
                     break;
                 }
@@ -910,7 +911,7 @@ pub fn quantize(so: &SeamlessOutcome, budget: &Budget, soft: bool) -> Result<Qua
         .collect();
     // final solve with every integer held, reweighting against flips
     diag.flips_after_rounding = flips_now;
-    let (xf, nflip) = hold_integers(tm, lay, &fixed, budget, &mut diag)?;
+    let (xf, nflip) = hold_integers(tm, lay, &so.var_rank, &fixed, budget, &mut diag)?;
     finish(tm, lay, &cands, xf, nflip, diag)
 }
 
@@ -936,6 +937,7 @@ fn near_flips(tm: &TriMesh, lay: &Layout, flips: &[usize], radius: f64) -> HashS
 fn at_once(
     tm: &TriMesh,
     lay: &Layout,
+    rank: &[u32],
     cands: &Candidates,
     free: &[usize],
     x0: &[f64],
@@ -948,7 +950,7 @@ fn at_once(
             Relation::new(f.terms.clone(), cands.round_to(i, f.eval(x0)))
         })
         .collect();
-    let mut integ = Integrator::new(tm, lay, &fixed)?;
+    let mut integ = Integrator::ranked(tm, lay, &fixed, Some(rank))?;
     let res = integrate(tm, lay, &mut integ, AT_ONCE_REWEIGHTS, budget)?;
     if res.flipped == 0 {
         Ok((Some(res.x), Vec::new()))

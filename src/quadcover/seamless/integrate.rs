@@ -344,6 +344,20 @@ impl Default for SeamlessParams {
     }
 }
 
+/// The unknowns y of `red` in the order of their variables' `rank` (ties by y).
+fn order_by_rank(red: &Reduction, rank: &[u32]) -> Vec<usize> {
+    let mut order: Vec<usize> = (0..red.n_y).collect();
+    order.sort_by_key(|&y| {
+        (
+            rank.get(red.x_of_y[y] as usize)
+                .copied()
+                .unwrap_or(u32::MAX),
+            y,
+        )
+    });
+    order
+}
+
 /// Least-squares integration in the reduced variables with a fixed pattern.
 pub struct Integrator {
     pub red: Reduction,
@@ -357,6 +371,18 @@ pub struct Integrator {
 
 impl Integrator {
     pub fn new(tm: &TriMesh, lay: &Layout, extra: &[Relation]) -> Result<Integrator> {
+        Self::ranked(tm, lay, extra, None)
+    }
+
+    /// `new` with the extra relations' system ordered by `rank` (`var_rank` of an integrator on the same layout)
+    /// instead of its own AMD analysis: the relations only merge or fix variables and add a few couplings, so the
+    /// restriction of the first order keeps its fill, and the analysis of a 60,000-unknown system costs 60–100 ms.
+    pub fn ranked(
+        tm: &TriMesh,
+        lay: &Layout,
+        extra: &[Relation],
+        rank: Option<&[u32]>,
+    ) -> Result<Integrator> {
         let mut rels = lay.relations.clone();
         rels.extend_from_slice(extra);
         let red = eliminate(lay.n_vars, &rels, &lay.priority, 1e-9)?;
@@ -414,7 +440,8 @@ impl Integrator {
                 "reduced variable {y} appears in no triangle"
             )));
         }
-        let solver = SpdSolver::new(red.n_y, &entries)?;
+        let order = rank.map(|r| order_by_rank(&red, r));
+        let solver = SpdSolver::with_order(red.n_y, &entries, order.as_deref())?;
         Ok(Integrator {
             red,
             tri_x,
@@ -424,6 +451,20 @@ impl Integrator {
             entry_base,
             solver,
         })
+    }
+
+    /// Per variable x, its place in this system's elimination order (through its first term in y; u32::MAX for a
+    /// constant): what `ranked` orders a related system by.
+    pub fn var_rank(&self) -> Vec<u32> {
+        let mut rank_y = vec![0u32; self.red.n_y];
+        for (k, y) in self.solver.order().into_iter().enumerate() {
+            rank_y[y] = k as u32;
+        }
+        self.red
+            .rows
+            .iter()
+            .map(|r| r.first().map_or(u32::MAX, |&(y, _)| rank_y[y as usize]))
+            .collect()
     }
 
     /// The right-hand side of the weighted normal equations in y.
@@ -690,12 +731,14 @@ pub struct PenalizedIntegrator {
 }
 
 impl PenalizedIntegrator {
+    /// `rank`: as for `Integrator::ranked`, for both the base system and the penalised one.
     pub fn new(
         tm: &TriMesh,
         lay: &Layout,
         forms: &[Vec<(u32, f64)>],
+        rank: Option<&[u32]>,
     ) -> Result<PenalizedIntegrator> {
-        let base = Integrator::new(tm, lay, &[])?;
+        let base = Integrator::ranked(tm, lay, &[], rank)?;
         let mut entries: Vec<(usize, usize)> = Vec::with_capacity(base.entry_tri.len());
         // the base pattern, rebuilt in the same order as Integrator::new
         for (t, xs) in base.tri_x.iter().enumerate() {
@@ -737,7 +780,8 @@ impl PenalizedIntegrator {
             }
             fy.push((g, c0));
         }
-        let solver = SpdSolver::new(base.red.n_y, &entries)?;
+        let order = rank.map(|r| order_by_rank(&base.red, r));
+        let solver = SpdSolver::with_order(base.red.n_y, &entries, order.as_deref())?;
         Ok(PenalizedIntegrator {
             base,
             forms: fy,

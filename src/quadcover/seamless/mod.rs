@@ -47,6 +47,9 @@ pub struct SeamlessOutcome {
     pub translation: Vec<[f64; 2]>,
     /// Final per-triangle weights of the integration energy.
     pub weights: Vec<f64>,
+    /// Per variable x, its place in the integration's fill-reducing elimination order (`Integrator::var_rank`):
+    /// quantization's systems, the same graph with variables merged or fixed, are ordered by it.
+    pub var_rank: Vec<u32>,
     pub field: FieldDiagnostics,
     pub seamless: SeamlessDiagnostics,
     pub timings: StageTimings,
@@ -362,6 +365,7 @@ pub fn integrate_stage(
         free_variables: integ.red.n_y,
         redundant_relations: integ.red.redundant,
     };
+    let var_rank = integ.var_rank();
     Ok(SeamlessOutcome {
         mesh,
         topology: topo,
@@ -370,6 +374,7 @@ pub fn integrate_stage(
         uv,
         translation,
         weights: best.weights,
+        var_rank,
         field,
         seamless,
         timings: StageTimings {
@@ -573,7 +578,7 @@ mod tests {
             })
             .collect();
         let forms: Vec<Vec<(u32, f64)>> = vars.iter().map(|&v| vec![(v, 1.0)]).collect();
-        let mut pint = integrate::PenalizedIntegrator::new(&tm, &lay, &forms).expect("pint");
+        let mut pint = integrate::PenalizedIntegrator::new(&tm, &lay, &forms, None).expect("pint");
         let w = vec![1.0; tm.n_tris()];
         let n = forms.len();
         let target: Vec<f64> = (0..n).map(|k| k as f64 - 1.5).collect();
