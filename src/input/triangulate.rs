@@ -13,14 +13,14 @@ use spade::{
 };
 use std::collections::HashSet;
 
-/// `triangulate` with the size h everywhere.
+/// `triangulate` with the size h everywhere, in spade's numbering at any size (the stage tests' fixtures).
 pub fn triangulate_uniform(
     d: &PolygonDomain,
     h_tri: f64,
     h: f64,
     budget: &Budget,
 ) -> Result<TriMesh> {
-    triangulate(d, h_tri, h_tri, h, &SizeField::uniform(h), budget)
+    triangulate(d, h_tri, h_tri, h, &SizeField::uniform(h), false, budget)
 }
 
 /// Boundary and feature segments split to the local triangle size: the vertices so far and the constraint edges
@@ -73,12 +73,15 @@ struct Chains {
 ///
 /// `size` (`input::sizing`) refines the boundary split where the local quad size is below h (triangles of about
 /// h_tri·L/h there; the angle limit grades the interior), and becomes the mesh's per-vertex `size`.
+///
+/// `spatial`: renumber a triangulation of `LOCALITY_MIN_TRIS` triangles or more in Z order (`spatial_order`).
 pub fn triangulate(
     d: &PolygonDomain,
     h_tri: f64,
     h_interior: f64,
     h: f64,
     size: &SizeField,
+    spatial: bool,
     budget: &Budget,
 ) -> Result<TriMesh> {
     budget.check(crate::budget::Stage::Triangulate)?;
@@ -123,8 +126,11 @@ pub fn triangulate(
         !d.features.is_empty(),
         &all_verts,
     )?;
-    let (remap, new_verts) = compact_vertices(d, &tris, &all_verts, n_fixed)?;
-    let tris: Vec<[u32; 3]> = tris.iter().map(|t| t.map(|v| remap[v as usize])).collect();
+    let (mut remap, mut new_verts) = compact_vertices(d, &tris, &all_verts, n_fixed)?;
+    let mut tris: Vec<[u32; 3]> = tris.iter().map(|t| t.map(|v| remap[v as usize])).collect();
+    if spatial && tris.len() >= LOCALITY_MIN_TRIS {
+        spatial_order(&mut remap, &mut new_verts, &mut tris, n_fixed);
+    }
     let opp = TriMesh::build_opp(&tris).map_err(|(t, _, why)| {
         Problem::new(
             ProblemKind::Internal,
@@ -384,6 +390,66 @@ fn kept_triangles(
         ));
     }
     Ok(tris)
+}
+
+/// From this many triangles on, the vertices and triangles are renumbered along a Z-order curve: the stages'
+/// per-vertex and per-triangle arrays then outgrow a core's L2 cache (1 MiB here), and in spade's numbering (the
+/// order refinement inserted the points in) a neighbour is anywhere in memory. gear at h/4 (19k triangles):
+/// 232–258 against 305–359 ms a request; at h/8 (61k) 1.18–1.42 against 1.47–1.75 s (alternating runs). Smaller
+/// triangulations keep spade's numbering: their arrays fit in cache, and the search's choices depend on the
+/// numbering (the combing tree's root, tie-breaks), so a renumbering changes some meshes, which at the default
+/// sizes (about 2,500 triangles) buys nothing.
+const LOCALITY_MIN_TRIS: usize = 10_000;
+
+/// Renumbers the vertices after the `n_fixed` input ones (boundary and feature vertices keep their numbers) and
+/// all triangles in Z order (Morton code of the position, of the centroid for a triangle); updates `remap` (old
+/// vertex → new) to match.
+fn spatial_order(remap: &mut [u32], verts: &mut [P2], tris: &mut [[u32; 3]], n_fixed: usize) {
+    let (mut lo, mut hi) = ([f64::INFINITY; 2], [f64::NEG_INFINITY; 2]);
+    for p in verts.iter() {
+        for k in 0..2 {
+            lo[k] = lo[k].min(p[k]);
+            hi[k] = hi[k].max(p[k]);
+        }
+    }
+    let span = (hi[0] - lo[0]).max(hi[1] - lo[1]).max(f64::MIN_POSITIVE);
+    let code = |p: P2| -> u64 {
+        let q = |k: usize| (((p[k] - lo[k]) / span).clamp(0.0, 1.0) * 65535.0) as u64;
+        let spread = |mut x: u64| {
+            x &= 0xffff;
+            x = (x | (x << 8)) & 0x00ff_00ff;
+            x = (x | (x << 4)) & 0x0f0f_0f0f;
+            x = (x | (x << 2)) & 0x3333_3333;
+            (x | (x << 1)) & 0x5555_5555
+        };
+        spread(q(0)) | (spread(q(1)) << 1)
+    };
+    let n = verts.len();
+    let mut inner: Vec<u32> = (n_fixed.min(n) as u32..n as u32).collect();
+    inner.sort_by_key(|&v| code(verts[v as usize]));
+    let mut new_of = (0..n as u32).collect::<Vec<u32>>();
+    for (k, &v) in inner.iter().enumerate() {
+        new_of[v as usize] = (n_fixed + k) as u32;
+    }
+    let old = verts.to_vec();
+    for (v, &w) in new_of.iter().enumerate() {
+        verts[w as usize] = old[v];
+    }
+    for r in remap.iter_mut().filter(|r| **r != u32::MAX) {
+        *r = new_of[*r as usize];
+    }
+    for t in tris.iter_mut() {
+        *t = t.map(|v| new_of[v as usize]);
+    }
+    let centroid = |t: &[u32; 3]| {
+        let (a, b, c) = (
+            verts[t[0] as usize],
+            verts[t[1] as usize],
+            verts[t[2] as usize],
+        );
+        [(a[0] + b[0] + c[0]) / 3.0, (a[1] + b[1] + c[1]) / 3.0]
+    };
+    tris.sort_by_cached_key(|t| code(centroid(t)));
 }
 
 /// Compacts the vertices: drops those used by no kept triangle (Steiner points in holes or the hull), keeps input

@@ -161,7 +161,7 @@ fn prepare_polygon(
         Purpose::Quadcover => h_tri * interior_factor(d.area, h),
         Purpose::TriSplit => h_tri,
     };
-    let tm = triangulate(d, h_tri, h_interior, h, &size, budget)?;
+    let tm = triangulate(d, h_tri, h_interior, h, &size, true, budget)?;
     let steps = crate::input::steps::harmonic_steps(d, &tm, &steps_pts)?;
     let steps_motion =
         (!steps.is_empty()).then(|| crate::input::steps::HARMONIC_MOTION.to_string());
