@@ -92,7 +92,7 @@ enum Cmd {
     /// Mesh every case file in a directory and print per-case stage times and quad counts.
     Bench {
         dir: PathBuf,
-        /// Repetitions per case (the median is reported).
+        /// Repetitions per case (the median is reported; with --scale, interleaved rounds and the fastest).
         #[arg(long, default_value_t = 3)]
         repeat: usize,
         /// Only the first half of quadcover (cross field, topology, seamless map): per-shape figures and times.
@@ -225,7 +225,7 @@ fn main() -> ExitCode {
             cases,
             ks,
         } => match if scale {
-            quadmesh::bench::scale::run(&dir, &cases, &ks)
+            quadmesh::bench::scale::run(&dir, &cases, &ks, repeat)
         } else if seamless {
             Ok(quadmesh::bench::seamless::bench_seamless(&dir))
         } else if corpus {

@@ -4,6 +4,11 @@
 //! (the answer's `timings_ms`), min scaled Jacobian, irregular vertices, boundary distance, peak RSS, and Gmsh's
 //! Frontal-Delaunay-for-quads + subdivision time on the same request (`scripts/gmsh_quad.py`) when gmsh imports,
 //! so the ratio is measured in one run.
+//!
+//! With `--repeat N` every (case, k) runs N times in N rounds (each round all k of a case, Gmsh beside each run),
+//! and a row shows the fastest round of each: on a shared machine the other tenants only ever add time, so the
+//! minimum is the closest reading of an idle machine, and the rounds interleave so that every k meets the same
+//! load. The growth line gives the best-of-N ratio and each round's own (paired) ratio.
 
 use std::fmt::Write;
 use std::path::{Path, PathBuf};
@@ -181,17 +186,49 @@ fn write_row(out: &mut String, r: &Row) {
 }
 
 /// The growth of wall time between two k of one case (the issue's k = 4 → 8 figure), when both ran.
-fn growth(rows: &[Row], case: &str, k0: f64, k1: f64) -> Option<(f64, f64)> {
-    let find = |k: f64| rows.iter().find(|r| r.case == case && r.k == k);
-    let (a, b) = (find(k0)?, find(k1)?);
+/// The growth of time between two k of one case: (best-of-rounds time ratio, quads ratio, each round's time
+/// ratio), when both ran.
+fn growth(rounds: &[Vec<Row>], case: &str, k0: f64, k1: f64) -> Option<(f64, f64, Vec<f64>)> {
+    let find = |rows: &[Row], k: f64| rows.iter().position(|r| r.case == case && r.k == k);
+    let first = rounds.first()?;
+    let (i0, i1) = (find(first, k0)?, find(first, k1)?);
+    let best = |i: usize| {
+        rounds
+            .iter()
+            .map(|r| r[i].total_ms)
+            .fold(f64::INFINITY, f64::min)
+    };
+    let paired = rounds
+        .iter()
+        .map(|r| r[i1].total_ms / r[i0].total_ms)
+        .collect();
     Some((
-        b.total_ms / a.total_ms,
-        b.quads as f64 / a.quads.max(1) as f64,
+        best(i1) / best(i0),
+        first[i1].quads as f64 / first[i0].quads.max(1) as f64,
+        paired,
     ))
 }
 
-/// `quadmesh bench DIR --scale`: the table (markdown) and the growth lines; empty `cases` or `ks` mean the defaults.
-pub fn run(dir: &Path, cases: &[String], ks: &[f64]) -> Result<String, String> {
+/// The row shown for one (case, k): the fastest round's times and stages (its mesh is every round's: the
+/// pipeline is deterministic), the highest peak RSS, and the fastest Gmsh run.
+fn best_of(runs: Vec<Row>) -> Option<Row> {
+    let rss = runs.iter().map(|r| r.rss_mib).fold(0.0, f64::max);
+    let gmsh = runs
+        .iter()
+        .filter_map(|r| r.gmsh)
+        .min_by(|a, b| a.0.total_cmp(&b.0));
+    let mut best = runs
+        .into_iter()
+        .min_by(|a, b| a.total_ms.total_cmp(&b.total_ms))?;
+    best.rss_mib = rss;
+    best.gmsh = gmsh;
+    Some(best)
+}
+
+/// `quadmesh bench DIR --scale`: the table (markdown) and the growth lines; empty `cases` or `ks` mean the defaults;
+/// `repeat` rounds (at least 1).
+pub fn run(dir: &Path, cases: &[String], ks: &[f64], repeat: usize) -> Result<String, String> {
+    let repeat = repeat.max(1);
     let default_cases: Vec<String> = DEFAULT_CASES.map(String::from).to_vec();
     let cases = if cases.is_empty() {
         &default_cases
@@ -206,7 +243,7 @@ pub fn run(dir: &Path, cases: &[String], ks: &[f64]) -> Result<String, String> {
         out,
         "# quadmesh bench --scale: {} at h/k, k = {:?}; each run a child `quadmesh mesh` (time: library call, stages \
          from timings_ms; RSS: the child's peak); gmsh: Frontal-Delaunay quads + recombination + subdivision \
-         (scripts/gmsh_quad.py) in the same run\n",
+         (scripts/gmsh_quad.py) in the same run; the fastest of {repeat} interleaved rounds per row\n",
         cases.join(", "),
         ks
     );
@@ -217,7 +254,7 @@ pub fn run(dir: &Path, cases: &[String], ks: &[f64]) -> Result<String, String> {
     out.push_str(" other ms | min SJ | irregular | hd/h | peak RSS MiB | process s | gmsh s | gmsh quads | ratio |\n");
     out.push_str(&"|---".repeat(5 + STAGES.len() + 9));
     out.push_str("|\n");
-    let mut rows = Vec::new();
+    let mut requests = Vec::new();
     for name in cases {
         let path = dir.join(format!("{name}.json"));
         let req: serde_json::Value = serde_json::from_slice(
@@ -225,17 +262,42 @@ pub fn run(dir: &Path, cases: &[String], ks: &[f64]) -> Result<String, String> {
         )
         .map_err(|e| format!("{}: {e}", path.display()))?;
         let h = case_h(&req).ok_or_else(|| format!("{name}: no options.target_edge_length"))?;
-        for &k in ks {
-            let row = one_run(name, &req, h, k, &tmp)?;
-            write_row(&mut out, &row);
-            rows.push(row);
+        requests.push((name, req, h));
+    }
+    // rounds[r]: every (case, k) once, in table order
+    let mut rounds: Vec<Vec<Row>> = Vec::new();
+    for _ in 0..repeat {
+        let mut rows = Vec::new();
+        for (name, req, h) in &requests {
+            for &k in ks {
+                rows.push(one_run(name, req, *h, k, &tmp)?);
+            }
+        }
+        rounds.push(rows);
+    }
+    let n_rows = rounds.first().map_or(0, Vec::len);
+    let mut by_row: Vec<Vec<Row>> = (0..n_rows).map(|_| Vec::new()).collect();
+    let growths: Vec<_> = cases
+        .iter()
+        .map(|name| growth(&rounds, name, 4.0, 8.0))
+        .collect();
+    for rows in rounds {
+        for (i, r) in rows.into_iter().enumerate() {
+            by_row[i].push(r);
         }
     }
-    for name in cases {
-        if let Some((t, q)) = growth(&rows, name, 4.0, 8.0) {
+    for runs in by_row {
+        if let Some(row) = best_of(runs) {
+            write_row(&mut out, &row);
+        }
+    }
+    for (name, g) in cases.iter().zip(growths) {
+        if let Some((t, q, paired)) = g {
+            let per_round: Vec<String> = paired.iter().map(|p| format!("{p:.2}")).collect();
             let _ = writeln!(
                 out,
-                "\n{name}: k 4 → 8: {q:.2}× the quads, {t:.2}× the time"
+                "\n{name}: k 4 → 8: {q:.2}× the quads, {t:.2}× the time (fastest rounds; round by round {})",
+                per_round.join(", ")
             );
         }
     }
