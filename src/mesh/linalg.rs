@@ -110,6 +110,10 @@ impl SpdSolver {
             factored: false,
         })
     }
+    /// Entries of the factor (supernodal blocks count whole).
+    pub fn factor_entries(&self) -> usize {
+        self.symbolic.len_val()
+    }
     /// The elimination order (`order[k]`: the unknown eliminated k-th).
     pub fn order(&self) -> Vec<usize> {
         match self.symbolic.perm() {

@@ -375,8 +375,10 @@ impl Integrator {
     }
 
     /// `new` with the extra relations' system ordered by `rank` (`var_rank` of an integrator on the same layout)
-    /// instead of its own AMD analysis: the relations only merge or fix variables and add a few couplings, so the
-    /// restriction of the first order keeps its fill, and the analysis of a 60,000-unknown system costs 60–100 ms.
+    /// instead of its own AMD analysis. Quantization's relations merge or fix about 1–3 % of the variables, and the
+    /// restriction of the first order keeps the fill within 10 % of AMD's (0–9 % more on the 30 shapes and the
+    /// scale cases; gear h/8 the same to 0.01 %), while AMD at 60,000 unknowns costs 60–100 ms a system. Holding
+    /// many more variables (every 13th) left it 24 % above AMD's.
     pub fn ranked(
         tm: &TriMesh,
         lay: &Layout,
@@ -451,6 +453,11 @@ impl Integrator {
             entry_base,
             solver,
         })
+    }
+
+    /// Entries of the Cholesky factor (its fill).
+    pub fn factor_entries(&self) -> usize {
+        self.solver.factor_entries()
     }
 
     /// Per variable x, its place in this system's elimination order (through its first term in y; u32::MAX for a

@@ -537,6 +537,41 @@ mod tests {
         assert!(res.topo.poincare_hopf(&tm));
     }
 
+    /// A system with about 1 % of the variables held, as quantization holds its integers, ordered by the
+    /// integration's order (`Integrator::ranked`) solves to the same map as with its own AMD analysis, with a factor
+    /// at most 10 % larger (4 % here).
+    #[test]
+    fn a_system_ordered_by_the_integrations_rank_keeps_its_solution_and_fill() {
+        let (tm, topo) = topo_of("plate_holes");
+        let lay = layout(&tm, &topo).expect("layout");
+        let w = vec![1.0; tm.n_tris()];
+        let mut base = Integrator::new(&tm, &lay, &[]).expect("base");
+        let x = base.solve(&w).expect("solve");
+        let rank = base.var_rank();
+        // every 97th variable held at its rounded value
+        let held: Vec<super::constraints::Relation> = (0..lay.n_vars)
+            .step_by(97)
+            .map(|j| super::constraints::Relation::new(vec![(j as u32, 1.0)], x[j].round()))
+            .collect();
+        let mut own = Integrator::new(&tm, &lay, &held).expect("own order");
+        let mut ranked = Integrator::ranked(&tm, &lay, &held, Some(&rank)).expect("ranked");
+        let (xa, xb) = (own.solve(&w).expect("a"), ranked.solve(&w).expect("b"));
+        let scale = xa.iter().fold(1.0f64, |m, v| m.max(v.abs()));
+        let diff = xa
+            .iter()
+            .zip(&xb)
+            .fold(0.0f64, |m, (a, b)| m.max((a - b).abs()));
+        assert!(
+            diff <= 1e-9 * scale,
+            "solutions differ by {diff:e} (scale {scale})"
+        );
+        let (fa, fb) = (own.factor_entries(), ranked.factor_entries());
+        assert!(
+            fb as f64 <= 1.1 * fa as f64,
+            "factor entries {fb} in the integration's order against {fa} in its own"
+        );
+    }
+
     #[test]
     fn untangler_removes_flips_of_an_unweighted_solve() {
         // the 30° star without reweighting: hundreds of flips at the valleys
