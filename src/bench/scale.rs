@@ -31,6 +31,19 @@ const STAGES: [&str; 7] = [
     "smoothing",
 ];
 
+/// The parts of an answer the table reads (the vertices and quads are skipped unread).
+#[derive(serde::Deserialize)]
+struct AnswerFigures {
+    timings_ms: serde_json::Map<String, serde_json::Value>,
+    quality: serde_json::Value,
+    diagnostics: AlgorithmOnly,
+}
+
+#[derive(serde::Deserialize)]
+struct AlgorithmOnly {
+    algorithm: String,
+}
+
 /// One run of the table.
 struct Row {
     case: String,
@@ -114,9 +127,17 @@ fn one_run(name: &str, req: &serde_json::Value, h: f64, k: f64, tmp: &Path) -> R
     if !ok {
         return Err(format!("{name} k={k}: quadmesh mesh failed"));
     }
-    let a: serde_json::Value =
-        serde_json::from_slice(&std::fs::read(&out).map_err(|e| e.to_string())?)
-            .map_err(|e| e.to_string())?;
+    // only the small parts of the answer: parsing the whole of a 200k-quad answer would raise this process's peak
+    // RSS, which the next child inherits at its spawn (wait4 reports the larger of the two)
+    let a: AnswerFigures = serde_json::from_reader(std::io::BufReader::new(
+        std::fs::File::open(&out).map_err(|e| e.to_string())?,
+    ))
+    .map_err(|e| e.to_string())?;
+    let a = serde_json::json!({
+        "timings_ms": a.timings_ms,
+        "quality": a.quality,
+        "diagnostics": {"algorithm": a.diagnostics.algorithm},
+    });
     let timings = a.get("timings_ms").and_then(|t| t.as_object());
     let total_ms: f64 = timings.map_or(f64::NAN, |t| t.values().filter_map(|v| v.as_f64()).sum());
     let stage_ms: Vec<f64> = STAGES
