@@ -3,6 +3,7 @@
 
 pub mod boundary;
 pub mod geom;
+pub mod incidence;
 pub mod linalg;
 pub mod locate;
 pub mod quadmesh;

@@ -145,36 +145,18 @@ impl TriMesh {
             .map(|&v| v as usize + 1)
             .max()
             .unwrap_or(0);
-        let mut start = vec![0u32; nv + 1];
-        for tri in tris {
-            for &v in tri {
-                start[v as usize + 1] += 1;
-            }
-        }
-        for v in 0..nv {
-            start[v + 1] += start[v];
-        }
-        let mut fill = start.clone();
-        let mut out = vec![0u32; 3 * tris.len()];
-        for (t, tri) in tris.iter().enumerate() {
-            for i in 0..3 {
-                let a = tri[i] as usize;
-                out[fill[a] as usize] = (3 * t + i) as u32;
-                fill[a] += 1;
-            }
-        }
+        let inc = crate::mesh::incidence::Incidence::new(tris, nv);
         let to = |h: u32| tris[h as usize / 3][(h as usize % 3 + 1) % 3];
         let mut opp = vec![NONE; tris.len() * 3];
         for (t, tri) in tris.iter().enumerate() {
             for i in 0..3 {
                 let (a, b) = (tri[i], tri[(i + 1) % 3]);
                 let h = (3 * t + i) as u32;
-                let bucket =
-                    |v: u32| &out[start[v as usize] as usize..start[v as usize + 1] as usize];
-                if bucket(a).iter().any(|&g| g != h && to(g) == b) {
+                let bucket = |v: u32| inc.at(v as usize).iter().map(|&(t, i)| 3 * t + i as u32);
+                if bucket(a).any(|g| g != h && to(g) == b) {
                     return Err((t, i, "the directed edge appears twice: non-manifold edge or inconsistent orientation"));
                 }
-                if let Some(&o) = bucket(b).iter().find(|&&g| to(g) == a) {
+                if let Some(o) = bucket(b).find(|&g| to(g) == a) {
                     opp[h as usize] = o;
                 }
             }

@@ -341,23 +341,10 @@ struct Around<'q> {
 impl<'q> Around<'q> {
     /// The incident quads and stars of the `n` vertices of `quads`.
     fn new(quads: &'q [[u32; 4]], n: usize) -> Self {
-        let mut incident_at = vec![0u32; n + 1];
-        for quad in quads {
-            for &v in quad {
-                incident_at[v as usize + 1] += 1;
-            }
-        }
-        for v in 0..n {
-            incident_at[v + 1] += incident_at[v];
-        }
-        let mut fill: Vec<u32> = incident_at[..n].to_vec();
-        let mut incident = vec![(0u32, 0u8); incident_at[n] as usize];
-        for (k, quad) in quads.iter().enumerate() {
-            for (i, &v) in quad.iter().enumerate() {
-                incident[fill[v as usize] as usize] = (k as u32, i as u8);
-                fill[v as usize] += 1;
-            }
-        }
+        let crate::mesh::incidence::Incidence {
+            start: incident_at,
+            items: incident,
+        } = crate::mesh::incidence::Incidence::new(quads, n);
         // each vertex once (in quad order): the last vertex whose star took w
         let mut last = vec![u32::MAX; n];
         let mut star = Vec::with_capacity(incident.len() * 3);
