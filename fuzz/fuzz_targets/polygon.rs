@@ -66,9 +66,9 @@ fuzz_target!(|inp: Input| {
     let Ok(req) = pipeline::parse_request(body.as_bytes()) else {
         return;
     };
-    // small limits keep an iteration short (scripts/fuzz.sh builds without cfg(fuzzing), under which spade checks
-    // its hull after every bulk insertion, quadratic in the hull: a 1:128 sliver with ~3800 boundary points timed
-    // out there, 138 ms in a release build)
+    // small limits keep an iteration short. spade checks its hull after every bulk insertion when built with
+    // cfg(fuzzing), quadratic in the hull (a 1:128 sliver with ~3800 boundary points timed out that way, 138 ms in a
+    // release build), which is why scripts/fuzz.sh builds without it
     let limits = Limits {
         max_vertices: 5_000,
         max_quads: 1_000,

@@ -31,17 +31,29 @@ const STAGES: [&str; 7] = [
     "smoothing",
 ];
 
-/// The parts of an answer the table reads (the vertices and quads are skipped unread).
+/// The parts of an answer the table reads (the vertices and quads are skipped unread); a missing part reads as
+/// NaN or "?" in its columns.
 #[derive(serde::Deserialize)]
 struct AnswerFigures {
+    #[serde(default)]
     timings_ms: serde_json::Map<String, serde_json::Value>,
+    #[serde(default)]
     quality: serde_json::Value,
+    #[serde(default)]
     diagnostics: AlgorithmOnly,
 }
 
 #[derive(serde::Deserialize)]
 struct AlgorithmOnly {
     algorithm: String,
+}
+
+impl Default for AlgorithmOnly {
+    fn default() -> Self {
+        AlgorithmOnly {
+            algorithm: "?".into(),
+        }
+    }
 }
 
 /// One run of the table.

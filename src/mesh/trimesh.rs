@@ -137,8 +137,9 @@ impl TriMesh {
     }
     /// Builds `opp` from `tris`; Err names a non-manifold or inconsistently oriented edge as (triangle, local edge).
     pub fn build_opp(tris: &[[u32; 3]]) -> Result<Vec<u32>, (usize, usize, &'static str)> {
-        // halfedges bucketed by their first vertex (compressed rows): each opposite is found in the bucket of the
-        // other end, in time linear in the mesh
+        // one vertex v at a time over its corners (compressed rows): its outgoing halfedges v→w are stamped by w,
+        // and each incoming u→v (the previous corner's edge in the same triangle) finds its opposite v→u there,
+        // so the cost is linear in the mesh whatever the vertex degrees
         let nv = tris
             .iter()
             .flatten()
@@ -146,20 +147,36 @@ impl TriMesh {
             .max()
             .unwrap_or(0);
         let inc = crate::mesh::incidence::Incidence::new(tris, nv);
-        let to = |h: u32| tris[h as usize / 3][(h as usize % 3 + 1) % 3];
+        let mut stamp = vec![u32::MAX; nv];
+        let mut out_to = vec![NONE; nv];
         let mut opp = vec![NONE; tris.len() * 3];
-        for (t, tri) in tris.iter().enumerate() {
-            for i in 0..3 {
-                let (a, b) = (tri[i], tri[(i + 1) % 3]);
-                let h = (3 * t + i) as u32;
-                let bucket = |v: u32| inc.at(v as usize).iter().map(|&(t, i)| 3 * t + i as u32);
-                if bucket(a).any(|g| g != h && to(g) == b) {
-                    return Err((t, i, "the directed edge appears twice: non-manifold edge or inconsistent orientation"));
-                }
-                if let Some(o) = bucket(b).find(|&g| to(g) == a) {
-                    opp[h as usize] = o;
+        // the first repeated directed edge in halfedge order, reported at its second occurrence
+        let mut repeated: Option<u32> = None;
+        for v in 0..nv {
+            for &(t, i) in inc.at(v) {
+                let w = tris[t as usize][(i as usize + 1) % 3] as usize;
+                let h = 3 * t + i as u32;
+                if stamp[w] == v as u32 {
+                    repeated = Some(repeated.map_or(h, |r| r.min(h)));
+                } else {
+                    stamp[w] = v as u32;
+                    out_to[w] = h;
                 }
             }
+            for &(t, i) in inc.at(v) {
+                let prev = (i as usize + 2) % 3;
+                let u = tris[t as usize][prev] as usize;
+                if stamp[u] == v as u32 {
+                    opp[3 * t as usize + prev] = out_to[u];
+                }
+            }
+        }
+        if let Some(h) = repeated {
+            return Err((
+                h as usize / 3,
+                h as usize % 3,
+                "the directed edge appears twice: non-manifold edge or inconsistent orientation",
+            ));
         }
         Ok(opp)
     }
@@ -223,4 +240,37 @@ pub fn inverse_edges(tm: &TriMesh, from: &[P2], t: usize) -> [[f64; 2]; 2] {
         [d0[1][1] / dd, -d0[0][1] / dd],
         [-d0[1][0] / dd, d0[0][0] / dd],
     ]
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The opposites of a fan around one hub (the high-degree case) and of a strip agree with a map of directed
+    /// edges; a repeated directed edge is reported at its second occurrence.
+    #[test]
+    fn opposites_match_a_map_of_directed_edges_and_a_repeat_is_named_at_its_second_occurrence() {
+        let n = 200u32;
+        let mut tris: Vec<[u32; 3]> = (0..n).map(|k| [0, 1 + k, 1 + (k + 1) % n]).collect();
+        tris.extend((0..50u32).map(|k| [n + 1 + k, n + 2 + k, 1 + k]));
+        let opp = TriMesh::build_opp(&tris).expect("manifold");
+        let mut map = std::collections::HashMap::new();
+        for (t, tri) in tris.iter().enumerate() {
+            for i in 0..3 {
+                map.insert((tri[i], tri[(i + 1) % 3]), (3 * t + i) as u32);
+            }
+        }
+        for (t, tri) in tris.iter().enumerate() {
+            for i in 0..3 {
+                let want = map
+                    .get(&(tri[(i + 1) % 3], tri[i]))
+                    .copied()
+                    .unwrap_or(NONE);
+                assert_eq!(opp[3 * t + i], want, "halfedge {t}.{i}");
+            }
+        }
+        let bad = [[0, 1, 2], [0, 2, 3], [0, 4, 1], [1, 0, 3]];
+        let err = TriMesh::build_opp(&bad).expect_err("1→0 twice");
+        assert_eq!((err.0, err.1), (3, 0));
+    }
 }

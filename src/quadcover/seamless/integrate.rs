@@ -738,7 +738,9 @@ pub struct PenalizedIntegrator {
 }
 
 impl PenalizedIntegrator {
-    /// `rank`: as for `Integrator::ranked`, for both the base system and the penalised one.
+    /// `rank`: as for `Integrator::ranked`, for both the base system and the penalised one (whose factor had the
+    /// same entries in that order as in AMD's on plate_holes at h/4, flange and seal_door_bulb, the cases that take
+    /// the greedy rounding).
     pub fn new(
         tm: &TriMesh,
         lay: &Layout,
