@@ -801,7 +801,7 @@ fn hold_integers(
         let u = crate::quadcover::seamless::untangle::untangle(
             tm,
             lay,
-            &integ.red,
+            integ.red(),
             &xf,
             Some(UNTANGLE_RINGS),
             budget,

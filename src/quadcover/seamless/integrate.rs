@@ -358,14 +358,21 @@ fn order_by_rank(red: &Reduction, rank: &[u32]) -> Vec<usize> {
     order
 }
 
-/// Least-squares integration in the reduced variables with a fixed pattern.
-pub struct Integrator {
-    pub red: Reduction,
+/// The integration energy in the reduced variables y: per triangle its corners' variables, stiffness and load, and
+/// per entry of its normal equations' lower triangle (one per triangle contribution, in assembly order) the
+/// triangle and the value at weight 1.
+struct Energy {
+    red: Reduction,
     tri_x: Vec<[u32; 6]>,
     kloc: Vec<[[f64; 3]; 3]>,
     bloc: Vec<[[f64; 3]; 2]>,
     entry_tri: Vec<u32>,
     entry_base: Vec<f64>,
+}
+
+/// Least-squares integration in the reduced variables with a fixed pattern.
+pub struct Integrator {
+    energy: Energy,
     solver: SpdSolver,
 }
 
@@ -385,6 +392,52 @@ impl Integrator {
         extra: &[Relation],
         rank: Option<&[u32]>,
     ) -> Result<Integrator> {
+        let (energy, entries) = Energy::new(tm, lay, extra)?;
+        let order = rank.map(|r| order_by_rank(&energy.red, r));
+        let solver = SpdSolver::with_order(energy.red.n_y, &entries, order.as_deref())?;
+        Ok(Integrator { energy, solver })
+    }
+
+    /// The reduction x = N·y + c the system is in.
+    pub fn red(&self) -> &Reduction {
+        &self.energy.red
+    }
+
+    /// Entries of the Cholesky factor (its fill).
+    pub fn factor_entries(&self) -> usize {
+        self.solver.factor_entries()
+    }
+
+    /// Per variable x, its place in this system's elimination order (through its first term in y; u32::MAX for a
+    /// constant): what `ranked` orders a related system by.
+    pub fn var_rank(&self) -> Vec<u32> {
+        let red = &self.energy.red;
+        let mut rank_y = vec![0u32; red.n_y];
+        for (k, y) in self.solver.order().into_iter().enumerate() {
+            rank_y[y] = k as u32;
+        }
+        red.rows
+            .iter()
+            .map(|r| r.first().map_or(u32::MAX, |&(y, _)| rank_y[y as usize]))
+            .collect()
+    }
+
+    /// Minimises the weighted energy; returns the full x.
+    pub fn solve(&mut self, w: &[f64]) -> Result<Vec<f64>> {
+        self.solver.factor(&self.energy.values(w))?;
+        let mut rhs = self.energy.rhs(w);
+        self.solver.solve(&mut rhs)?;
+        Ok(self.energy.red.expand(&rhs))
+    }
+}
+
+impl Energy {
+    /// The energy of the layout's relations plus `extra`, and its lower-triangle entries (row, col) in y.
+    fn new(
+        tm: &TriMesh,
+        lay: &Layout,
+        extra: &[Relation],
+    ) -> Result<(Energy, Vec<(usize, usize)>)> {
         let mut rels = lay.relations.clone();
         rels.extend_from_slice(extra);
         let red = eliminate(lay.n_vars, &rels, &lay.priority, 1e-9)?;
@@ -442,35 +495,23 @@ impl Integrator {
                 "reduced variable {y} appears in no triangle"
             )));
         }
-        let order = rank.map(|r| order_by_rank(&red, r));
-        let solver = SpdSolver::with_order(red.n_y, &entries, order.as_deref())?;
-        Ok(Integrator {
+        let energy = Energy {
             red,
             tri_x,
             kloc,
             bloc,
             entry_tri,
             entry_base,
-            solver,
-        })
+        };
+        Ok((energy, entries))
     }
 
-    /// Entries of the Cholesky factor (its fill).
-    pub fn factor_entries(&self) -> usize {
-        self.solver.factor_entries()
-    }
-
-    /// Per variable x, its place in this system's elimination order (through its first term in y; u32::MAX for a
-    /// constant): what `ranked` orders a related system by.
-    pub fn var_rank(&self) -> Vec<u32> {
-        let mut rank_y = vec![0u32; self.red.n_y];
-        for (k, y) in self.solver.order().into_iter().enumerate() {
-            rank_y[y] = k as u32;
-        }
-        self.red
-            .rows
+    /// The entries' values at the weights w.
+    fn values(&self, w: &[f64]) -> Vec<f64> {
+        self.entry_base
             .iter()
-            .map(|r| r.first().map_or(u32::MAX, |&(y, _)| rank_y[y as usize]))
+            .zip(&self.entry_tri)
+            .map(|(b, &t)| b * w[t as usize])
             .collect()
     }
 
@@ -492,20 +533,6 @@ impl Integrator {
             }
         }
         rhs
-    }
-
-    /// Minimises the weighted energy; returns the full x.
-    pub fn solve(&mut self, w: &[f64]) -> Result<Vec<f64>> {
-        let vals: Vec<f64> = self
-            .entry_base
-            .iter()
-            .zip(&self.entry_tri)
-            .map(|(b, &t)| b * w[t as usize])
-            .collect();
-        self.solver.factor(&vals)?;
-        let mut rhs = self.rhs(w);
-        self.solver.solve(&mut rhs)?;
-        Ok(self.red.expand(&rhs))
     }
 }
 
@@ -725,48 +752,27 @@ const COLUMN_BYTES: usize = 64 << 20;
 /// and symbolic analysis, or less: a few more forms on top of the last factorisation (`solve_held`). The exact
 /// map is solved afterwards with the integers as relations.
 pub struct PenalizedIntegrator {
-    base: Integrator,
+    base: Energy,
     /// per form: its gradient in y and constant
     forms: Vec<(Vec<(u32, f64)>, f64)>,
     /// per penalty entry: (form, i, j) with the product g_i g_j
     pen_entry: Vec<(u32, f64)>,
     solver: SpdSolver,
-    n_tri_entries: usize,
     /// y of the last factorisation's solve, and the columns K⁻¹ g_k computed with that factor (`solve_held`).
     last_y: Option<Vec<f64>>,
     columns: std::collections::HashMap<usize, Vec<f64>>,
 }
 
 impl PenalizedIntegrator {
-    /// `rank`: as for `Integrator::ranked`, for both the base system and the penalised one (whose factor had the
-    /// same entries in that order as in AMD's on plate_holes at h/4, flange and seal_door_bulb, the cases that take
-    /// the greedy rounding).
+    /// `rank`: as for `Integrator::ranked` (the factor had the same entries in that order as in AMD's on
+    /// plate_holes at h/4, flange and seal_door_bulb, the cases that take the greedy rounding).
     pub fn new(
         tm: &TriMesh,
         lay: &Layout,
         forms: &[Vec<(u32, f64)>],
         rank: Option<&[u32]>,
     ) -> Result<PenalizedIntegrator> {
-        let base = Integrator::ranked(tm, lay, &[], rank)?;
-        let mut entries: Vec<(usize, usize)> = Vec::with_capacity(base.entry_tri.len());
-        // the base pattern, rebuilt in the same order as Integrator::new
-        for (t, xs) in base.tri_x.iter().enumerate() {
-            let _ = t;
-            for comp in 0..2 {
-                for i in 0..3 {
-                    for j in 0..3 {
-                        for &(yi, _) in &base.red.rows[xs[3 * comp + i] as usize] {
-                            for &(yj, _) in &base.red.rows[xs[3 * comp + j] as usize] {
-                                if yi >= yj {
-                                    entries.push((yi as usize, yj as usize));
-                                }
-                            }
-                        }
-                    }
-                }
-            }
-        }
-        let n_tri_entries = entries.len();
+        let (base, mut entries) = Energy::new(tm, lay, &[])?;
         let mut fy = Vec::with_capacity(forms.len());
         let mut pen_entry = Vec::new();
         for (k, f) in forms.iter().enumerate() {
@@ -796,7 +802,6 @@ impl PenalizedIntegrator {
             forms: fy,
             pen_entry,
             solver,
-            n_tri_entries,
             last_y: None,
             columns: std::collections::HashMap::new(),
         })
@@ -805,13 +810,7 @@ impl PenalizedIntegrator {
     /// Minimises the weighted energy plus μ_k (form_k − target_k)² for the forms with μ_k > 0; returns x.
     pub fn solve(&mut self, w: &[f64], mu: &[f64], target: &[f64]) -> Result<Vec<f64>> {
         let b = &self.base;
-        let mut vals: Vec<f64> = Vec::with_capacity(self.n_tri_entries + self.pen_entry.len());
-        vals.extend(
-            b.entry_base
-                .iter()
-                .zip(&b.entry_tri)
-                .map(|(v, &t)| v * w[t as usize]),
-        );
+        let mut vals = b.values(w);
         vals.extend(self.pen_entry.iter().map(|&(k, gg)| mu[k as usize] * gg));
         self.last_y = None;
         self.columns.clear();

@@ -99,7 +99,7 @@ fn untangle_flips(
         if best.flipped == 0 {
             break;
         }
-        let u = untangle(tm, lay, &integ.red, &best.x, rings, budget)?;
+        let u = untangle(tm, lay, integ.red(), &best.x, rings, budget)?;
         if u.flipped < best.flipped {
             best.uv = integrate::corner_uv(lay, &u.x);
             best.x = u.x;
@@ -362,8 +362,8 @@ pub fn integrate_stage(
         untangled,
         cut_edges: lay.cut.iter().filter(|&&c| c).count() / 2,
         variables: lay.n_vars,
-        free_variables: integ.red.n_y,
-        redundant_relations: integ.red.redundant,
+        free_variables: integ.red().n_y,
+        redundant_relations: integ.red().redundant,
     };
     let var_rank = integ.var_rank();
     Ok(SeamlessOutcome {
@@ -809,7 +809,7 @@ mod profile {
             let t = Instant::now();
             let _x = integ.solve(&vec![1.0; m.n_tris()]).expect("s");
             let f = ms(t);
-            eprintln!("prep {a:.1} field {b:.1} topo+ph {c:.1} ({ph}) layout {d:.1} integrator {e:.1} solve {f:.1}  n_y {}", integ.red.n_y);
+            eprintln!("prep {a:.1} field {b:.1} topo+ph {c:.1} ({ph}) layout {d:.1} integrator {e:.1} solve {f:.1}  n_y {}", integ.red().n_y);
         }
     }
 }

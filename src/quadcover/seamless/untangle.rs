@@ -590,7 +590,7 @@ mod tests {
         let lay = layout(&tm, &topo).expect("layout");
         let mut integ = Integrator::new(&tm, &lay, &[]).expect("integ");
         let x = integ.solve(&vec![1.0; tm.n_tris()]).expect("solve");
-        let red = &integ.red;
+        let red = integ.red();
         let mut y = red.restrict(&x);
         for (i, v) in y.iter_mut().enumerate() {
             *v += 0.3 * ((i * 7919 % 13) as f64 / 13.0 - 0.5);
