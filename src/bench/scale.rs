@@ -145,42 +145,41 @@ fn one_run(name: &str, req: &serde_json::Value, h: f64, k: f64, tmp: &Path) -> R
         std::fs::File::open(&out).map_err(|e| e.to_string())?,
     ))
     .map_err(|e| e.to_string())?;
-    let a = serde_json::json!({
-        "timings_ms": a.timings_ms,
-        "quality": a.quality,
-        "diagnostics": {"algorithm": a.diagnostics.algorithm},
-    });
-    let timings = a.get("timings_ms").and_then(|t| t.as_object());
-    let total_ms: f64 = timings.map_or(f64::NAN, |t| t.values().filter_map(|v| v.as_f64()).sum());
+    let total_ms: f64 = if a.timings_ms.is_empty() {
+        f64::NAN
+    } else {
+        a.timings_ms.values().filter_map(|v| v.as_f64()).sum()
+    };
     let stage_ms: Vec<f64> = STAGES
         .iter()
-        .map(|s| num(&a, &format!("/timings_ms/{s}")).max(0.0))
+        .map(|s| {
+            a.timings_ms
+                .get(*s)
+                .and_then(|v| v.as_f64())
+                .unwrap_or(f64::NAN)
+                .max(0.0)
+        })
         .collect();
     let other_ms = total_ms - stage_ms.iter().filter(|v| v.is_finite()).sum::<f64>();
-    let irregular = ["/quality/irregular_interior", "/quality/irregular_boundary"]
+    let q = |key: &str| a.quality.get(key);
+    let irregular = ["irregular_interior", "irregular_boundary"]
         .iter()
-        .map(|p| a.pointer(p).and_then(|v| v.as_u64()).unwrap_or(0))
+        .map(|key| q(key).and_then(|v| v.as_u64()).unwrap_or(0))
         .sum();
+    let figure = |key: &str| q(key).and_then(|v| v.as_f64()).unwrap_or(f64::NAN);
     let _ = std::fs::remove_file(&out);
     let gmsh = gmsh_run(&case, h / k);
     Ok(Row {
         case: name.to_string(),
         k,
-        quads: a
-            .pointer("/quality/quads")
-            .and_then(|v| v.as_u64())
-            .unwrap_or(0),
-        algorithm: a
-            .pointer("/diagnostics/algorithm")
-            .and_then(|v| v.as_str())
-            .unwrap_or("?")
-            .to_string(),
+        quads: q("quads").and_then(|v| v.as_u64()).unwrap_or(0),
+        algorithm: a.diagnostics.algorithm.clone(),
         total_ms,
         stage_ms,
         other_ms,
-        min_sj: num(&a, "/quality/min_scaled_jacobian"),
+        min_sj: figure("min_scaled_jacobian"),
         irregular,
-        hd: num(&a, "/quality/boundary_hausdorff_rel"),
+        hd: figure("boundary_hausdorff_rel"),
         rss_mib: rss_kib as f64 / 1024.0,
         wall_ms,
         gmsh,
