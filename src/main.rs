@@ -1,6 +1,8 @@
 //! quadmesh CLI: serve | mesh | openapi | health | bench.
 
 use clap::{Parser, Subcommand};
+use quadmesh::bench::gates::Gates;
+use quadmesh::bench::BenchOutcome;
 use quadmesh::budget::Budget;
 use quadmesh::pipeline::{self, Limits};
 use quadmesh::request::Format;
@@ -28,56 +30,103 @@ struct Cli {
     cmd: Cmd,
 }
 
+/// The output formats, by the names the API uses (`gmsh` is an alias of `msh`).
+const FORMATS: [&str; 6] = ["json", "msh", "vtu", "vtk", "svg", "inp"];
+
+fn parse_density(s: &str) -> Result<(f64, f64), String> {
+    quadmesh::bench::gates::parse_range(s)
+}
+
+#[derive(clap::Args)]
+struct MeshArgs {
+    /// The request file (JSON, the POST /quadmesh body) or a .dxf drawing (wrapped into a `dxf` geometry request
+    /// named after the file stem; a file that is not UTF-8 is read as Windows-1252).
+    input: PathBuf,
+    /// Output file. The format follows --format, else the extension (.json .msh .vtu .vtk .svg .inp), else
+    /// options.format. Default: JSON on stdout.
+    #[arg(short, long)]
+    output: Option<PathBuf>,
+    /// Output format, overriding the extension: json, msh (alias gmsh), vtu, vtk, svg, inp.
+    #[arg(long, value_parser = clap::builder::PossibleValuesParser::new(["json", "msh", "gmsh", "vtu", "vtk", "svg", "inp"]))]
+    format: Option<String>,
+    /// Target quad edge length h in input units (default: from the area, about 1000 quads).
+    #[arg(long)]
+    target_edge_length: Option<f64>,
+    /// Meshing algorithm [default: quadcover].
+    #[arg(long, value_parser = ["quadcover", "tri-split"])]
+    algorithm: Option<String>,
+    /// Element order: 1 (4-node quads) or 2 (8-node quads) [default: 1].
+    #[arg(long, value_parser = clap::value_parser!(u8).range(1..=2))]
+    order: Option<u8>,
+    /// The element the .inp deck names: plane-strain (CPE4/CPE8), plane-stress (CPS4/CPS8), axisymmetric
+    /// (CAX4/CAX8) [default: plane-strain].
+    #[arg(long, value_parser = ["plane-strain", "plane-stress", "axisymmetric"])]
+    element: Option<String>,
+    /// Refuse a request estimated above this many quads [default: 250000]. The CLI has no server cap: any value
+    /// goes.
+    #[arg(long)]
+    max_quads: Option<u64>,
+    /// With steps: optimize (one mesh built for every step) or evaluate (the initial mesh carried through)
+    /// [default: optimize].
+    #[arg(long, value_parser = ["optimize", "evaluate"])]
+    steps_mode: Option<String>,
+    /// A vertex turning by more than this many degrees is a corner [default: 30].
+    #[arg(long)]
+    corner_angle: Option<f64>,
+    /// Seed of the random choices (singularity dipoles) [default: 0].
+    #[arg(long)]
+    seed: Option<u64>,
+    /// Deadline of the job, milliseconds [default: 300000 for the CLI].
+    #[arg(long)]
+    deadline_ms: Option<u64>,
+    /// .dxf input: mesh only this layer's entities.
+    #[arg(long)]
+    layer: Option<String>,
+    /// .dxf input: the region to mesh when the drawing holds several (0 = the largest).
+    #[arg(long)]
+    region: Option<u32>,
+    /// SVG output: layers, comma-separated: mesh, field, uv.
+    #[arg(long, default_value = "mesh")]
+    layers: String,
+}
+
 #[derive(Subcommand)]
 enum Cmd {
-    /// Run the HTTP service.
+    /// Run the HTTP service (POST /quadmesh, GET /openapi.json, /healthz, /readyz, /metrics).
     Serve {
+        /// Address and port to listen on (use 0.0.0.0:8080 in a container).
         #[arg(long, env = "QUADMESH_LISTEN", default_value = "127.0.0.1:8080")]
         listen: String,
-        /// Worker threads for meshing jobs (default: available cores).
+        /// Meshing jobs that run at once, each on one thread (default: the available cores).
         #[arg(long, env = "QUADMESH_WORKERS")]
         workers: Option<usize>,
-        /// Queue length (default: 4 x workers).
+        /// Jobs that may wait for a worker; a request beyond them gets 503 with Retry-After (default: 4 x workers).
         #[arg(long, env = "QUADMESH_QUEUE")]
         queue: Option<usize>,
-        /// Queue timeout, milliseconds.
+        /// How long a queued job may wait for a worker before it gets 503, milliseconds.
         #[arg(long, env = "QUADMESH_QUEUE_TIMEOUT_MS", default_value_t = 30_000)]
         queue_timeout_ms: u64,
-        /// Default job deadline, milliseconds.
+        /// Deadline of a job that sets no options.deadline_ms, from when it starts running, milliseconds.
         #[arg(long, env = "QUADMESH_DEADLINE_MS", default_value_t = 60_000)]
         deadline_ms: u64,
-        /// Largest deadline a request may ask for, milliseconds.
+        /// Largest deadline a request's options.deadline_ms may ask for, milliseconds.
         #[arg(long, env = "QUADMESH_MAX_DEADLINE_MS", default_value_t = 300_000)]
         max_deadline_ms: u64,
-        /// Request body limit, bytes.
+        /// Largest request body; a larger one gets 413, bytes.
         #[arg(long, env = "QUADMESH_MAX_BODY_BYTES", default_value_t = 32 * 1024 * 1024)]
         max_body_bytes: usize,
-        /// Input vertex limit.
+        /// Most input vertices (polygon points, mesh vertices, flattened DXF points) a request may hold.
         #[arg(long, env = "QUADMESH_MAX_VERTICES", default_value_t = 250_000)]
         max_vertices: usize,
-        /// Output quad limit (server cap of options.max_quads).
+        /// Most quads a request may produce (estimated before meshing); options.max_quads can only lower it.
         #[arg(long, env = "QUADMESH_MAX_QUADS", default_value_t = 250_000)]
         max_quads: u64,
     },
     /// Mesh a request file (the POST /quadmesh body) or a .dxf drawing with the same library call as the service.
-    Mesh {
-        input: PathBuf,
-        /// .dxf input: mesh only this layer's entities.
-        #[arg(long)]
-        layer: Option<String>,
-        /// .dxf input: the region to mesh when the drawing holds several (0 = the largest).
-        #[arg(long)]
-        region: Option<u32>,
-        /// .dxf input: the target edge length h (default: from the area, about 1000 quads).
-        #[arg(long)]
-        target_edge_length: Option<f64>,
-        /// Output file; the format follows the extension (.json .msh .vtu .vtk .svg). Default: JSON on stdout.
-        #[arg(short, long)]
-        output: Option<PathBuf>,
-        /// SVG layers, comma-separated: mesh, field, uv.
-        #[arg(long, default_value = "mesh")]
-        layers: String,
-    },
+    ///
+    /// Every option flag overrides the request file's `options` field of the same name. Exit code 0 on success,
+    /// 2 on bad input (the problem JSON on stderr), 1 on any other failure.
+    Mesh(MeshArgs),
     /// Print the OpenAPI spec.
     Openapi {
         /// Write to this file instead of stdout.
@@ -89,8 +138,12 @@ enum Cmd {
         #[arg(long, env = "QUADMESH_LISTEN", default_value = "127.0.0.1:8080")]
         listen: String,
     },
-    /// Mesh every case file in a directory and print per-case stage times and quad counts.
+    /// Mesh every case file in a directory and print per-case figures and stage times, then the summary.
+    ///
+    /// The gates (--min-valid, --min-median-sj, --max-median-irregular, --density) make the run exit 1, with one
+    /// line per failed gate on stderr, when a figure falls short.
     Bench {
+        /// Directory of request files (*.json; *.meta.json skipped).
         dir: PathBuf,
         /// Repetitions per case (the median is reported; with --scale, interleaved rounds and the fastest).
         #[arg(long, default_value_t = 3)]
@@ -110,9 +163,18 @@ enum Cmd {
         /// Corpus: each case's deadline in milliseconds (the service's default).
         #[arg(long, default_value_t = 60_000)]
         deadline_ms: u64,
-        /// Corpus: exit with failure when fewer cases than this are valid quadcover meshes on the boundary.
+        /// Gate: at least this many cases are valid quadcover meshes within 0.05 h of the boundary.
         #[arg(long)]
         min_valid: Option<usize>,
+        /// Gate: the median over cases of the per-mesh min scaled Jacobian is at least this.
+        #[arg(long)]
+        min_median_sj: Option<f64>,
+        /// Gate: the median over cases of the irregular vertices is at most this.
+        #[arg(long)]
+        max_median_irregular: Option<f64>,
+        /// Gate: every case without options.sizes has quads / (area/h²) in LO..HI (for example 0.75..1.3).
+        #[arg(long, value_parser = parse_density)]
+        density: Option<(f64, f64)>,
         /// Cost against size: cases (--cases) meshed at h/k for each --ks, with stage times, peak RSS and Gmsh.
         #[arg(long)]
         scale: bool,
@@ -171,6 +233,7 @@ fn main() -> ExitCode {
             cfg.limits = Limits {
                 max_vertices,
                 max_quads,
+                ..Limits::default()
             };
             match serve(&listen, cfg) {
                 Ok(()) => ExitCode::SUCCESS,
@@ -180,21 +243,7 @@ fn main() -> ExitCode {
                 }
             }
         }
-        Cmd::Mesh {
-            input,
-            layer,
-            region,
-            target_edge_length,
-            output,
-            layers,
-        } => {
-            let dxf = DxfFlags {
-                layer,
-                region,
-                target_edge_length,
-            };
-            mesh_file(&input, &dxf, output.as_deref(), &layers)
-        }
+        Cmd::Mesh(args) => mesh_file(&args),
         Cmd::Openapi { out } => {
             let s = service::openapi_json();
             match out {
@@ -221,36 +270,84 @@ fn main() -> ExitCode {
             jobs,
             deadline_ms,
             min_valid,
+            min_median_sj,
+            max_median_irregular,
+            density,
             scale,
             cases,
             ks,
-        } => match if scale {
-            quadmesh::bench::scale::run(&dir, &cases, &ks, repeat)
-        } else if seamless {
-            Ok(quadmesh::bench::seamless::bench_seamless(&dir))
-        } else if corpus {
-            let workers =
-                jobs.unwrap_or_else(|| std::thread::available_parallelism().map_or(2, |n| n.get()));
-            quadmesh::bench::corpus::run(
-                &dir,
-                workers,
-                Duration::from_millis(deadline_ms),
+        } => {
+            let gates = Gates {
                 min_valid,
+                min_median_sj,
+                max_median_irregular,
+                density,
+            };
+            bench(
+                &dir,
+                repeat,
+                (seamless, deform, corpus, scale),
+                jobs,
+                deadline_ms,
+                &gates,
+                &cases,
+                &ks,
             )
-        } else if deform {
-            quadmesh::bench::run_deform(&dir, repeat.max(1))
-        } else {
-            quadmesh::bench::run(&dir, repeat.max(1))
-        } {
-            Ok(s) => {
-                print!("{s}");
+        }
+    }
+}
+
+/// `quadmesh bench`: the mode's report on stdout, each failed gate on stderr (exit 1).
+#[allow(clippy::too_many_arguments)]
+fn bench(
+    dir: &std::path::Path,
+    repeat: usize,
+    (seamless, deform, corpus, scale): (bool, bool, bool, bool),
+    jobs: Option<usize>,
+    deadline_ms: u64,
+    gates: &Gates,
+    cases: &[String],
+    ks: &[f64],
+) -> ExitCode {
+    let plain = |r: Result<String, String>| {
+        r.map(|text| BenchOutcome {
+            text,
+            failed: Vec::new(),
+        })
+    };
+    if (scale || seamless || deform) && !gates.is_empty() {
+        eprintln!("quadmesh bench: the gates are for the shapes run and --corpus");
+        return ExitCode::from(2);
+    }
+    let res = if scale {
+        plain(quadmesh::bench::scale::run(dir, cases, ks, repeat))
+    } else if seamless {
+        plain(Ok(quadmesh::bench::seamless::bench_seamless(dir)))
+    } else if corpus {
+        let workers =
+            jobs.unwrap_or_else(|| std::thread::available_parallelism().map_or(2, |n| n.get()));
+        quadmesh::bench::corpus::run(dir, workers, Duration::from_millis(deadline_ms), gates)
+    } else if deform {
+        plain(quadmesh::bench::run_deform(dir, repeat.max(1)))
+    } else {
+        quadmesh::bench::run(dir, repeat.max(1), gates)
+    };
+    match res {
+        Ok(o) => {
+            print!("{}", o.text);
+            if o.failed.is_empty() {
                 ExitCode::SUCCESS
-            }
-            Err(e) => {
-                eprintln!("quadmesh bench: {e}");
+            } else {
+                for f in &o.failed {
+                    eprintln!("quadmesh bench: gate failed: {f}");
+                }
                 ExitCode::FAILURE
             }
-        },
+        }
+        Err(e) => {
+            eprintln!("quadmesh bench: {e}");
+            ExitCode::FAILURE
+        }
     }
 }
 
@@ -295,125 +392,183 @@ async fn shutdown_signal() {
     tokio::select! { _ = ctrl_c => {}, _ = term => {} }
 }
 
-/// The `mesh` flags that turn a .dxf file into a request.
-struct DxfFlags {
-    layer: Option<String>,
-    region: Option<u32>,
-    target_edge_length: Option<f64>,
-}
-
 /// A .dxf file as the request body the service would get: its text as `geometry.content` (a file that is not
 /// UTF-8 is read as Windows-1252, the code page of older CAD programs), the file stem as the name.
-fn dxf_request(input: &std::path::Path, bytes: &[u8], f: &DxfFlags) -> Vec<u8> {
+fn dxf_request(input: &std::path::Path, bytes: &[u8], a: &MeshArgs) -> serde_json::Value {
     let content = match std::str::from_utf8(bytes) {
         Ok(s) => s.to_string(),
         Err(_) => encoding_rs::WINDOWS_1252.decode(bytes).0.into_owned(),
     };
-    let mut req = serde_json::json!({
+    serde_json::json!({
         "name": input.file_stem().map(|s| s.to_string_lossy().into_owned()),
-        "geometry": {"type": "dxf", "content": content, "layer": f.layer, "region": f.region},
-    });
-    if let Some(h) = f.target_edge_length {
-        req["options"] = serde_json::json!({ "target_edge_length": h });
-    }
-    serde_json::to_vec(&req).unwrap_or_default()
+        "geometry": {"type": "dxf", "content": content, "layer": a.layer, "region": a.region},
+    })
 }
 
-fn mesh_file(
-    input: &std::path::Path,
-    dxf: &DxfFlags,
-    output: Option<&std::path::Path>,
-    layers: &str,
-) -> ExitCode {
-    let layers = match service::parse_layers(layers) {
+/// The option flags that were given, by the request's option names.
+fn option_overrides(a: &MeshArgs) -> serde_json::Map<String, serde_json::Value> {
+    use serde_json::json;
+    let mut m = serde_json::Map::new();
+    let mut set = |k: &str, v: Option<serde_json::Value>| {
+        if let Some(v) = v {
+            m.insert(k.to_string(), v);
+        }
+    };
+    set("target_edge_length", a.target_edge_length.map(|v| json!(v)));
+    set("algorithm", a.algorithm.as_ref().map(|v| json!(v)));
+    set("order", a.order.map(|v| json!(v)));
+    set("element", a.element.as_ref().map(|v| json!(v)));
+    set("max_quads", a.max_quads.map(|v| json!(v)));
+    set("steps_mode", a.steps_mode.as_ref().map(|v| json!(v)));
+    set("corner_angle_deg", a.corner_angle.map(|v| json!(v)));
+    set("seed", a.seed.map(|v| json!(v)));
+    set("deadline_ms", a.deadline_ms.map(|v| json!(v)));
+    m
+}
+
+/// The request the CLI meshes: the file (or the wrapped drawing) with the option flags written over its
+/// `options`, so the library checks them exactly as it checks a request's (a bad value is a 422 at its field).
+fn cli_request(a: &MeshArgs, bytes: &[u8]) -> Result<Vec<u8>, String> {
+    let is_dxf = a
+        .input
+        .extension()
+        .is_some_and(|e| e.eq_ignore_ascii_case("dxf"));
+    let overrides = option_overrides(a);
+    if !is_dxf && (a.layer.is_some() || a.region.is_some()) {
+        return Err(
+            "--layer and --region are for .dxf input (a request file's geometry has its own)"
+                .into(),
+        );
+    }
+    if !is_dxf && overrides.is_empty() {
+        // the file as it is: its parse errors are the service's
+        return Ok(bytes.to_vec());
+    }
+    let mut req = if is_dxf {
+        dxf_request(&a.input, bytes, a)
+    } else {
+        match serde_json::from_slice::<serde_json::Value>(bytes) {
+            Ok(v @ serde_json::Value::Object(_)) => v,
+            // not an object: the library's own parse error says why
+            _ => return Ok(bytes.to_vec()),
+        }
+    };
+    if let Some(o) = req.as_object_mut() {
+        match o.entry("options").or_insert_with(|| serde_json::json!({})) {
+            serde_json::Value::Object(opts) => opts.extend(overrides),
+            v @ serde_json::Value::Null => *v = serde_json::Value::Object(overrides),
+            // a non-object `options`: the library names it
+            _ => {}
+        }
+    }
+    serde_json::to_vec(&req).map_err(|e| e.to_string())
+}
+
+/// The output format: --format, else the output's extension, else (None) the request's options.format or JSON.
+fn output_format(a: &MeshArgs) -> Result<Option<Format>, String> {
+    if let Some(f) = &a.format {
+        return Format::parse(f)
+            .map(Some)
+            .ok_or_else(|| format!("--format {f}: one of {}", FORMATS.join(", ")));
+    }
+    match a
+        .output
+        .as_ref()
+        .and_then(|p| p.extension())
+        .and_then(|e| e.to_str())
+    {
+        None => Ok(None),
+        Some(ext) => Format::parse(ext).map(Some).ok_or_else(|| {
+            format!(
+                "unknown output extension '.{ext}' ({}; or set --format)",
+                FORMATS.join(", ")
+            )
+        }),
+    }
+}
+
+/// The CLI's quad cap: what the request (or --max-quads) asks for, else the service's default. There is no
+/// server here whose cap it would exceed.
+fn cli_limits(o: Option<&quadmesh::request::Options>) -> Limits {
+    Limits {
+        max_quads: o
+            .and_then(|o| o.max_quads)
+            .unwrap_or(Limits::default().max_quads),
+        max_quads_origin: "the CLI's default cap (`quadmesh mesh --max-quads` raises it)",
+        ..Limits::default()
+    }
+}
+
+fn mesh_file(a: &MeshArgs) -> ExitCode {
+    let layers = match service::parse_layers(&a.layers) {
         Ok(l) => l,
         Err(e) => {
             eprintln!("quadmesh mesh: --layers: {e}");
-            return ExitCode::FAILURE;
+            return ExitCode::from(2);
         }
     };
-    let body = match std::fs::read(input) {
+    let bytes = match std::fs::read(&a.input) {
         Ok(b) => b,
         Err(e) => {
-            eprintln!("quadmesh mesh: {}: {e}", input.display());
+            eprintln!("quadmesh mesh: {}: {e}", a.input.display());
             return ExitCode::FAILURE;
         }
     };
-    let is_dxf = input
-        .extension()
-        .is_some_and(|e| e.eq_ignore_ascii_case("dxf"));
-    let body = if is_dxf {
-        dxf_request(input, &body, dxf)
-    } else if dxf.layer.is_some() || dxf.region.is_some() || dxf.target_edge_length.is_some() {
-        eprintln!("quadmesh mesh: --layer, --region and --target-edge-length are for .dxf input (a request file has options)");
-        return ExitCode::FAILURE;
-    } else {
-        body
+    let (body, fmt) = match (cli_request(a, &bytes), output_format(a)) {
+        (Ok(b), Ok(f)) => (b, f),
+        (Err(e), _) | (_, Err(e)) => {
+            eprintln!("quadmesh mesh: {e}");
+            return ExitCode::from(2);
+        }
     };
-    let fmt = match output.and_then(|p| p.extension()).and_then(|e| e.to_str()) {
-        None => Format::Json,
-        Some(ext) => match Format::parse(ext) {
-            Some(f) => f,
-            None => {
-                eprintln!("quadmesh mesh: unknown output extension '.{ext}' (json, msh, vtu, vtk, svg, inp)");
-                return ExitCode::FAILURE;
-            }
-        },
-    };
+    let mut chosen = fmt.unwrap_or(Format::Json);
     let res = pipeline::parse_request(&body).and_then(|req| {
-        let deadline = req
-            .options
-            .as_ref()
-            .and_then(|o| o.deadline_ms)
-            .unwrap_or(300_000);
+        let o = req.options.as_ref();
+        if fmt.is_none() {
+            chosen = o.and_then(|o| o.format).unwrap_or(Format::Json);
+        }
+        let deadline = o.and_then(|o| o.deadline_ms).unwrap_or(300_000);
         pipeline::mesh_with(
             &req,
-            &Limits::default(),
+            &cli_limits(o),
             &Budget::new(Duration::from_millis(deadline)),
-            fmt == Format::Svg && layers.wants_overlays(),
+            chosen == Format::Svg && layers.wants_overlays(),
         )
     });
-    match res {
-        Ok(m) => {
-            let (_, bytes) = service::render(&m, fmt, &layers);
-            let written = match output {
-                Some(p) => std::fs::write(p, &bytes).map_err(|e| format!("{}: {e}", p.display())),
-                None => {
-                    use std::io::Write;
-                    std::io::stdout()
-                        .write_all(&bytes)
-                        .map_err(|e| e.to_string())
-                }
-            };
-            match written {
-                Ok(()) => {
-                    let d = &m.answer.diagnostics;
-                    eprintln!(
-                        "{}: {} quads, algorithm {}{}",
-                        m.answer.name.as_deref().unwrap_or("mesh"),
-                        m.answer.quads.len(),
-                        d.algorithm,
-                        d.fallback_reason
-                            .as_ref()
-                            .map(|r| format!(" (fallback: {r})"))
-                            .unwrap_or_default()
-                    );
-                    ExitCode::SUCCESS
-                }
-                Err(e) => {
-                    eprintln!("quadmesh mesh: {e}");
-                    ExitCode::FAILURE
-                }
-            }
-        }
+    let m = match res {
+        Ok(m) => m,
         Err(p) => {
             eprintln!(
                 "{}",
                 serde_json::to_string_pretty(&p.body()).unwrap_or_else(|_| p.to_string())
             );
-            ExitCode::from(2)
+            return ExitCode::from(2);
         }
+    };
+    let (_, out) = service::render(&m, chosen, &layers);
+    let written = match &a.output {
+        Some(p) => std::fs::write(p, &out).map_err(|e| format!("{}: {e}", p.display())),
+        None => {
+            use std::io::Write;
+            std::io::stdout().write_all(&out).map_err(|e| e.to_string())
+        }
+    };
+    if let Err(e) = written {
+        eprintln!("quadmesh mesh: {e}");
+        return ExitCode::FAILURE;
     }
+    let d = &m.answer.diagnostics;
+    eprintln!(
+        "{}: {} quads, algorithm {}{}",
+        m.answer.name.as_deref().unwrap_or("mesh"),
+        m.answer.quads.len(),
+        d.algorithm,
+        d.fallback_reason
+            .as_ref()
+            .map(|r| format!(" (fallback: {r})"))
+            .unwrap_or_default()
+    );
+    ExitCode::SUCCESS
 }
 
 fn health(listen: &str) -> ExitCode {

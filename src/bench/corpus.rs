@@ -17,8 +17,7 @@ use std::sync::atomic::{AtomicUsize, Ordering};
 use std::sync::Mutex;
 use std::time::{Duration, Instant};
 
-/// Boundary deviation (in h) of a mesh on the boundary.
-const ON_BOUNDARY: f64 = 0.05;
+use super::gates::{CaseFigures, Gates, ON_BOUNDARY};
 /// The class of a valid quadcover mesh on the boundary.
 const OK: &str = "ok";
 /// A flip within this many h of an input corner of less than `SHARP_DEG` is at a sharp tip.
@@ -49,17 +48,20 @@ struct Outcome {
     attempt: String,
     /// Wall time by stage over every attempt of the request (the answer's `timings_ms`).
     stage_ms: BTreeMap<String, f64>,
+    /// The answer's `quality.max_edge_ratio`.
+    edge_ratio: f64,
+    /// What the gates read.
+    figures: CaseFigures,
 }
 
-/// Meshes every case with `workers` threads (each job's deadline `deadline`) and reports (see the module doc).
-/// With `min_valid`, fewer valid quadcover meshes on the boundary than that is an error carrying the report (the
-/// CI corpus smoke).
+/// Meshes every case with `workers` threads (each job's deadline `deadline`), reports (see the module doc) and
+/// checks the report against `gates` (the CI corpus smoke: `min_valid`).
 pub fn run(
     dir: &Path,
     workers: usize,
     deadline: Duration,
-    min_valid: Option<usize>,
-) -> Result<String, String> {
+    gates: &Gates,
+) -> Result<super::BenchOutcome, String> {
     let files = super::case_files(dir)?;
     let next = AtomicUsize::new(0);
     let results = Mutex::new(Vec::new());
@@ -80,13 +82,9 @@ pub fn run(
     let mut out = results.into_inner().map_err(|e| e.to_string())?;
     out.sort_by(|a, b| a.name.cmp(&b.name));
     let text = report(&out, workers, wall);
-    let on = out.iter().filter(|o| o.class == OK).count();
-    match min_valid {
-        Some(m) if on < m => Err(format!(
-            "{text}\n{on} valid quadcover meshes on the boundary, fewer than --min-valid {m}"
-        )),
-        _ => Ok(text),
-    }
+    let figures: Vec<CaseFigures> = out.iter().map(|o| o.figures.clone()).collect();
+    let failed = gates.check(&figures);
+    Ok(super::BenchOutcome { text, failed })
 }
 
 fn mesh_case(path: &Path, deadline: Duration) -> Outcome {
@@ -95,6 +93,8 @@ fn mesh_case(path: &Path, deadline: Duration) -> Outcome {
         .map(|s| s.to_string_lossy().to_string())
         .unwrap_or_default();
     let mut o = Outcome {
+        figures: super::missing_figures(&name),
+        edge_ratio: f64::NAN,
         name,
         class: String::new(),
         quads: 0,
@@ -132,6 +132,8 @@ fn mesh_case(path: &Path, deadline: Duration) -> Outcome {
         Ok(m) => {
             let a = &m.answer;
             let q = &a.quality;
+            o.figures = super::case_figures(&o.name, &req, a);
+            o.edge_ratio = q.figures.max_edge_ratio;
             o.quads = q.quads;
             o.sj = q.figures.min_scaled_jacobian;
             o.irregular = q.irregular_interior + q.irregular_boundary;
@@ -410,6 +412,12 @@ fn report(out: &[Outcome], workers: usize, wall: f64) -> String {
         .map(|o| o.sj / o.cap)
         .collect();
     let irr: Vec<f64> = valid.iter().map(|o| o.irregular as f64).collect();
+    let dens: Vec<f64> = valid
+        .iter()
+        .filter(|o| !o.figures.graded)
+        .map(|o| o.figures.density)
+        .collect();
+    let edge: Vec<f64> = valid.iter().map(|o| o.edge_ratio).collect();
     let ms: Vec<f64> = out.iter().map(|o| o.ms).collect();
     let fb_ms: Vec<f64> = out
         .iter()
@@ -431,6 +439,16 @@ fn report(out: &[Outcome], workers: usize, wall: f64) -> String {
         percentile(&ratio, 0.5),
         percentile(&ratio, 0.1),
         percentile(&irr, 0.5)
+    );
+    let _ = writeln!(
+        s,
+        "valid meshes: quads / (area/h²) median {:.3}, p95 {:.3}, max {:.3}; max edge ratio per mesh median {:.2}, p95 {:.2}, max {:.2}",
+        percentile(&dens, 0.5),
+        percentile(&dens, 0.95),
+        percentile(&dens, 1.0),
+        percentile(&edge, 0.5),
+        percentile(&edge, 0.95),
+        percentile(&edge, 1.0)
     );
     let _ = writeln!(
         s,

@@ -4,12 +4,14 @@
 //! Jacobian, median irregular vertices, median time).
 
 pub mod corpus;
+pub mod gates;
 pub mod scale;
 pub mod seamless;
 
 use crate::budget::Budget;
 use crate::pipeline::{self, Limits};
 use crate::request::{Algorithm, MeshRequest};
+use gates::{CaseFigures, Gates, ON_BOUNDARY};
 use std::fmt::Write;
 use std::path::Path;
 use std::time::{Duration, Instant};
@@ -54,6 +56,61 @@ struct Column {
     ms: Vec<f64>,
 }
 
+/// A bench run's printed report and the gates it failed (empty: every gate held).
+#[derive(Debug, Clone)]
+pub struct BenchOutcome {
+    pub text: String,
+    pub failed: Vec<String>,
+}
+
+/// quads / (area / h²), with the area of the answer's quads.
+pub(crate) fn density(a: &crate::request::MeshAnswer) -> f64 {
+    let h = a.diagnostics.target_edge_length;
+    let area: f64 = a
+        .quads
+        .iter()
+        .map(|qq| crate::mesh::geom::loop_area(&qq.map(|i| a.vertices[i as usize])))
+        .sum();
+    a.quads.len() as f64 / (area / (h * h))
+}
+
+/// The gates' view of a quadcover answer (a fallback answer is not valid).
+pub(crate) fn case_figures(
+    name: &str,
+    req: &MeshRequest,
+    a: &crate::request::MeshAnswer,
+) -> CaseFigures {
+    let q = &a.quality;
+    CaseFigures {
+        name: name.to_string(),
+        valid: a.diagnostics.algorithm == Algorithm::Quadcover
+            && a.diagnostics.fallback_reason.is_none()
+            && q.figures.inverted == 0
+            && q.figures.flat == 0
+            && q.boundary_hausdorff_rel <= ON_BOUNDARY,
+        min_sj: q.figures.min_scaled_jacobian,
+        irregular: (q.irregular_interior + q.irregular_boundary) as f64,
+        density: density(a),
+        graded: req
+            .options
+            .as_ref()
+            .and_then(|o| o.sizes.as_ref())
+            .is_some_and(|s| !s.is_empty()),
+    }
+}
+
+/// The figures of a case that gave no quadcover answer: invalid, and NaN wherever a figure is missing.
+pub(crate) fn missing_figures(name: &str) -> CaseFigures {
+    CaseFigures {
+        name: name.to_string(),
+        valid: false,
+        min_sj: f64::NAN,
+        irregular: f64::NAN,
+        density: f64::NAN,
+        graded: false,
+    }
+}
+
 pub fn case_files(dir: &Path) -> Result<Vec<std::path::PathBuf>, String> {
     let mut files: Vec<_> = std::fs::read_dir(dir)
         .map_err(|e| format!("{}: {e}", dir.display()))?
@@ -67,19 +124,22 @@ pub fn case_files(dir: &Path) -> Result<Vec<std::path::PathBuf>, String> {
     Ok(files)
 }
 
-/// `quadmesh bench DIR`: the per-case table, then the summary (see the module doc).
-pub fn run(dir: &Path, repeat: usize) -> Result<String, String> {
+/// `quadmesh bench DIR`: the per-case table, then the summary (see the module doc), checked against `gates`.
+pub fn run(dir: &Path, repeat: usize, gates: &Gates) -> Result<BenchOutcome, String> {
     let files = case_files(dir)?;
     let mut out = String::new();
     write_header(&mut out, dir, files.len(), repeat);
     let mut qc = Column::default();
     let mut ts = Column::default();
+    let mut figures = Vec::new();
+    let mut edge_ratio = Vec::new();
     for f in &files {
         let body = std::fs::read(f).map_err(|e| format!("{}: {e}", f.display()))?;
         let req: MeshRequest = match pipeline::parse_request(&body) {
             Ok(r) => r,
             Err(p) => {
                 let _ = writeln!(out, "{:<20} parse error: {}", f.display(), p.detail);
+                figures.push(missing_figures(&f.display().to_string()));
                 continue;
             }
         };
@@ -102,6 +162,9 @@ pub fn run(dir: &Path, repeat: usize) -> Result<String, String> {
                 Ok(x) => x,
                 Err(detail) => {
                     parts[k] = format!("error: {detail} ");
+                    if k == 0 {
+                        figures.push(missing_figures(&name));
+                    }
                     continue;
                 }
             };
@@ -109,6 +172,8 @@ pub fn run(dir: &Path, repeat: usize) -> Result<String, String> {
             let irr = col.add(&last.answer, ms);
             if k == 0 {
                 (parts[0], fallback) = quadcover_part(&last.answer, irr, ms);
+                figures.push(case_figures(&name, &r, &last.answer));
+                edge_ratio.push(last.answer.quality.figures.max_edge_ratio);
             } else {
                 parts[1] = baseline_part(&last.answer, irr, ms);
             }
@@ -116,7 +181,35 @@ pub fn run(dir: &Path, repeat: usize) -> Result<String, String> {
         let _ = writeln!(out, "{name:<20} {} | {} | {fallback}", parts[0], parts[1]);
     }
     write_summary(&mut out, files.len(), &mut qc, &mut ts);
-    Ok(out)
+    write_quadcover_summary(&mut out, &figures, &mut edge_ratio);
+    let failed = gates.check(&figures);
+    Ok(BenchOutcome { text: out, failed })
+}
+
+/// The quadcover figures the gates read: valid meshes on the boundary, density range, edge ratios.
+fn write_quadcover_summary(out: &mut String, figures: &[CaseFigures], edge_ratio: &mut [f64]) {
+    let n = figures.len();
+    let on = figures.iter().filter(|c| c.valid).count();
+    let mut d: Vec<f64> = figures
+        .iter()
+        .filter(|c| !c.graded && c.density.is_finite())
+        .map(|c| c.density)
+        .collect();
+    let lo = d.iter().copied().fold(f64::INFINITY, f64::min);
+    let hi = d.iter().copied().fold(f64::NEG_INFINITY, f64::max);
+    let med = median(&mut d);
+    let _ = writeln!(out);
+    let _ = writeln!(
+        out,
+        "quadcover: {on} / {n} valid quadcover meshes within {ON_BOUNDARY} h of the boundary; quads / (area/h²) {lo:.3}-{hi:.3} (median {med:.3}, {} cases without options.sizes)",
+        d.len()
+    );
+    let emax = edge_ratio.iter().copied().fold(f64::NEG_INFINITY, f64::max);
+    let emed = median(edge_ratio);
+    let _ = writeln!(
+        out,
+        "quadcover: max edge ratio per mesh: median {emed:.2}, max {emax:.2}"
+    );
 }
 
 /// The title line and the column heads.
@@ -158,17 +251,11 @@ impl Column {
 /// The quadcover columns of a case's row, and its stage times and fallback reason.
 fn quadcover_part(a: &crate::request::MeshAnswer, irr: f64, ms: f64) -> (String, String) {
     let q = &a.quality;
-    let h = a.diagnostics.target_edge_length;
-    let area: f64 = a
-        .quads
-        .iter()
-        .map(|qq| crate::mesh::geom::loop_area(&qq.map(|i| a.vertices[i as usize])))
-        .sum();
     let part = format!(
         "{:<10} {:>6} {:>7.2} {:>6.3} {:>6.3} {:>5} {:>6.3} {:>8.1}",
         a.diagnostics.algorithm,
         a.quads.len(),
-        a.quads.len() as f64 / (area / (h * h)),
+        density(a),
         q.figures.min_scaled_jacobian,
         q.figures.mean_scaled_jacobian,
         irr,

@@ -9,13 +9,19 @@ use crate::request::{Element, Geometry, MeshSettings, Pt};
 pub struct Limits {
     pub max_vertices: usize,
     pub max_quads: u64,
+    /// Who set `max_quads`, named in a refusal so the user knows which knob raises it.
+    pub max_quads_origin: &'static str,
 }
+
+/// The service's quad cap and the flag that sets it.
+pub const SERVER_QUAD_CAP: &str = "the server's cap, set by `quadmesh serve --max-quads`";
 
 impl Default for Limits {
     fn default() -> Self {
         Limits {
             max_vertices: 250_000,
             max_quads: 250_000,
+            max_quads_origin: SERVER_QUAD_CAP,
         }
     }
 }

@@ -15,7 +15,7 @@ pub mod strategy;
 pub mod timer;
 
 pub use crate::request::parse_request;
-pub use job::{Job, Limits, Meshed};
+pub use job::{Job, Limits, Meshed, SERVER_QUAD_CAP};
 
 use crate::baseline::tri_split::tri_split;
 use crate::budget::{Budget, Stage};
@@ -40,7 +40,7 @@ pub fn mesh_with(
     budget: &Budget,
     overlays: bool,
 ) -> Result<Meshed> {
-    let settings = MeshSettings::resolve(req, limits.max_quads)?;
+    let settings = MeshSettings::resolve_capped(req, limits.max_quads, limits.max_quads_origin)?;
     let drawing = from_dxf(req, &settings, limits)?;
     let job = Job {
         name: req.name.clone(),

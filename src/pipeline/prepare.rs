@@ -11,7 +11,7 @@ use crate::input::triangulate::triangulate;
 use crate::mesh::geom::{self, P2};
 use crate::mesh::trimesh::TriMesh;
 use crate::problem::{Problem, ProblemKind, Result};
-use crate::request::{Geometry, Pt};
+use crate::request::{Geometry, MeshSettings, Pt};
 
 /// Which mesher the triangulation is for: it sets the triangle size and whether a size field is built.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -145,8 +145,8 @@ fn prepare_polygon(
         (d.area / crate::request::settings::DEFAULT_QUADS).sqrt(),
         |hu| hu / scale,
     );
-    too_large(d.area, h, scale, s.max_quads)?;
-    boundary_too_long(d, h, purpose.tri_size(), scale, s.max_quads)?;
+    too_large(d.area, h, scale, s)?;
+    boundary_too_long(d, h, purpose.tri_size(), scale, s)?;
     let curves = super::sizes::domain_curves(d);
     let requested =
         super::sizes::requested(s, &curves, &d.transform, (h, d.area), d.area / (h * h))?;
@@ -253,8 +253,8 @@ fn prepare_mesh(
             ProblemKind::TooLarge,
             "/geometry",
             format!(
-                "the mesh gives about {est_quads} quads, above max_quads = {}",
-                s.max_quads
+                "the mesh gives about {est_quads} quads, above {}",
+                s.max_quads_text
             ),
         ));
     }
@@ -327,7 +327,8 @@ fn mesh_chains(tm: &TriMesh, transform: &Transform) -> (Vec<InputChain>, Vec<(P2
 }
 
 /// Refuses when area/h² (both internal) exceeds max_quads; `scale` turns the smallest h back to user units.
-fn too_large(area: f64, h: f64, scale: f64, max_quads: u64) -> Result<()> {
+fn too_large(area: f64, h: f64, scale: f64, s: &MeshSettings) -> Result<()> {
+    let max_quads = s.max_quads;
     let est = area / (h * h);
     if est.is_nan() || est > max_quads as f64 {
         let hmin = (area / max_quads as f64).sqrt() * scale;
@@ -335,8 +336,9 @@ fn too_large(area: f64, h: f64, scale: f64, max_quads: u64) -> Result<()> {
             ProblemKind::TooLarge,
             "/options/target_edge_length",
             format!(
-                "the estimated output (area/h² ≈ {} quads) exceeds max_quads = {max_quads}; use target_edge_length ≥ {hmin:.4e}",
-                count_estimate(est)
+                "the estimated output (area/h² ≈ {} quads) exceeds {}; use target_edge_length ≥ {hmin:.4e}",
+                count_estimate(est),
+                s.max_quads_text
             ),
         ));
     }
@@ -350,8 +352,9 @@ fn boundary_too_long(
     h: f64,
     tri_size_factor: f64,
     scale: f64,
-    max_quads: u64,
+    s: &MeshSettings,
 ) -> Result<()> {
+    let max_quads = s.max_quads;
     let h_tri = h * tri_size_factor;
     let mut length = 0.0;
     let mut segments = 0.0;
@@ -375,7 +378,7 @@ fn boundary_too_long(
         return Err(Problem::at(
             ProblemKind::TooLarge,
             "/options/target_edge_length",
-            format!("the boundary and features need about {} segments at target_edge_length {:.4e}, above max_quads = {max_quads} (a domain very thin for its length, such as a sliver); use target_edge_length ≥ {hmin:.4e}", count_estimate(segments), h * scale),
+            format!("the boundary and features need about {} segments at target_edge_length {:.4e}, above {} (a domain very thin for its length, such as a sliver); use target_edge_length ≥ {hmin:.4e}", count_estimate(segments), h * scale, s.max_quads_text),
         ));
     }
     Ok(())

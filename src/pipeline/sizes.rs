@@ -111,11 +111,11 @@ pub fn requested(
             ProblemKind::TooLarge,
             "/options/sizes",
             format!(
-                "the estimated output with the local sizes (≈ {} quads: {} from area/h², {} from options.sizes) exceeds max_quads = {}; use larger sizes, radii or gradings",
+                "the estimated output with the local sizes (≈ {} quads: {} from area/h², {} from options.sizes) exceeds {}; use larger sizes, radii or gradings",
                 count_estimate(est),
                 count_estimate(base_quads),
                 count_estimate(extra_quads),
-                s.max_quads
+                s.max_quads_text
             ),
         ));
     }

@@ -27,6 +27,8 @@ pub struct MeshSettings {
     pub steps_mode: StepsMode,
     /// The request's estimated quad count limit, already capped by the server's.
     pub max_quads: u64,
+    /// `max_quads = N` and who set it (the request, or the server's cap over what the request asked), for refusals.
+    pub max_quads_text: String,
     /// The job's deadline in milliseconds, when the request sets one (the server caps it).
     pub deadline_ms: Option<u64>,
     /// The output format the options name (a query parameter or Accept header may choose instead).
@@ -43,6 +45,15 @@ impl MeshSettings {
     /// Checks the options in a fixed order (size, corner angle, deadline, quad limit) and fills in the defaults;
     /// `server_max_quads` caps `max_quads`.
     pub fn resolve(req: &MeshRequest, server_max_quads: u64) -> Result<MeshSettings> {
+        Self::resolve_capped(req, server_max_quads, crate::pipeline::SERVER_QUAD_CAP)
+    }
+
+    /// `resolve`, with `cap_origin` naming who set `server_max_quads` (the server's flag, the CLI's).
+    pub fn resolve_capped(
+        req: &MeshRequest,
+        server_max_quads: u64,
+        cap_origin: &str,
+    ) -> Result<MeshSettings> {
         let o = req.options.clone().unwrap_or_default();
         if let Some(h) = o.target_edge_length {
             if !(h.is_finite() && h > 0.0) {
@@ -99,11 +110,23 @@ impl MeshSettings {
             max_quads: o
                 .max_quads
                 .map_or(server_max_quads, |m| m.min(server_max_quads)),
+            max_quads_text: quad_limit_text(o.max_quads, server_max_quads, cap_origin),
             deadline_ms: o.deadline_ms,
             format: o.format,
             element: o.element.unwrap_or_default(),
             order: o.order.unwrap_or(1),
         })
+    }
+}
+
+/// `max_quads = N` and its origin: the request's own limit, or the cap and what the request asked for.
+fn quad_limit_text(asked: Option<u64>, cap: u64, cap_origin: &str) -> String {
+    match asked {
+        Some(m) if m <= cap => format!("max_quads = {m} (options.max_quads)"),
+        Some(m) => format!(
+            "max_quads = {cap}, {cap_origin}, below the {m} that options.max_quads asked for"
+        ),
+        None => format!("max_quads = {cap}, {cap_origin}"),
     }
 }
 
@@ -128,6 +151,11 @@ mod tests {
         assert_eq!(s.algorithm, Algorithm::Quadcover);
         assert_eq!(s.steps_mode, StepsMode::Optimize);
         assert_eq!(s.max_quads, 250_000);
+        assert!(
+            s.max_quads_text.contains("--max-quads") && s.max_quads_text.contains("10000000"),
+            "{}",
+            s.max_quads_text
+        );
         assert_eq!(s.target_edge_length, None);
         assert_eq!((s.element, s.order), (Element::PlaneStrain, 1));
     }

@@ -102,6 +102,8 @@ impl Algorithm {
 #[serde(rename_all = "lowercase")]
 pub enum Format {
     Json,
+    /// Gmsh MSH 4.1 (`gmsh` is accepted as an alias).
+    #[serde(rename = "msh", alias = "gmsh")]
     Gmsh,
     Vtu,
     Vtk,

@@ -198,7 +198,7 @@ fn problem_response(p: &Problem) -> Response {
 
 #[derive(Debug, Deserialize, utoipa::IntoParams)]
 pub struct MeshQuery {
-    /// Output format: json, gmsh, vtu, vtk, svg or inp (overrides options.format and Accept).
+    /// Output format: json, msh (alias gmsh), vtu, vtk, svg or inp (overrides options.format and Accept).
     format: Option<String>,
     /// SVG layers, comma-separated: mesh (default), field, uv.
     layers: Option<String>,
@@ -393,7 +393,9 @@ async fn mesh_request(
             Problem::in_query(
                 ProblemKind::InvalidRequest,
                 "format",
-                format!("unknown format '{s}' (json, gmsh, vtu, vtk, svg, inp)"),
+                format!(
+                    "unknown format '{s}' (json, msh, vtu, vtk, svg, inp; gmsh is an alias of msh)"
+                ),
             )
         })?,
         None => req
