@@ -110,25 +110,95 @@ async fn client_disconnect_cancels_the_job_and_frees_the_slot() {
     srv.abort();
 }
 
+/// The largest job with a 20 ms deadline: it runs for seconds without one, so the deadline must fire. The answer is
+/// the README's: 503 `deadline-exceeded` with `Retry-After`, the detail naming the stage reached and the error
+/// pointing at `/options/deadline_ms`, at most deadline + 1 s after the request; the worker then takes the next job.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_tiny_deadline_on_the_largest_job_fires() {
+    let _serial = SERIAL.lock().await;
+    let (addr, st, srv) = start(one_worker()).await;
+    let deadline_ms = 20;
+    let t0 = Instant::now();
+    let (status, headers, j) = post(addr, &big_req(Some(deadline_ms))).await;
+    let took = t0.elapsed();
+    eprintln!("deadline {deadline_ms} ms on the largest job -> {status} after {took:?}: {j}");
+    assert_eq!(status, 503, "{j}");
+    assert_eq!(j["type"], "/problems/deadline-exceeded", "{j}");
+    assert_eq!(j["status"], 503, "{j}");
+    assert_eq!(j["errors"][0]["pointer"], "/options/deadline_ms", "{j}");
+    assert!(
+        j["detail"]
+            .as_str()
+            .is_some_and(|d| d.starts_with("the deadline passed during stage '")),
+        "{j}"
+    );
+    assert_eq!(
+        headers.get("content-type").map(String::as_str),
+        Some("application/problem+json")
+    );
+    assert!(
+        headers
+            .get("retry-after")
+            .is_some_and(|v| v.parse::<u64>().is_ok_and(|s| s >= 1)),
+        "{headers:?}"
+    );
+    assert!(
+        took <= Duration::from_millis(deadline_ms) + Duration::from_secs(1),
+        "the 503 came {took:?} after the request"
+    );
+    let pool = st.pool.clone();
+    assert!(
+        wait_for(Duration::from_secs(1), || pool.running() == 0)
+            .await
+            .is_some(),
+        "the slot is not free a second after the 503"
+    );
+    let (status, _, _) = post(addr, &small_req()).await;
+    assert_eq!(status, 200);
+    srv.abort();
+}
+
+/// Deadlines in the middle of each stage of a 160,000-quad job: each must fire (503 `deadline-exceeded` with
+/// `Retry-After`, the detail naming that stage or a later one) and free the slot within deadline + 1 s. Each
+/// deadline lies at least `MARGIN` of the job's time before its end (from the faster of two full runs, asserted
+/// before the deadline runs), so a 200 would mean the deadline did not fire, not that the job was quick.
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn a_job_past_its_deadline_frees_its_slot_within_a_second() {
+    const STAGES: [&str; 5] = ["triangulate", "tri_split", "validate", "quality", "render"];
+    const MARGIN: f64 = 0.15;
     let _serial = SERIAL.lock().await;
     let (addr, st, srv) = start(one_worker()).await;
     // h = 0.25 (about 160,000 quads): in the test profile its longest stretch without a deadline check lasts about
     // as long as the longest one of the largest job (h = 0.2, 250,000 quads) in a release build
     let mut job = big_req(None);
     job["options"]["target_edge_length"] = json!(0.25);
-    // one full run gives the stage times; then one deadline in the middle of each stage
-    let (status, _, full) = post(addr, &job).await;
-    assert_eq!(status, 200, "{full}");
+    // two full runs (the first warms up); the faster gives the stage times; then one deadline in the middle of
+    // each stage but the last
+    let mut full = Value::Null;
+    let mut total = Duration::MAX;
+    for _ in 0..2 {
+        let t = Instant::now();
+        let (status, _, j) = post(addr, &job).await;
+        assert_eq!(status, 200, "{j}");
+        if t.elapsed() < total {
+            (total, full) = (t.elapsed(), j);
+        }
+    }
     let mut deadlines = Vec::new();
     let mut at = 0.0;
-    for stage in ["triangulate", "tri_split", "validate", "quality"] {
+    for stage in &STAGES[..4] {
         let ms = full["timings_ms"][stage].as_f64().unwrap_or(0.0);
-        deadlines.push((stage, (at + ms / 2.0).max(1.0) as u64));
+        deadlines.push((*stage, (at + ms / 2.0).max(1.0) as u64));
         at += ms;
     }
-    eprintln!("full job: {}", full["timings_ms"]);
+    eprintln!("full job: {total:?}, {}", full["timings_ms"]);
+    for (stage, deadline_ms) in &deadlines {
+        let left = 1.0 - *deadline_ms as f64 / total.as_secs_f64() / 1000.0;
+        assert!(
+            left >= MARGIN,
+            "the deadline {deadline_ms} ms in {stage} leaves only {left:.2} of the job's {total:?}"
+        );
+    }
     for (stage, deadline_ms) in deadlines {
         let pool = st.pool.clone();
         let t0 = Instant::now();
@@ -155,12 +225,19 @@ async fn a_job_past_its_deadline_frees_its_slot_within_a_second() {
             held <= Duration::from_millis(deadline_ms) + Duration::from_secs(1),
             "deadline {deadline_ms} ms in {stage}: the slot was free only {held:?} after the request"
         );
-        if status == 200 {
-            continue; // the job ran faster this time and finished inside its deadline
-        }
-        assert_eq!(status, 503, "{j}");
+        assert_eq!(status, 503, "deadline {deadline_ms} ms in {stage}: {j}");
         assert_eq!(j["type"], "/problems/deadline-exceeded", "{j}");
         assert!(headers.contains_key("retry-after"));
+        // the stage reached: the deadline's own or a later one (the checks are cooperative)
+        let detail = j["detail"].as_str().unwrap_or("");
+        let reached = STAGES
+            .iter()
+            .position(|s| detail.contains(&format!("'{s}'")));
+        let own = STAGES.iter().position(|s| *s == stage);
+        assert!(
+            reached.is_some() && reached >= own,
+            "deadline in {stage}: {detail}"
+        );
     }
     let (status, _, _) = post(addr, &small_req()).await;
     assert_eq!(status, 200);
