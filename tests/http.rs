@@ -609,9 +609,42 @@ async fn every_shared_shape_meshes_with_the_default_algorithm() {
             }
             other => panic!("{name}: algorithm {other:?}"),
         }
-        // every input corner is a quad vertex: the mesh keeps the loops' corner points
-        let n_corners = d["corners"].as_u64().unwrap_or(0);
-        assert!(n_corners as usize <= j["vertices"].as_array().map_or(0, |v| v.len()));
+        // every input corner (found here from the request's loops) is a quad vertex on its loop's boundary
+        // chain, and diagnostics.corners counts exactly those
+        let req: Value = serde_json::from_str(&shape(&name)).expect("json");
+        let corners = loop_corners(&req);
+        assert_eq!(
+            d["corners"].as_u64(),
+            Some(corners.iter().map(|c| c.len() as u64).sum()),
+            "{name}: diagnostics.corners against the request's corners {corners:?}"
+        );
+        let verts = answer_vertices(&j);
+        let in_quads: std::collections::HashSet<u64> = j["quads"]
+            .as_array()
+            .into_iter()
+            .flatten()
+            .flat_map(|q| q.as_array().cloned().unwrap_or_default())
+            .filter_map(|v| v.as_u64())
+            .collect();
+        let tol = 1e-9 * extent(&req);
+        for (k, loop_corners) in corners.iter().enumerate() {
+            let chain: Vec<u64> = j["boundary"][k]
+                .as_array()
+                .into_iter()
+                .flatten()
+                .filter_map(|v| v.as_u64())
+                .collect();
+            for c in loop_corners {
+                let hit = chain.iter().any(|&v| {
+                    let p = verts[v as usize];
+                    in_quads.contains(&v) && (p[0] - c[0]).hypot(p[1] - c[1]) <= tol
+                });
+                assert!(
+                    hit,
+                    "{name}: the corner {c:?} of loop {k} is no quad vertex of its boundary chain"
+                );
+            }
+        }
     }
     eprintln!(
         "quadcover: {} / {}; fallbacks:\n{}",
@@ -621,6 +654,46 @@ async fn every_shared_shape_meshes_with_the_default_algorithm() {
     );
     assert!(fallback.is_empty(), "fallbacks: {fallback:?}");
     assert!(off.is_empty(), "boundary more than 0.05 h off: {off:?}");
+}
+
+/// Per loop of a polygon request (outer, then holes), its corners: the points where the loop turns by more than
+/// `corner_angle_deg` (default 30°) + 1e-3°, as the README defines them (the shared shapes have no features).
+fn loop_corners(request: &Value) -> Vec<Vec<[f64; 2]>> {
+    let thr = (request["options"]["corner_angle_deg"]
+        .as_f64()
+        .unwrap_or(30.0)
+        + 1e-3)
+        .to_radians();
+    let g = &request["geometry"];
+    let mut loops = vec![g["outer"].clone()];
+    loops.extend(g["holes"].as_array().cloned().unwrap_or_default());
+    loops
+        .iter()
+        .map(|l| {
+            let p: Vec<[f64; 2]> = serde_json::from_value(l.clone()).expect("loop");
+            let m = p.len();
+            (0..m)
+                .filter(|&i| {
+                    let (a, b, c) = (p[(i + m - 1) % m], p[i], p[(i + 1) % m]);
+                    let (u, w) = ([b[0] - a[0], b[1] - a[1]], [c[0] - b[0], c[1] - b[1]]);
+                    let turn = (u[0] * w[1] - u[1] * w[0]).atan2(u[0] * w[0] + u[1] * w[1]);
+                    turn.abs() > thr
+                })
+                .map(|i| p[i])
+                .collect()
+        })
+        .collect()
+}
+
+/// The largest absolute coordinate of a polygon request's outer loop (at least 1).
+fn extent(request: &Value) -> f64 {
+    let p: Vec<[f64; 2]> =
+        serde_json::from_value(request["geometry"]["outer"].clone()).expect("outer");
+    p.iter().flatten().fold(1.0, |m: f64, x| m.max(x.abs()))
+}
+
+fn answer_vertices(answer: &Value) -> Vec<[f64; 2]> {
+    serde_json::from_value(answer["vertices"].clone()).expect("vertices")
 }
 
 /// Quad count over area / h² of an answer (area: the quads' own, h: the request's target edge length).
