@@ -67,7 +67,10 @@ fn assert_mesh_flat_ok(a: &Answer, lo: f64, hi: f64, flat_ok: bool, what: &str) 
     let j = a.json();
     let q = &j["quality"];
     assert_eq!(q["inverted"], 0, "{what}");
-    if !flat_ok {
+    if flat_ok {
+        // the flat quads reported are those of the answer's own coordinates (|SJ| within 1e-6 of 0)
+        assert_eq!(q["flat"].as_u64(), Some(count_flat(&j)), "{what}");
+    } else {
         assert_eq!(q["flat"], 0, "{what}");
     }
     assert!(
@@ -92,8 +95,26 @@ fn assert_mesh_flat_ok(a: &Answer, lo: f64, hi: f64, flat_ok: bool, what: &str) 
     j
 }
 
+/// Quads of an answer whose min scaled Jacobian, from its own coordinates, lies within 1e-6 of 0.
+fn count_flat(j: &Value) -> u64 {
+    let v: Vec<[f64; 2]> = serde_json::from_value(j["vertices"].clone()).expect("vertices");
+    let quads: Vec<[usize; 4]> = serde_json::from_value(j["quads"].clone()).expect("quads");
+    let mut n = 0;
+    for q in quads {
+        let mut sj = f64::INFINITY;
+        for i in 0..4 {
+            let (c, a, b) = (v[q[i]], v[q[(i + 1) % 4]], v[q[(i + 3) % 4]]);
+            let (u, w) = ([a[0] - c[0], a[1] - c[1]], [b[0] - c[0], b[1] - c[1]]);
+            let (lu, lw) = (u[0].hypot(u[1]), w[0].hypot(w[1]));
+            sj = sj.min((u[0] / lu) * (w[1] / lw) - (u[1] / lu) * (w[0] / lw));
+        }
+        n += u64::from(sj.abs() <= 1e-6);
+    }
+    n
+}
+
 #[tokio::test]
-async fn deeply_nested_json_is_a_400_not_a_stack_overflow() {
+async fn deeply_nested_json_is_refused_without_a_stack_overflow() {
     let app = app();
     for depth in [200usize, 10_000, 1_000_000] {
         let body = format!(
@@ -105,15 +126,33 @@ async fn deeply_nested_json_is_a_400_not_a_stack_overflow() {
         let a = post(&app, "/quadmesh", body).await;
         assert_problem(&a, 400, "", &format!("depth {depth}"));
         assert!(t.elapsed() < Duration::from_secs(2), "{:?}", t.elapsed());
-        // objects too, in an unknown field and in `name`
-        let body = format!(
-            "{{\"name\":{}1{},\"geometry\":{{\"type\":\"polygon\",\"outer\":[[0,0],[1,0],[0,1]]}}}}",
-            "{\"a\":".repeat(depth),
-            "}".repeat(depth)
-        );
-        let a = post(&app, "/quadmesh", body).await;
-        let s = a.status.as_u16();
-        assert!(s == 400 || s == 422, "depth {depth} objects: {s}");
+        // objects nested as deep where a string, a number or no field at all is expected: the typed parse refuses
+        // the first `{` with a 422 naming that field, before any depth is reached
+        for (field, pointer) in [
+            ("name", "/name"),
+            ("bogus", "/bogus"),
+            ("target_edge_length", "/options/target_edge_length"),
+        ] {
+            let nested = format!("{}1{}", "{\"a\":".repeat(depth), "}".repeat(depth));
+            let mut r = json!({"geometry": {"type": "polygon", "outer": [[0, 0], [1, 0], [0, 1]]}});
+            if field == "target_edge_length" {
+                r["options"] = json!({field: "NESTED"});
+            } else {
+                r[field] = json!("NESTED");
+            }
+            let body = r.to_string().replace("\"NESTED\"", &nested);
+            let t = Instant::now();
+            let a = post(&app, "/quadmesh", body).await;
+            let what = format!("depth {depth} objects in {field}");
+            let j = assert_problem(&a, 422, pointer, &what);
+            assert_eq!(j["type"], "/problems/invalid-request", "{what}: {j}");
+            assert_eq!(j["errors"][0]["pointer"], pointer, "{what}: {j}");
+            assert!(
+                t.elapsed() < Duration::from_secs(2),
+                "{what}: {:?}",
+                t.elapsed()
+            );
+        }
     }
 }
 
@@ -269,16 +308,8 @@ async fn slivers_of_relative_width_1e_12_are_refused_or_meshed_fast() {
             poly(shape.clone(), json!([]), json!([]), Some(0.01)).to_string(),
         )
         .await;
-        let s = a.status.as_u16();
-        assert!(
-            s == 200 || s == 422,
-            "{what}: {s} {}",
-            String::from_utf8_lossy(&a.body)
-        );
-        if s == 200 {
-            let j = assert_mesh_flat_ok(&a, 0.0, 1.0, true, what);
-            assert_eq!(j["quality"]["flat"], j["quality"]["quads"], "{what}");
-        }
+        let j = assert_mesh_flat_ok(&a, 0.0, 1.0, true, what);
+        assert_eq!(j["quality"]["flat"], j["quality"]["quads"], "{what}");
         assert!(
             t.elapsed() < Duration::from_secs(2),
             "{what}: {:?}",
@@ -303,11 +334,8 @@ async fn slivers_of_relative_width_1e_12_are_refused_or_meshed_fast() {
         .to_string(),
     )
     .await;
-    let s = a.status.as_u16();
-    assert!(s == 200 || s == 422, "sliver hole: {s}");
-    if s == 200 {
-        assert_mesh_flat_ok(&a, 0.0, 10.0, true, "sliver hole");
-    }
+    // (measured: 6 of 402 quads flat, at the hole's ends, reported as such)
+    assert_mesh_flat_ok(&a, 0.0, 10.0, true, "sliver hole");
 }
 
 /// A 1:128 sliver triangle at the default size (found by the polygon fuzzer): quadcover's integer grid map keeps
@@ -475,7 +503,8 @@ async fn features_that_cross_are_refused() {
         .await;
         assert_problem(&a, 422, "/geometry/", what);
     }
-    // touching at an end (a T) is allowed and meshes
+    // touching at an end (a T) is a touch too (docs/design.md: segments may not cross, touch or overlap, except
+    // adjacent segments and feature ends at their attachment points on the boundary): refused at the feature
     let a = post(
         &app,
         "/quadmesh",
@@ -488,8 +517,8 @@ async fn features_that_cross_are_refused() {
         .to_string(),
     )
     .await;
-    let s = a.status.as_u16();
-    assert!(s == 200 || s == 422, "T junction: {s}");
+    let j = assert_problem(&a, 422, "/geometry/features/", "T junction");
+    assert_eq!(j["type"], "/problems/invalid-geometry", "{j}");
 }
 
 #[tokio::test]
