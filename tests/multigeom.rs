@@ -30,12 +30,28 @@ fn min_sj(p: &[[f64; 2]], quads: &[[usize; 4]]) -> f64 {
     m
 }
 
+/// Quads whose min scaled Jacobian at positions `p` is below -1e-6 (inverted) and within 1e-6 of 0 (flat): the
+/// README's thresholds, counted here from the answer's own step positions.
+fn bad_quads(p: &[[f64; 2]], quads: &[[usize; 4]]) -> (u64, u64) {
+    let (mut inverted, mut flat) = (0, 0);
+    for q in quads {
+        let s = min_sj(p, std::slice::from_ref(q));
+        if s < -1e-6 {
+            inverted += 1;
+        } else if s.abs() <= 1e-6 {
+            flat += 1;
+        }
+    }
+    (inverted, flat)
+}
+
 struct Run {
     quads: usize,
     algorithm: String,
     worst: f64,
     worst_step: u64,
-    first_flat: Option<u64>,
+    /// Steps with an inverted or flat quad (as counted from the positions, which the report must match).
+    bad_steps: Vec<u64>,
 }
 
 async fn run(mode: &str) -> Run {
@@ -51,18 +67,31 @@ async fn run(mode: &str) -> Run {
     assert_eq!(per.len(), 30);
     assert_eq!(steps.len(), 30);
     let mut worst = f64::INFINITY;
-    let mut first_flat = None;
+    let mut worst_at = 0;
+    let mut bad_steps = Vec::new();
     for (k, s) in per.iter().enumerate() {
-        // quality.per_step agrees with the figures recomputed from the answer's own steps
+        // quality.per_step agrees with the figures recomputed from the answer's own steps: min SJ, and the counts
+        // of inverted and flat quads
         let own = min_sj(&steps[k], &quads);
         let rep = s["min_scaled_jacobian"].as_f64().unwrap_or(f64::NAN);
         assert!((own - rep).abs() < 1e-6, "step {}: {own} vs {rep}", k + 1);
-        worst = worst.min(rep);
-        let bad = s["flat"].as_u64().unwrap_or(1) + s["inverted"].as_u64().unwrap_or(1);
-        if bad > 0 && first_flat.is_none() {
-            first_flat = Some(k as u64 + 1);
+        let (inverted, flat) = bad_quads(&steps[k], &quads);
+        assert_eq!(s["inverted"].as_u64(), Some(inverted), "step {}", k + 1);
+        assert_eq!(s["flat"].as_u64(), Some(flat), "step {}", k + 1);
+        if rep < worst {
+            (worst, worst_at) = (rep, k as u64 + 1);
+        }
+        if inverted + flat > 0 {
+            bad_steps.push(k as u64 + 1);
         }
     }
+    // the worst step reported is the first with the lowest min SJ reported (each within 1e-6 of the recomputed
+    // one: where the mesh goes flat, steps tie to rounding)
+    assert_eq!(
+        j["quality"]["worst_step"].as_u64(),
+        Some(worst_at),
+        "worst step"
+    );
     let r = Run {
         quads: quads.len(),
         algorithm: j["diagnostics"]["algorithm"]
@@ -70,34 +99,46 @@ async fn run(mode: &str) -> Run {
             .unwrap_or("")
             .to_string(),
         worst,
-        worst_step: j["quality"]["worst_step"].as_u64().unwrap_or(0),
-        first_flat,
+        worst_step: worst_at,
+        bad_steps,
     };
     assert!(j["diagnostics"].get("fallback_reason").is_none());
     eprintln!(
-        "bumper_block {mode}: {} quads, worst min SJ {:.4} at step {}, first flat step {:?}",
-        r.quads, r.worst, r.worst_step, r.first_flat
+        "bumper_block {mode}: {} quads, worst min SJ {:.4} at step {}, steps with inverted or flat quads {:?}",
+        r.quads, r.worst, r.worst_step, r.bad_steps
     );
     r
 }
+
+/// Worst min SJ over the 30 steps in optimize mode: the measured 0.5703 (705 quads, at step 30) less 0.02.
+const OPTIMIZE_WORST_MIN_SJ: f64 = 0.55;
 
 #[tokio::test]
 async fn bumper_block_optimize_stays_valid_at_every_step() {
     let r = run("optimize").await;
     assert_eq!(r.algorithm, "quadcover");
     assert!((555..=925).contains(&r.quads), "{} quads", r.quads);
-    assert!(r.worst > 0.3, "worst min SJ {}", r.worst);
-    assert!(r.first_flat.is_none());
+    assert!(
+        r.worst >= OPTIMIZE_WORST_MIN_SJ,
+        "worst min SJ {} (at least {OPTIMIZE_WORST_MIN_SJ})",
+        r.worst
+    );
+    assert!(r.bad_steps.is_empty(), "{:?}", r.bad_steps);
     assert!((1..=30).contains(&r.worst_step));
 }
 
+/// Evaluate mode carries the one mesh through the steps and reports what happens to it: the per-step figures, the
+/// counts of inverted and flat quads and the worst step are those of the answer's own positions (`run`), whatever
+/// they are.
 #[tokio::test]
-async fn bumper_block_evaluate_is_measured() {
-    // single-geometry quadcover carried through the steps: its bottom corners (one quad each) open to 180° and go
-    // flat (measured: first flat step 21)
+async fn bumper_block_evaluate_reports_its_steps_honestly() {
     let r = run("evaluate").await;
     assert_eq!(r.algorithm, "quadcover");
-    assert!(r.first_flat.is_some());
+    assert!((1..=30).contains(&r.worst_step));
+    // a step with a flat or inverted quad has a min SJ at most 1e-6, and the worst is no better than it
+    if !r.bad_steps.is_empty() {
+        assert!(r.worst <= 1e-6, "{:?} but worst {}", r.bad_steps, r.worst);
+    }
 }
 
 #[tokio::test]
