@@ -97,14 +97,19 @@ fn within(name: &str, what: &str, got: f64, want: f64) {
     );
 }
 
-/// Largest ratio of mean edge lengths of two quads sharing an edge in the refined meshes below (measured: 1.66 for
-/// plate_holes, whose unrefined mesh has 1.68, and 1.54 for the seal lip, unrefined 1.31; the default grading 0.3
-/// asks for neighbours about 1.3 apart).
-const MAX_NEIGHBOUR_RATIO: f64 = 2.0;
+/// Largest ratio of mean edge lengths of two quads sharing an edge in a refined mesh below, per case: the measured
+/// figure and a margin of about 0.05. Measured: plate_holes 1.85 (1.74 without sizes), the seal lip 1.78 (1.43
+/// without); a grading of 0.6 instead of the default 0.3 gives 3.92 and 1.95, so a transition twice as steep fails
+/// both bounds (the unrefined meshes' own largest ratios come from their irregular vertices, not from a size
+/// change, and sit below the bounds).
+const MAX_NEIGHBOUR_RATIO_PLATE: f64 = 1.9;
+const MAX_NEIGHBOUR_RATIO_SEAL: f64 = 1.85;
 
 /// One refined case: the request without and with its sizes, the refined place, the size asked for.
 struct Case {
     name: &'static str,
+    /// The largest neighbour edge ratio the refined mesh may have.
+    max_ratio: f64,
     request: Value,
     sizes: Value,
     size: f64,
@@ -169,6 +174,7 @@ fn plate_holes_case(radius: Option<f64>) -> Case {
     }
     Case {
         name: "plate_holes",
+        max_ratio: MAX_NEIGHBOUR_RATIO_PLATE,
         request,
         sizes: match radius {
             None => json!([{"curve": "hole_1", "size": h / 4.0}]),
@@ -200,6 +206,7 @@ fn seal_case() -> Case {
     }
     Case {
         name: "seal_radial_lip",
+        max_ratio: MAX_NEIGHBOUR_RATIO_SEAL,
         request,
         sizes: json!([{"at": LIP_TIP, "size": h / 4.0, "radius": LIP_RADIUS}]),
         size: h / 4.0,
@@ -223,9 +230,10 @@ async fn refined_curve_and_point_follow_the_size_asked() {
         within(c.name, "near", near, c.size);
         within(c.name, "far away", far, h);
         assert!(
-            ratio <= MAX_NEIGHBOUR_RATIO,
-            "{}: neighbour ratio {ratio:.2}",
-            c.name
+            ratio <= c.max_ratio,
+            "{}: neighbour ratio {ratio:.2}, above {}",
+            c.name,
+            c.max_ratio
         );
     }
 }
