@@ -14,6 +14,12 @@ use crate::mesh::trimesh::{edge_matrix, inverse_edges, TriMesh};
 /// smooths 3.5× faster).
 const MIN_GAIN: f64 = 1e-4;
 
+/// A move may not leave one of its quads with a longest / shortest edge above this unless the quad was already
+/// above it, and then not above its ratio before: the scaled Jacobian cannot see a needle (a trapezoid with a
+/// vanishing side keeps right-angled corners), so without this bound the smoothing collapsed an edge to 3e-4 h.
+/// 4 is the edge ratio a solver still handles well and the target of the meshes' p95.
+const MAX_EDGE_RATIO: f64 = 4.0;
+
 /// Quality-monotone smoothing over the initial geometry and every step (none in single geometry): an interior quad
 /// vertex moves (parallelogram-rule average in the initial geometry, and shorter steps towards it) only when the
 /// worst scaled Jacobian of its quads over the initial geometry and all steps improves. A trial position's step
@@ -588,9 +594,9 @@ fn trials(around: &Around, g: &Geometry, v: usize, to_target: P2, before: f64) -
     trials
 }
 
-/// Are all quads of v, v displaced by f[k]·d at step k, above `bar` at every step? On success `fresh` holds each
-/// incident quad's new worst over the steps and the new lengths of its two edges at v, per step.
-/// (A NaN figure is skipped, as f64::min skips it.)
+/// Are all quads of v, v displaced by f[k]·d at step k, above `bar` at every step, none with its edge ratio
+/// raised above `MAX_EDGE_RATIO`? On success `fresh` holds each incident quad's new worst over the steps and the
+/// new lengths of its two edges at v, per step. (A NaN figure is skipped, as f64::min skips it.)
 fn above(
     around: &Around,
     g: &Geometry,
@@ -641,6 +647,10 @@ fn above(
             if s <= bar {
                 return false;
             }
+            let base = (qk as usize * ns + k) * 4;
+            if raises_edge_ratio(&len[base..base + 4], &l) {
+                return false;
+            }
             if s < out[j].0 {
                 out[j] = (s, k as u32);
             }
@@ -649,6 +659,18 @@ fn above(
         }
     }
     true
+}
+
+/// Does a quad whose edges go from `old` to `new` lengths end above `MAX_EDGE_RATIO` and above its ratio before?
+fn raises_edge_ratio(old: &[f64], new: &[f64; 4]) -> bool {
+    let ratio = |l: &[f64]| {
+        let (lo, hi) = l.iter().fold((f64::INFINITY, 0.0_f64), |(lo, hi), &x| {
+            (lo.min(x), hi.max(x))
+        });
+        hi / lo
+    };
+    let after = ratio(new);
+    after > MAX_EDGE_RATIO && after > ratio(old)
 }
 
 /// Gives the moved vertices their new positions with a new (triangle, barycentric) origin; a vertex that has none
