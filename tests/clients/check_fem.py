@@ -26,6 +26,7 @@ except ImportError as exc:  # pragma: no cover - environment problem
     sys.exit(2)
 
 from checks import check, guarded, register_abaqus_types, summary  # noqa: E402 - beside this script
+from corners import chain_kinds, corners_match, expected_corners  # noqa: E402 - beside this script
 
 register_abaqus_types(meshio_abaqus)
 
@@ -38,8 +39,8 @@ def chain_names(exp):
 
 
 def count_features(exp):
-    # the answer does not say which chains are features; the deck's feature_k sets do (their contents are checked)
-    return exp.get("_features", 0)
+    # the answer's chains that are not loops of the mesh boundary (corners.chain_kinds), not the deck's feature sets
+    return sum(1 for is_loop in chain_kinds(exp) if not is_loop)
 
 
 def chain_edges(chain, closed):
@@ -71,7 +72,6 @@ def check_inp(path, exp):
     per = len(quads[0])
     kind = "quad8" if per == 8 else "quad"
     m = meshio.read(path, file_format="abaqus")
-    exp["_features"] = sum(1 for k in m.point_sets if re.fullmatch(r"feature_\d+", k))
     check("meshio inp: node count", len(m.points) == len(verts), f"{len(m.points)} != {len(verts)}")
     # exact, except numbers whose shortest form is longer than CalculiX's 20 characters (13+ digits then)
     same = m.points.shape == verts.shape
@@ -86,15 +86,27 @@ def check_inp(path, exp):
         check("meshio inp: connectivity == answer quads", np.array_equal(cells[0].data, np.array(quads)))
     check("meshio inp: NSET all", sorted(m.point_sets.get("all", [])) == list(range(len(verts))))
     check("meshio inp: ELSET all", np.array_equal(np.concatenate(m.cell_sets.get("all", [[]])), np.arange(len(quads))))
-    # the corner count: the deck's corner_k sets, which must be numbered 1..n, one node each, and name the
-    # elements at that node (diagnostics.corners may count the corners of another triangulation of the search)
+    # the corners: the input's (from the repository request of the answer's name or else from the answer's
+    # boundary chains, corners.py; neither from this deck nor from diagnostics.corners) are corner_1 ... corner_n,
+    # in input order when they come from the request; every corner_k set is one node and the elements at it, and
+    # any further one a boundary chain vertex
+    n_corners, corner_pts, source, ordered = expected_corners(exp)
     corners = sum(1 for k in m.point_sets if re.fullmatch(r"corner_\d+", k))
+    check(f"meshio inp: at least the {n_corners} corners of {source}", corners >= n_corners,
+          f"{corners} corner_k sets", always=True)
+    nodes = []
     for k in range(1, corners + 1):
         node = m.point_sets.get(f"corner_{k}", np.zeros(0))
         at = {qi for qi, q in enumerate(quads) if len(node) == 1 and int(node[0]) in q[:4]}
         got = set(np.concatenate(m.cell_sets.get(f"corner_{k}", [[]])).astype(int).tolist())
         if not check(f"meshio inp: corner_{k} is one node and the elements at it", len(node) == 1 and got == at and at):
             break
+        nodes.append(int(node[0]))
+    check(f"meshio inp: corner_1 ... corner_{n_corners} at those corners" + (" in input order" if ordered else ""),
+          corners_match(verts.tolist(), nodes[:n_corners], corner_pts, ordered), f"{len(nodes)} nodes")
+    on_chains = {v for c in exp["boundary"] for v in c}
+    check("meshio inp: any further corner_k is a boundary chain vertex",
+          all(v in on_chains for v in nodes[n_corners:]), f"{len(nodes) - n_corners} further")
     want_sets = chain_names(exp) + [f"corner_{k}" for k in range(1, corners + 1)]
     check("meshio inp: NSETs (chains, corners, all)", sorted(m.point_sets) == sorted(want_sets + ["all"]),
           f"{sorted(m.point_sets)}")

@@ -4,8 +4,10 @@
 Usage: python3 tests/clients/check_formats.py OUT.msh OUT.vtu OUT.vtk EXPECT.json
 
 EXPECT.json is the JSON answer of the same request (fields vertices, quads, boundary, steps; optional name,
-diagnostics.algorithm) plus an optional "expect_corners" (the number of input corners). Prints one line per
-check and a closing "N passed, M failed" line; exits 1 on any failure, 2 on bad usage or missing modules.
+diagnostics.algorithm). The input corners the physical points must name come from the repository request of the
+answer's name (tests/data/shapes, tests/data/deform) or else from the answer's boundary chains (corners.py), not
+from the file checked nor from diagnostics.corners. Prints one line per check and a closing "N passed, M failed"
+line; exits 1 on any failure, 2 on bad usage or missing modules.
 
 Requirements:
   pip:    pip install gmsh meshio numpy      (tested with gmsh 4.15.2, meshio 5.3.5, numpy 2.4)
@@ -40,6 +42,7 @@ except ImportError as exc:  # pragma: no cover - environment problem, not a form
     sys.exit(2)
 
 from checks import check, guarded, summary  # noqa: E402 - beside this script
+from corners import corners_match, expected_corners  # noqa: E402 - beside this script
 
 
 def chain_is_closed(name):
@@ -102,13 +105,29 @@ def check_gmsh(path, exp):
 
         g0 = sorted(gmsh.model.getPhysicalGroups(0), key=lambda dt: dt[1])
         names0 = [gmsh.model.getPhysicalName(0, t) for _, t in g0]
-        if "expect_corners" in exp:
-            check("gmsh: dim-0 physical groups == corners", len(g0) == exp["expect_corners"],
-                  f"{len(g0)} != {exp['expect_corners']}")
-        else:
-            print("SKIP gmsh: dim-0 count (no expect_corners)")
+        # the input corners, found without this file (corners.py), are corner_1 ... corner_n, one 1-node point
+        # element (type 15) each, in input order when they come from the request; any further corner_k is one node
+        # on a boundary chain
+        n_corners, corner_pts, source, ordered = expected_corners(exp)
         check("gmsh: dim-0 names", names0 == [f"corner_{i + 1}" for i in range(len(names0))], f"{names0}")
-
+        at = []
+        for _, ptag in g0:
+            nodes = []
+            for ent in gmsh.model.getEntitiesForPhysicalGroup(0, ptag):
+                ptypes, _, pnodes = gmsh.model.mesh.getElements(0, int(ent))
+                nodes += [int(t) - 1 for i, ty in enumerate(ptypes) if ty == 15 for t in pnodes[i]]
+            at.append(nodes)
+        check("gmsh: every corner_k is one node", all(len(n) == 1 and 0 <= n[0] < len(verts) for n in at),
+              f"{[len(n) for n in at]}")
+        check(f"gmsh: at least the {n_corners} corners of {source}", len(g0) >= n_corners,
+              f"{len(g0)} dim-0 groups", always=True)
+        got = [n[0] for n in at[:n_corners] if len(n) == 1 and 0 <= n[0] < len(verts)]
+        check(f"gmsh: corner_1 ... corner_{n_corners} at those corners" + (" in input order" if ordered else ""),
+              corners_match(verts, got, corner_pts, ordered), f"{len(got)} nodes")
+        on_chains = {v for c in boundary for v in c}
+        extra = [n[0] for n in at[n_corners:] if len(n) == 1]
+        check("gmsh: any further corner_k is a boundary chain vertex", all(v in on_chains for v in extra),
+              f"{len(extra)} further")
         views = {gmsh.option.getString(f"View[{i}].Name"): t for i, t in enumerate(gmsh.view.getTags())}
         if check("gmsh: view scaled_jacobian", "scaled_jacobian" in views, f"views {sorted(views)}"):
             _, etags, data, _, ncomp = gmsh.view.getModelData(views["scaled_jacobian"], 0)
