@@ -17,9 +17,8 @@ the step converged at its first attempt (the .sta file), and the reaction force 
 3. large deformation: bumper_block's quadcover mesh (tests/data/deform/bumper_block.json without its steps,
    target_edge_length 0.8), plane strain, *HYPERELASTIC, NEO HOOKE (C10 = 0.5, D1 = 0.2: mu = 1, K = 10),
    *STEP, NLGEOM; bottom edge (y = 0) fixed, the flat top (y = 12) moved down 3.6 (30 % of the height) with u_x = 0.
-   Order 1 and 2 reactions agree within HYPER_ORDER_TOL; both lie within a factor 2 of the homogeneous
-   incompressible plane-strain value |P| = mu (lambda^-3 - lambda) (lambda = 0.7) times the width between the top
-   (8) and the bottom (16) edges (the bonded ends stiffen, compressibility softens).
+   Order 1 and 2 reactions agree within HYPER_ORDER_TOL, both lie between two 1D models of the block, and order 2
+   is within HYPER_REF_TOL of the converged value HYPER_REF (see hyper_bracket and the constants).
 
 The bottom and top node sets are the deck's `outer` node set restricted by coordinate (y = min / y = max) and read
 with meshio; the deck defines no side sets. Prints PASS/FAIL lines and "N passed, M failed"; exits 1 on failure.
@@ -27,7 +26,6 @@ with meshio; the deck defines no side sets. Prints PASS/FAIL lines and "N passed
 
 import json
 import os
-import re
 import shutil
 import subprocess
 import sys
@@ -52,6 +50,57 @@ LINEAR_ORDER_TOL = 0.05
 HYPER_H = 0.8
 HYPER_ORDER_TOL = 0.10
 HYPER_LAMBDA = 0.7
+# The converged top reaction: order 2 at h = 1.6 / 0.8 / 0.5 gives 18.89 / 20.39 / 20.26 (order 1: 14.53 / 19.36 /
+# 19.84), so order 2 at h = 0.8 is within 0.6 % of the finest; 3 % leaves room for another quad layout at h = 0.8
+# and nothing for a mesh whose elements distort the answer.
+HYPER_REF = 20.26
+HYPER_REF_TOL = 0.03
+C10, D1 = 0.5, 0.2
+
+
+def neo_hooke_nominal(lam1):
+    """Compressible plane-strain neo-Hooke (CalculiX: U = C10 (I1bar - 3) + (J - 1)^2 / D1), stretched lam1 along y
+    with the lateral stress zero: the lateral stretch by bisection, then |P_yy| = |sigma_yy| J / lam1."""
+    mu, k = 2 * C10, 2 / D1
+    lam1 = np.asarray(lam1, dtype=float)
+
+    def sigma(l1, l2):
+        j = l1 * l2
+        i1 = l1 * l1 + l2 * l2 + 1
+        c = mu * j ** (-5.0 / 3.0)
+        return c * (l1 * l1 - i1 / 3) + k * (j - 1), c * (l2 * l2 - i1 / 3) + k * (j - 1), j
+
+    lo, hi = np.full_like(lam1, 0.5), np.full_like(lam1, 3.0)
+    for _ in range(80):  # sigma_xx grows with the lateral stretch
+        mid = (lo + hi) / 2
+        pos = sigma(lam1, mid)[1] > 0
+        hi, lo = np.where(pos, mid, hi), np.where(pos, lo, mid)
+    s1, _, j = sigma(lam1, (lo + hi) / 2)
+    return -s1 * j / lam1
+
+
+def hyper_bracket():
+    """The top reaction of the bumper block (16 wide, 8 high, then quarter circles r = 4 up to the flat top 8
+    wide at y = 12) compressed to lambda = 0.7, between two 1D models with the exact homogeneous nominal stress:
+    - low: only the column under the flat top carries the load, its ends free to slide: 8 P(0.7). The real block
+      holds that column and more material, and its ends are bonded, which only stiffens it;
+    - high: every horizontal slice is compressed evenly over its whole width w(y) (16 below y = 8, 8 + 2 sqrt(16 -
+      (y - 8)^2) above), the force F = P(lambda(y)) w(y) the same in each, the shortening 3.6. A slice's
+      outer material under the free quarter circles carries less than that, so this is the stiffer one."""
+    lam = np.linspace(0.3, 0.999, 4000)
+    p = neo_hooke_nominal(lam)  # decreasing in lam
+    y = np.linspace(0.0, 12.0, 2401)
+    w = np.where(y <= 8, 16.0, 8 + 2 * np.sqrt(np.clip(16 - (y - 8) ** 2, 0, None)))
+
+    def shortening(force):
+        lam_y = np.interp(force / w, p[::-1], lam[::-1])
+        return np.trapezoid(1 - lam_y, y)
+
+    lo, hi = 1e-3, float(p[0]) * 8
+    for _ in range(80):
+        mid = (lo + hi) / 2
+        lo, hi = (mid, hi) if shortening(mid) < 12 * (1 - HYPER_LAMBDA) else (lo, mid)
+    return 8 * float(neo_hooke_nominal(HYPER_LAMBDA)), (lo + hi) / 2
 
 
 def check(label, ok, detail=""):
@@ -212,14 +261,15 @@ def main(argv):
         check(f"plate_holes: 0 < reaction < solid plate {solid:.1f}", all(0 < x < solid for x in r.values()))
 
     hr = {order: hyper_case(binary, work, order) for order in (1, 2)}
-    p = 2 * 0.5 * (HYPER_LAMBDA ** -3 - HYPER_LAMBDA)
-    lo, hi = 0.5 * p * 8.0, 2.0 * p * 16.0
-    print(f"     bumper top reactions (order 1, 2): {hr[1]}, {hr[2]}; homogeneous bracket [{lo:.2f}, {hi:.2f}]")
+    lo, hi = hyper_bracket()
+    print(f"     bumper top reactions (order 1, 2): {hr[1]}, {hr[2]}; 1D models [{lo:.2f}, {hi:.2f}]")
     if check("bumper: reactions of both orders", None not in hr.values()):
         check(f"bumper: order 1 and 2 reactions within {HYPER_ORDER_TOL:.0%}",
               abs(hr[1] - hr[2]) <= HYPER_ORDER_TOL * abs(hr[2]), f"{hr[1]:.3f} vs {hr[2]:.3f}")
-        check("bumper: top reaction is compressive (RF_y < 0), |RF_y| within the homogeneous bracket",
+        check(f"bumper: top reaction compressive (RF_y < 0), |RF_y| between the 1D models [{lo:.2f}, {hi:.2f}]",
               all(lo <= -x <= hi for x in hr.values()))
+        check(f"bumper: order 2 |RF_y| within {HYPER_REF_TOL:.0%} of the converged {HYPER_REF}",
+              abs(-hr[2] - HYPER_REF) <= HYPER_REF_TOL * HYPER_REF, f"{-hr[2]:.3f}")
     passed = sum(RESULTS)
     print(f"{passed} passed, {len(RESULTS) - passed} failed ({time.time() - start:.1f} s)")
     return 1 if passed != len(RESULTS) else 0
