@@ -83,7 +83,7 @@ impl Gates {
         if let Some((lo, hi)) = self.density {
             let out: Vec<String> = cases
                 .iter()
-                .filter(|c| !c.graded && !(c.density >= lo && c.density <= hi))
+                .filter(|c| !c.graded && !(lo..=hi).contains(&c.density))
                 .map(|c| format!("{} {:.3}", c.name, c.density))
                 .collect();
             if !out.is_empty() {
