@@ -173,7 +173,7 @@ fn bench_gates_fail_the_run_and_name_the_figure() {
         ("--max-median-irregular", "-1", "--max-median-irregular -1"),
         ("--density", "0.1..0.2", "--density 0.1..0.2: 2 of 2"),
     ] {
-        let o = run(&["bench", d, "--repeat", "1", gate, value]);
+        let o = run(&["bench", d, "--repeat", "1", &format!("{gate}={value}")]);
         assert_eq!(o.status.code(), Some(1), "{gate} {value} fails the run");
         let err = String::from_utf8_lossy(&o.stderr);
         assert!(err.contains(says), "{gate}: {err}");
