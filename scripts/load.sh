@@ -3,12 +3,17 @@
 # (tests/data/shapes, each with its own options; scripts/load.lua).
 #
 #   scripts/load.sh            60 s at concurrency 1x, 4x and 16x the worker count, release binary (README figures)
-#   scripts/load.sh --smoke    10 s at 4x the worker count, the debug binary (CI)
+#   scripts/load.sh --smoke    10 s at 1x and at 4x the worker count, the debug binary (CI)
 #   options: --bin PATH  --duration SECONDS  --workers N  --queue-timeout-ms MS
 #            --algorithm quadcover|tri-split (set in every request; default: each shape's own options)
 #
 # Prints a table and exits non-zero when a requirement fails:
 #   - every answer is 200 or 503, every 503 carries Retry-After, no socket errors or client time-outs;
+#   - while the workers and the queue hold every connection (concurrency <= workers + queue), at least
+#     MIN_OK_FRACTION of the answers are 200 (a 503 there can only be a queue time-out);
+#   - the workers keep their throughput: each run's 200s per second reach MIN_SHARE of the 1x run's while the
+#     queue holds every connection, MIN_SHARE_REFUSING of it beyond (wrk sends a refused request again at once,
+#     and answering those refusals takes the same cores);
 #   - no job started after waiting in the queue past the queue timeout (the service's queue-wait histogram), and
 #     queued requests still waiting at the timeout were answered 503 then;
 #   - (full) RSS after the third run is within 10 % + 20 MiB of RSS after the first (no leak).
@@ -42,7 +47,7 @@ fi
 
 if [ "$mode" = smoke ]; then
   duration=${duration:-10}
-  mults="4"
+  mults="1 4"
   if [ -z "$bin" ]; then
     bin=target/debug/quadmesh
     [ -x "$bin" ] || cargo build --locked --bin quadmesh
@@ -55,6 +60,13 @@ else
     cargo build --release --locked --bin quadmesh
   fi
 fi
+
+# the requirements at the top. Measured on the 2-core machine (wrk on the same cores) with other jobs running
+# (load average 5-7): smoke 4x over 1x 0.87-1.15, no 503; full 4x 0.82 (208 of 209 answers 200), 16x 0.39 (the
+# README's quiet-machine figures: 1.03 and 0.42)
+MIN_OK_FRACTION=0.99
+MIN_SHARE=0.75
+MIN_SHARE_REFUSING=0.25
 
 work=$(mktemp -d)
 python3 - "$work" "$algorithm" <<'PY'
@@ -117,8 +129,8 @@ echo "quadmesh load: $bin, $workers workers, queue $queue, queue timeout $qt_ms 
   "$(wc -l <"$work/bodies") shapes round-robin, algorithm: ${algorithm:-as in each shape file (default quadcover)}"
 echo "RSS at start: $(mib "$(rss_kib)") MiB"
 fail=0
-table="| concurrency | requests | 200/s | 503 | p50 ms | p95 ms | p99 ms | max ms | queue wait mean ms (max ≤) | RSS peak MiB | RSS after MiB |
-|---|---|---|---|---|---|---|---|---|---|---|"
+table="| concurrency | requests | 200/s | 200/s over 1× | 503 | p50 ms | p95 ms | p99 ms | max ms | queue wait mean ms (max ≤) | RSS peak MiB | RSS after MiB |
+|---|---|---|---|---|---|---|---|---|---|---|---|"
 rss_after=()
 for m in $mults; do
   c=$((m * workers))
@@ -161,13 +173,26 @@ PY
   nora=$(get no_retry_after)
   maxms=$(get max_ms)
   rps=$(awk -v n="$ok" -v d="$dur" 'BEGIN { printf "%.2f", n / d }')
+  [ "$m" = 1 ] && rps1=$rps
+  share=$(awk -v r="$rps" -v b="${rps1:-0}" 'BEGIN { printf "%.2f", (b > 0 ? r / b : 0) }')
+  answered=$(awk '$1 == "status" {n += $3} END {print n + 0}' "$work/out")
+  if [ "$c" -le $((workers + queue)) ]; then held=1; floor=$MIN_SHARE; else held=0; floor=$MIN_SHARE_REFUSING; fi
   read -r late qmean qmax < <(queue_wait)
   table+="
-| $m× ($c) | $(get requests) | $rps | $busy | $(get p50_ms) | $(get p95_ms) | $(get p99_ms) | $maxms | $qmean ($qmax) | $(mib "$peak") | $(mib "$after") |"
+| $m× ($c) | $(get requests) | $rps | $share | $busy | $(get p50_ms) | $(get p95_ms) | $(get p99_ms) | $maxms | $qmean ($qmax) | $(mib "$peak") | $(mib "$after") |"
   if [ -n "$others" ]; then echo "FAIL concurrency $c: answers other than 200/503: $others"; fail=1; fi
   if [ "$nora" != 0 ]; then echo "FAIL concurrency $c: $nora answers 503 without Retry-After"; fail=1; fi
   if [ "$sock" != 0 ]; then echo "FAIL concurrency $c: socket errors or time-outs: $(grep socket_errors "$work/out")"; fail=1; fi
-  if [ "$ok" = 0 ]; then echo "FAIL concurrency $c: no request succeeded"; fail=1; fi
+  if [ "$answered" = 0 ]; then echo "FAIL concurrency $c: no answer"; fail=1; fi
+  if [ "$held" = 1 ] && awk -v o="$ok" -v n="$answered" -v f="$MIN_OK_FRACTION" 'BEGIN { exit !(o < f * n) }'; then
+    echo "FAIL concurrency $c (the queue holds every connection): $ok of $answered answers 200, below $MIN_OK_FRACTION"
+    fail=1
+  fi
+  if [ -z "${rps1:-}" ]; then
+    echo "FAIL concurrency $c: the 1x run comes first (its 200s per second are the reference)"; fail=1
+  elif awk -v s="$share" -v f="$floor" 'BEGIN { exit !(s < f) }'; then
+    echo "FAIL concurrency $c: $rps answers 200 a second, $share of the 1x run's $rps1, below $floor"; fail=1
+  fi
   if [ "$late" != 0 ]; then
     echo "FAIL concurrency $c: $late jobs started after waiting past the queue timeout of $qt_ms ms"; fail=1
   fi
