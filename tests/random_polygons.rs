@@ -162,7 +162,7 @@ fn assert_valid_mesh(case: &str, m: &pipeline::Meshed, area: f64, area_tol: f64)
 
 /// Quads' area against the polygon's, relative: quadcover keeps the corners and puts the boundary within 0.05 h
 /// of the loops (it may cut the loop vertices that are no corners), tri-split keeps every loop vertex (measured:
-/// at most 1.53e-3 over the 31 valid cases).
+/// at most 1.41e-3 over the 31 valid cases).
 const AREA_TOL: f64 = 3e-3;
 
 /// Cases of the 96 whose polygon is invalid by `invalid` (measured: 65, almost all a hole crossing the outer loop
