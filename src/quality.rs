@@ -365,6 +365,20 @@ pub fn hausdorff(
     Ok(one(a, b)?.max(one(b, a)?))
 }
 
+/// The shortest edge of any quad (0 without quads).
+fn shortest_edge(verts: &[P2], quads: &[[u32; 4]]) -> f64 {
+    let m = quads
+        .iter()
+        .flat_map(|q| (0..4).map(move |i| (q[i], q[(i + 1) % 4])))
+        .map(|(a, b)| crate::mesh::geom::dist(verts[a as usize], verts[b as usize]))
+        .fold(f64::INFINITY, f64::min);
+    if m.is_finite() {
+        m
+    } else {
+        0.0
+    }
+}
+
 /// Everything but `per_step`: figures at the initial positions, topology, boundary fidelity against the input
 /// boundary segments (closed loops), relative to h.
 pub fn quality(
@@ -390,6 +404,11 @@ pub fn quality(
         irregular_interior: ni,
         irregular_boundary: nb,
         boundary_hausdorff_rel: if h > 0.0 { hd / h } else { 0.0 },
+        min_edge_rel: if h > 0.0 {
+            shortest_edge(verts, quads) / h
+        } else {
+            0.0
+        },
         per_step: None,
         worst_step: None,
     };

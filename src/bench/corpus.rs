@@ -48,8 +48,9 @@ struct Outcome {
     attempt: String,
     /// Wall time by stage over every attempt of the request (the answer's `timings_ms`).
     stage_ms: BTreeMap<String, f64>,
-    /// The answer's `quality.max_edge_ratio`.
+    /// The answer's `quality.max_edge_ratio` and `quality.min_edge_rel`.
     edge_ratio: f64,
+    min_edge_rel: f64,
     /// What the gates read.
     figures: CaseFigures,
 }
@@ -95,6 +96,7 @@ fn mesh_case(path: &Path, deadline: Duration) -> Outcome {
     let mut o = Outcome {
         figures: super::missing_figures(&name),
         edge_ratio: f64::NAN,
+        min_edge_rel: f64::NAN,
         name,
         class: String::new(),
         quads: 0,
@@ -134,6 +136,7 @@ fn mesh_case(path: &Path, deadline: Duration) -> Outcome {
             let q = &a.quality;
             o.figures = super::case_figures(&o.name, &req, a);
             o.edge_ratio = q.figures.max_edge_ratio;
+            o.min_edge_rel = q.min_edge_rel;
             o.quads = q.quads;
             o.sj = q.figures.min_scaled_jacobian;
             o.irregular = q.irregular_interior + q.irregular_boundary;
@@ -418,6 +421,7 @@ fn report(out: &[Outcome], workers: usize, wall: f64) -> String {
         .map(|o| o.figures.density)
         .collect();
     let edge: Vec<f64> = valid.iter().map(|o| o.edge_ratio).collect();
+    let short: Vec<f64> = valid.iter().map(|o| o.min_edge_rel).collect();
     let ms: Vec<f64> = out.iter().map(|o| o.ms).collect();
     let fb_ms: Vec<f64> = out
         .iter()
@@ -442,13 +446,16 @@ fn report(out: &[Outcome], workers: usize, wall: f64) -> String {
     );
     let _ = writeln!(
         s,
-        "valid meshes: quads / (area/h²) median {:.3}, p95 {:.3}, max {:.3}; max edge ratio per mesh median {:.2}, p95 {:.2}, max {:.2}",
+        "valid meshes: quads / (area/h²) median {:.3}, p95 {:.3}, max {:.3}; max edge ratio per mesh median {:.2}, p95 {:.2}, max {:.2}; shortest edge / h median {:.3}, p5 {:.4}, min {:.2e}",
         percentile(&dens, 0.5),
         percentile(&dens, 0.95),
         percentile(&dens, 1.0),
         percentile(&edge, 0.5),
         percentile(&edge, 0.95),
-        percentile(&edge, 1.0)
+        percentile(&edge, 1.0),
+        percentile(&short, 0.5),
+        percentile(&short, 0.05),
+        percentile(&short, 0.0)
     );
     let _ = writeln!(
         s,

@@ -133,6 +133,7 @@ pub fn run(dir: &Path, repeat: usize, gates: &Gates) -> Result<BenchOutcome, Str
     let mut ts = Column::default();
     let mut figures = Vec::new();
     let mut edge_ratio = Vec::new();
+    let mut short = Vec::new();
     for f in &files {
         let body = std::fs::read(f).map_err(|e| format!("{}: {e}", f.display()))?;
         let req: MeshRequest = match pipeline::parse_request(&body) {
@@ -174,6 +175,7 @@ pub fn run(dir: &Path, repeat: usize, gates: &Gates) -> Result<BenchOutcome, Str
                 (parts[0], fallback) = quadcover_part(&last.answer, irr, ms);
                 figures.push(case_figures(&name, &r, &last.answer));
                 edge_ratio.push(last.answer.quality.figures.max_edge_ratio);
+                short.push(last.answer.quality.min_edge_rel);
             } else {
                 parts[1] = baseline_part(&last.answer, irr, ms);
             }
@@ -181,13 +183,18 @@ pub fn run(dir: &Path, repeat: usize, gates: &Gates) -> Result<BenchOutcome, Str
         let _ = writeln!(out, "{name:<20} {} | {} | {fallback}", parts[0], parts[1]);
     }
     write_summary(&mut out, files.len(), &mut qc, &mut ts);
-    write_quadcover_summary(&mut out, &figures, &mut edge_ratio);
+    write_quadcover_summary(&mut out, &figures, &mut edge_ratio, &short);
     let failed = gates.check(&figures);
     Ok(BenchOutcome { text: out, failed })
 }
 
 /// The quadcover figures the gates read: valid meshes on the boundary, density range, edge ratios.
-fn write_quadcover_summary(out: &mut String, figures: &[CaseFigures], edge_ratio: &mut [f64]) {
+fn write_quadcover_summary(
+    out: &mut String,
+    figures: &[CaseFigures],
+    edge_ratio: &mut [f64],
+    short: &[f64],
+) {
     let n = figures.len();
     let on = figures.iter().filter(|c| c.valid).count();
     let mut d: Vec<f64> = figures
@@ -206,9 +213,10 @@ fn write_quadcover_summary(out: &mut String, figures: &[CaseFigures], edge_ratio
     );
     let emax = edge_ratio.iter().copied().fold(f64::NEG_INFINITY, f64::max);
     let emed = median(edge_ratio);
+    let smin = short.iter().copied().fold(f64::INFINITY, f64::min);
     let _ = writeln!(
         out,
-        "quadcover: max edge ratio per mesh: median {emed:.2}, max {emax:.2}"
+        "quadcover: max edge ratio per mesh: median {emed:.2}, max {emax:.2}; shortest edge / h: min {smin:.3}"
     );
 }
 

@@ -63,6 +63,9 @@ pub struct Quality {
     /// Hausdorff distance between the quad boundary and the input boundary, divided by h.
     #[schema(example = 0.0)]
     pub boundary_hausdorff_rel: f64,
+    /// The shortest quad edge divided by h (a collapsed edge shows here while min SJ may stay high).
+    #[schema(example = 0.62)]
+    pub min_edge_rel: f64,
     /// One entry per request step (k = 1..K); absent without steps.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub per_step: Option<Vec<StepQuality>>,
