@@ -159,7 +159,7 @@ async fn a_tiny_deadline_on_the_largest_job_fires() {
 }
 
 /// Deadlines in the middle of each stage of a 160,000-quad job: each must fire (503 `deadline-exceeded` with
-/// `Retry-After`, the detail naming that stage or a later one) and free the slot within deadline + 1 s. Each
+/// `Retry-After`, the detail naming the stage reached) and free the slot within deadline + 1 s. Each
 /// deadline lies at least `MARGIN` of the job's time before its end (from the faster of two full runs, asserted
 /// before the deadline runs), so a 200 would mean the deadline did not fire, not that the job was quick.
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
@@ -228,14 +228,13 @@ async fn a_job_past_its_deadline_frees_its_slot_within_a_second() {
         assert_eq!(status, 503, "deadline {deadline_ms} ms in {stage}: {j}");
         assert_eq!(j["type"], "/problems/deadline-exceeded", "{j}");
         assert!(headers.contains_key("retry-after"));
-        // the stage reached: the deadline's own or a later one (the checks are cooperative)
+        // the detail names the stage reached (this run's stages need not last as long as the full run's: it may be
+        // an earlier or a later one than the deadline's)
         let detail = j["detail"].as_str().unwrap_or("");
-        let reached = STAGES
-            .iter()
-            .position(|s| detail.contains(&format!("'{s}'")));
-        let own = STAGES.iter().position(|s| *s == stage);
         assert!(
-            reached.is_some() && reached >= own,
+            STAGES
+                .iter()
+                .any(|s| detail == format!("the deadline passed during stage '{s}'")),
             "deadline in {stage}: {detail}"
         );
     }
