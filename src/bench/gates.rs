@@ -3,8 +3,6 @@
 //! and the bound; the CLI prints those lines on stderr and exits 1, so CI fails on a regression of quality,
 //! robustness or density instead of printing it.
 
-use super::median;
-
 /// The bounds a bench run must meet; `None` is no gate.
 #[derive(Debug, Clone, Default)]
 pub struct Gates {
@@ -95,6 +93,20 @@ impl Gates {
             }
         }
         failed
+    }
+}
+
+/// The median (NaN for no value); sorts `v`.
+pub fn median(v: &mut [f64]) -> f64 {
+    if v.is_empty() {
+        return f64::NAN;
+    }
+    v.sort_by(f64::total_cmp);
+    let n = v.len();
+    if n % 2 == 1 {
+        v[n / 2]
+    } else {
+        0.5 * (v[n / 2 - 1] + v[n / 2])
     }
 }
 

@@ -11,23 +11,11 @@ pub mod seamless;
 use crate::budget::Budget;
 use crate::pipeline::{self, Limits};
 use crate::request::{Algorithm, MeshRequest};
+pub(crate) use gates::median;
 use gates::{CaseFigures, Gates, ON_BOUNDARY};
 use std::fmt::Write;
 use std::path::Path;
 use std::time::{Duration, Instant};
-
-pub(crate) fn median(v: &mut [f64]) -> f64 {
-    if v.is_empty() {
-        return f64::NAN;
-    }
-    v.sort_by(f64::total_cmp);
-    let n = v.len();
-    if n % 2 == 1 {
-        v[n / 2]
-    } else {
-        0.5 * (v[n / 2 - 1] + v[n / 2])
-    }
-}
 
 /// Meshes `r` `repeat` times: the last answer and the median time in ms, or the first error's detail.
 fn mesh_repeated(r: &MeshRequest, repeat: usize) -> Result<(pipeline::Meshed, f64), String> {

@@ -245,7 +245,9 @@ pub fn finish(
         overlays: None,
         answer,
         chains,
-        corners: q.corners.clone(),
+        // the input corners, in input order (the writers' corner_k); the quad mesh's further corners are the
+        // boundary points quadcover snapped a singularity onto, which no user asked for
+        corners: q.corners[..p.tm.corners.len().min(q.corners.len())].to_vec(),
         scaled_jacobian: sj,
         irregular,
         element: Default::default(),

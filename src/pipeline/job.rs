@@ -2,6 +2,7 @@
 
 use crate::input::curves::BoundaryCurves;
 use crate::io::{Export, NamedChain};
+use crate::request::settings::SERVER_QUAD_CAP;
 use crate::request::{Element, Geometry, MeshSettings, Pt};
 
 /// Server-side limits applied before any work.
@@ -12,9 +13,6 @@ pub struct Limits {
     /// Who set `max_quads`, named in a refusal so the user knows which knob raises it.
     pub max_quads_origin: &'static str,
 }
-
-/// The service's quad cap and the flag that sets it.
-pub const SERVER_QUAD_CAP: &str = "the server's cap, set by `quadmesh serve --max-quads`";
 
 impl Default for Limits {
     fn default() -> Self {

@@ -15,7 +15,8 @@ pub mod strategy;
 pub mod timer;
 
 pub use crate::request::parse_request;
-pub use job::{Job, Limits, Meshed, SERVER_QUAD_CAP};
+pub use crate::request::settings::SERVER_QUAD_CAP;
+pub use job::{Job, Limits, Meshed};
 
 use crate::baseline::tri_split::tri_split;
 use crate::budget::{Budget, Stage};

@@ -11,6 +11,8 @@ pub const DEFAULT_CORNER_ANGLE_DEG: f64 = 30.0;
 pub const DEFAULT_QUADS: f64 = 1000.0;
 /// The seed of the random choices (dipoles) when the request names none.
 pub const DEFAULT_SEED: u64 = 0;
+/// Who sets the service's quad cap, named in a refusal so the user knows which knob raises it.
+pub const SERVER_QUAD_CAP: &str = "the server's cap, set by `quadmesh serve --max-quads`";
 
 /// The resolved options of one request.
 #[derive(Debug, Clone, PartialEq)]
@@ -45,7 +47,7 @@ impl MeshSettings {
     /// Checks the options in a fixed order (size, corner angle, deadline, quad limit) and fills in the defaults;
     /// `server_max_quads` caps `max_quads`.
     pub fn resolve(req: &MeshRequest, server_max_quads: u64) -> Result<MeshSettings> {
-        Self::resolve_capped(req, server_max_quads, crate::pipeline::SERVER_QUAD_CAP)
+        Self::resolve_capped(req, server_max_quads, SERVER_QUAD_CAP)
     }
 
     /// `resolve`, with `cap_origin` naming who set `server_max_quads` (the server's flag, the CLI's).

@@ -92,8 +92,13 @@ def check_inp(path, exp):
     # any further one a boundary chain vertex
     n_corners, corner_pts, source, ordered = expected_corners(exp)
     corners = sum(1 for k in m.point_sets if re.fullmatch(r"corner_\d+", k))
-    check(f"meshio inp: at least the {n_corners} corners of {source}", corners >= n_corners,
-          f"{corners} corner_k sets", always=True)
+    # from the request the corners are exact (no snapped point is a corner_k); from the chains, at least
+    if ordered:
+        check(f"meshio inp: exactly the {n_corners} corners of {source}", corners == n_corners,
+              f"{corners} corner_k sets", always=True)
+    else:
+        check(f"meshio inp: at least the {n_corners} corners of {source}", corners >= n_corners,
+              f"{corners} corner_k sets", always=True)
     nodes = []
     for k in range(1, corners + 1):
         node = m.point_sets.get(f"corner_{k}", np.zeros(0))

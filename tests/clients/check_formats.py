@@ -119,8 +119,13 @@ def check_gmsh(path, exp):
             at.append(nodes)
         check("gmsh: every corner_k is one node", all(len(n) == 1 and 0 <= n[0] < len(verts) for n in at),
               f"{[len(n) for n in at]}")
-        check(f"gmsh: at least the {n_corners} corners of {source}", len(g0) >= n_corners,
-              f"{len(g0)} dim-0 groups", always=True)
+        # from the request the corners are exact (no snapped point is a corner_k); from the chains, at least
+        if ordered:
+            check(f"gmsh: exactly the {n_corners} corners of {source}", len(g0) == n_corners,
+                  f"{len(g0)} dim-0 groups", always=True)
+        else:
+            check(f"gmsh: at least the {n_corners} corners of {source}", len(g0) >= n_corners,
+                  f"{len(g0)} dim-0 groups", always=True)
         got = [n[0] for n in at[:n_corners] if len(n) == 1 and 0 <= n[0] < len(verts)]
         check(f"gmsh: corner_1 ... corner_{n_corners} at those corners" + (" in input order" if ordered else ""),
               corners_match(verts, got, corner_pts, ordered), f"{len(got)} nodes")
