@@ -48,9 +48,6 @@ struct Outcome {
     attempt: String,
     /// Wall time by stage over every attempt of the request (the answer's `timings_ms`).
     stage_ms: BTreeMap<String, f64>,
-    /// The answer's `quality.max_edge_ratio` and `quality.min_edge_rel`.
-    edge_ratio: f64,
-    min_edge_rel: f64,
     /// What the gates read.
     figures: CaseFigures,
 }
@@ -95,8 +92,6 @@ fn mesh_case(path: &Path, deadline: Duration) -> Outcome {
         .unwrap_or_default();
     let mut o = Outcome {
         figures: super::missing_figures(&name),
-        edge_ratio: f64::NAN,
-        min_edge_rel: f64::NAN,
         name,
         class: String::new(),
         quads: 0,
@@ -135,8 +130,6 @@ fn mesh_case(path: &Path, deadline: Duration) -> Outcome {
             let a = &m.answer;
             let q = &a.quality;
             o.figures = super::case_figures(&o.name, &req, a);
-            o.edge_ratio = q.figures.max_edge_ratio;
-            o.min_edge_rel = q.min_edge_rel;
             o.quads = q.quads;
             o.sj = q.figures.min_scaled_jacobian;
             o.irregular = q.irregular_interior + q.irregular_boundary;
@@ -420,8 +413,8 @@ fn report(out: &[Outcome], workers: usize, wall: f64) -> String {
         .filter(|o| !o.figures.graded)
         .map(|o| o.figures.density)
         .collect();
-    let edge: Vec<f64> = valid.iter().map(|o| o.edge_ratio).collect();
-    let short: Vec<f64> = valid.iter().map(|o| o.min_edge_rel).collect();
+    let edge: Vec<f64> = valid.iter().map(|o| o.figures.max_edge_ratio).collect();
+    let short: Vec<f64> = valid.iter().map(|o| o.figures.min_edge_rel).collect();
     let ms: Vec<f64> = out.iter().map(|o| o.ms).collect();
     let fb_ms: Vec<f64> = out
         .iter()

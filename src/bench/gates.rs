@@ -31,6 +31,9 @@ pub struct CaseFigures {
     pub density: f64,
     /// The request asks for local sizes, so its density is above 1 by design and the density gate skips it.
     pub graded: bool,
+    /// `quality.max_edge_ratio` and `quality.min_edge_rel` (reported, not gated); NaN for a case with no mesh.
+    pub max_edge_ratio: f64,
+    pub min_edge_rel: f64,
 }
 
 impl Gates {
@@ -143,6 +146,8 @@ mod tests {
             irregular: irr,
             density,
             graded: false,
+            max_edge_ratio: 1.0,
+            min_edge_rel: 1.0,
         }
     }
 

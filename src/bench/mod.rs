@@ -84,6 +84,8 @@ pub(crate) fn case_figures(
             .as_ref()
             .and_then(|o| o.sizes.as_ref())
             .is_some_and(|s| !s.is_empty()),
+        max_edge_ratio: q.figures.max_edge_ratio,
+        min_edge_rel: q.min_edge_rel,
     }
 }
 
@@ -96,6 +98,8 @@ pub(crate) fn missing_figures(name: &str) -> CaseFigures {
         irregular: f64::NAN,
         density: f64::NAN,
         graded: false,
+        max_edge_ratio: f64::NAN,
+        min_edge_rel: f64::NAN,
     }
 }
 
@@ -120,8 +124,6 @@ pub fn run(dir: &Path, repeat: usize, gates: &Gates) -> Result<BenchOutcome, Str
     let mut qc = Column::default();
     let mut ts = Column::default();
     let mut figures = Vec::new();
-    let mut edge_ratio = Vec::new();
-    let mut short = Vec::new();
     for f in &files {
         let body = std::fs::read(f).map_err(|e| format!("{}: {e}", f.display()))?;
         let req: MeshRequest = match pipeline::parse_request(&body) {
@@ -162,8 +164,6 @@ pub fn run(dir: &Path, repeat: usize, gates: &Gates) -> Result<BenchOutcome, Str
             if k == 0 {
                 (parts[0], fallback) = quadcover_part(&last.answer, irr, ms);
                 figures.push(case_figures(&name, &r, &last.answer));
-                edge_ratio.push(last.answer.quality.figures.max_edge_ratio);
-                short.push(last.answer.quality.min_edge_rel);
             } else {
                 parts[1] = baseline_part(&last.answer, irr, ms);
             }
@@ -171,18 +171,13 @@ pub fn run(dir: &Path, repeat: usize, gates: &Gates) -> Result<BenchOutcome, Str
         let _ = writeln!(out, "{name:<20} {} | {} | {fallback}", parts[0], parts[1]);
     }
     write_summary(&mut out, files.len(), &mut qc, &mut ts);
-    write_quadcover_summary(&mut out, &figures, &mut edge_ratio, &short);
+    write_quadcover_summary(&mut out, &figures);
     let failed = gates.check(&figures);
     Ok(BenchOutcome { text: out, failed })
 }
 
 /// The quadcover figures the gates read: valid meshes on the boundary, density range, edge ratios.
-fn write_quadcover_summary(
-    out: &mut String,
-    figures: &[CaseFigures],
-    edge_ratio: &mut [f64],
-    short: &[f64],
-) {
+fn write_quadcover_summary(out: &mut String, figures: &[CaseFigures]) {
     let n = figures.len();
     let on = figures.iter().filter(|c| c.valid).count();
     let mut d: Vec<f64> = figures
@@ -199,9 +194,19 @@ fn write_quadcover_summary(
         "quadcover: {on} / {n} valid quadcover meshes within {ON_BOUNDARY} h of the boundary; quads / (area/h²) {lo:.3}-{hi:.3} (median {med:.3}, {} cases without options.sizes)",
         d.len()
     );
-    let emax = edge_ratio.iter().copied().fold(f64::NEG_INFINITY, f64::max);
-    let emed = median(edge_ratio);
-    let smin = short.iter().copied().fold(f64::INFINITY, f64::min);
+    // the cases that gave a quadcover answer (a missing one is NaN)
+    let mut edge: Vec<f64> = figures
+        .iter()
+        .map(|c| c.max_edge_ratio)
+        .filter(|x| !x.is_nan())
+        .collect();
+    let emax = edge.iter().copied().fold(f64::NEG_INFINITY, f64::max);
+    let emed = median(&mut edge);
+    let smin = figures
+        .iter()
+        .map(|c| c.min_edge_rel)
+        .filter(|x| !x.is_nan())
+        .fold(f64::INFINITY, f64::min);
     let _ = writeln!(
         out,
         "quadcover: max edge ratio per mesh: median {emed:.2}, max {emax:.2}; shortest edge / h: min {smin:.3}"
