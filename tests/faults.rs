@@ -161,7 +161,8 @@ async fn a_tiny_deadline_on_the_largest_job_fires() {
 /// Deadlines in the middle of each stage of a 160,000-quad job: each must fire (503 `deadline-exceeded` with
 /// `Retry-After`, the detail naming the stage reached) and free the slot within deadline + 1 s. Each
 /// deadline lies at least `MARGIN` of the job's time before its end (from the faster of two full runs, asserted
-/// before the deadline runs), so a 200 would mean the deadline did not fire, not that the job was quick.
+/// before the deadline runs). A 200 fails unless its own stage times show it ended before its deadline (a quicker
+/// run on a shared machine); then the deadline moves earlier and the job runs again.
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn a_job_past_its_deadline_frees_its_slot_within_a_second() {
     const STAGES: [&str; 5] = ["triangulate", "tri_split", "validate", "quality", "render"];
@@ -199,43 +200,76 @@ async fn a_job_past_its_deadline_frees_its_slot_within_a_second() {
             "the deadline {deadline_ms} ms in {stage} leaves only {left:.2} of the job's {total:?}"
         );
     }
-    for (stage, deadline_ms) in deadlines {
-        let pool = st.pool.clone();
-        let t0 = Instant::now();
-        let mut req = job.clone();
-        req["options"]["deadline_ms"] = json!(deadline_ms);
-        let client = tokio::spawn(async move { post(addr, &req).await });
-        assert!(
-            wait_for(Duration::from_secs(10), || pool.running() == 1)
+    for (stage, first_deadline_ms) in deadlines {
+        // A 200 is a failure when the job's own stage times reach its deadline (the deadline passed and did not
+        // fire). A 200 whose stages all ended before the deadline means this run was quicker than the full run (a
+        // shared machine varies): the deadline moves to the middle of the stage in that run's times and the job is
+        // sent again, up to ATTEMPTS times; every attempt that gets a 503 is checked in full.
+        const ATTEMPTS: usize = 4;
+        let mut deadline_ms = first_deadline_ms;
+        let mut fired = false;
+        for attempt in 0..ATTEMPTS {
+            let pool = st.pool.clone();
+            let t0 = Instant::now();
+            let mut req = job.clone();
+            req["options"]["deadline_ms"] = json!(deadline_ms);
+            let client = tokio::spawn(async move { post(addr, &req).await });
+            assert!(
+                wait_for(Duration::from_secs(10), || pool.running() == 1)
+                    .await
+                    .is_some(),
+                "the job never started"
+            );
+            wait_for(Duration::from_secs(30), || pool.running() == 0)
                 .await
-                .is_some(),
-            "the job never started"
-        );
-        wait_for(Duration::from_secs(30), || pool.running() == 0)
-            .await
-            .expect("the slot was never freed");
-        let held = t0.elapsed();
-        let (status, headers, j) = client.await.expect("join");
-        eprintln!(
-            "deadline {deadline_ms} ms (in {stage}) -> slot free {held:?} after the request ({status} {})",
-            j["detail"]
-        );
-        // the deadline counts from the job's start, after the request was sent: this bound is conservative
+                .expect("the slot was never freed");
+            let held = t0.elapsed();
+            let (status, headers, j) = client.await.expect("join");
+            eprintln!(
+                "deadline {deadline_ms} ms (in {stage}, attempt {attempt}) -> slot free {held:?} after the request \
+                 ({status} {})",
+                j["detail"]
+            );
+            // the deadline counts from the job's start, after the request was sent: this bound is conservative
+            assert!(
+                held <= Duration::from_millis(deadline_ms) + Duration::from_secs(1),
+                "deadline {deadline_ms} ms in {stage}: the slot was free only {held:?} after the request"
+            );
+            if status == 200 {
+                let timings = j["timings_ms"].as_object().expect("timings_ms");
+                let spent: f64 = timings.values().filter_map(Value::as_f64).sum();
+                assert!(
+                    spent < deadline_ms as f64,
+                    "deadline {deadline_ms} ms in {stage}: a 200 after {spent:.0} ms of stages: {}",
+                    j["timings_ms"]
+                );
+                let before: f64 = STAGES
+                    .iter()
+                    .take_while(|s| **s != stage)
+                    .filter_map(|s| j["timings_ms"][s].as_f64())
+                    .sum();
+                let own = j["timings_ms"][stage].as_f64().unwrap_or(0.0);
+                deadline_ms = ((before + own / 2.0).min(deadline_ms as f64 * 0.8)).max(1.0) as u64;
+                continue;
+            }
+            assert_eq!(status, 503, "deadline {deadline_ms} ms in {stage}: {j}");
+            assert_eq!(j["type"], "/problems/deadline-exceeded", "{j}");
+            assert!(headers.contains_key("retry-after"));
+            // the detail names the stage reached (this run's stages need not last as long as the full run's: it
+            // may be an earlier or a later one than the deadline's)
+            let detail = j["detail"].as_str().unwrap_or("");
+            assert!(
+                STAGES
+                    .iter()
+                    .any(|s| detail == format!("the deadline passed during stage '{s}'")),
+                "deadline in {stage}: {detail}"
+            );
+            fired = true;
+            break;
+        }
         assert!(
-            held <= Duration::from_millis(deadline_ms) + Duration::from_secs(1),
-            "deadline {deadline_ms} ms in {stage}: the slot was free only {held:?} after the request"
-        );
-        assert_eq!(status, 503, "deadline {deadline_ms} ms in {stage}: {j}");
-        assert_eq!(j["type"], "/problems/deadline-exceeded", "{j}");
-        assert!(headers.contains_key("retry-after"));
-        // the detail names the stage reached (this run's stages need not last as long as the full run's: it may be
-        // an earlier or a later one than the deadline's)
-        let detail = j["detail"].as_str().unwrap_or("");
-        assert!(
-            STAGES
-                .iter()
-                .any(|s| detail == format!("the deadline passed during stage '{s}'")),
-            "deadline in {stage}: {detail}"
+            fired,
+            "a deadline in {stage} never fired in {ATTEMPTS} attempts: each run was quicker than its deadline"
         );
     }
     let (status, _, _) = post(addr, &small_req()).await;
