@@ -13,6 +13,7 @@ pub enum ProblemKind {
     InvalidGeometry,
     InvalidMesh,
     InvalidSteps,
+    InvalidGroups,
     TooLarge,
     Unsupported,
     DeadlineExceeded,
@@ -35,6 +36,7 @@ impl ProblemKind {
             ProblemKind::InvalidGeometry => "invalid-geometry",
             ProblemKind::InvalidMesh => "invalid-mesh",
             ProblemKind::InvalidSteps => "invalid-steps",
+            ProblemKind::InvalidGroups => "invalid-groups",
             ProblemKind::TooLarge => "output-too-large",
             ProblemKind::Unsupported => "unsupported",
             ProblemKind::DeadlineExceeded => "deadline-exceeded",
@@ -59,6 +61,7 @@ impl ProblemKind {
             | ProblemKind::InvalidGeometry
             | ProblemKind::InvalidMesh
             | ProblemKind::InvalidSteps
+            | ProblemKind::InvalidGroups
             | ProblemKind::TooLarge
             | ProblemKind::Unsupported => 422,
             ProblemKind::DeadlineExceeded
@@ -77,6 +80,7 @@ impl ProblemKind {
             ProblemKind::InvalidGeometry => "The polygon geometry is invalid",
             ProblemKind::InvalidMesh => "The input mesh is invalid",
             ProblemKind::InvalidSteps => "The simulation steps are invalid",
+            ProblemKind::InvalidGroups => "The boundary groups are invalid",
             ProblemKind::TooLarge => "The request exceeds a size limit",
             ProblemKind::Unsupported => "The request asks for something not supported",
             ProblemKind::DeadlineExceeded => "The job ran past its deadline",

@@ -27,6 +27,7 @@ pub fn load_shape(path: &Path) -> Result<(PolygonDomain, TriMesh)> {
         outer,
         holes,
         features,
+        ..
     } = &req.geometry
     else {
         return Err(Problem::new(

@@ -1,12 +1,15 @@
 //! Gmsh MSH 4.1 ASCII writer.
 //!
 //! Layout (all tags 1-based):
-//! - physical groups: dim 2 tag 1 "surface"; dim 1 tag j = chain j ("outer", "hole_1", "feature_1", ...);
-//!   dim 0 tag i = corner i ("corner_1", ...);
-//! - entities: point i per corner, curve j per chain, surface 1; each carries the physical tag of the same number;
+//! - physical groups: dim 2 tag 1 "surface"; dim 1 tag j = chain j ("outer", "hole_1", "feature_1", ...), then
+//!   tag C + g per named boundary group g (C chains; `answer.groups`, named as in the request); dim 0 tag i =
+//!   corner i ("corner_1", ...);
+//! - entities: point i per corner, curve j per chain and per group (a group's curve repeats its loop's edges as
+//!   line elements of its own: an element belongs to one entity, and a group is part of a loop), surface 1
+//!   bounded by the loops' curves; each carries the physical tag of the same number;
 //! - nodes: every vertex, in the surface entity, node tag = vertex index + 1, z = 0;
 //! - elements: the quads first (type 3, element tag = quad index + 1), then per chain its edges (type 1, closed
-//!   chains with their closing edge), then per corner a 1-node point (type 15). Order 2: 8-node quads (type 16)
+//!   chains with their closing edge), then per group its edges, then per corner a 1-node point (type 15). Order 2: 8-node quads (type 16)
 //!   and 3-node lines (type 8), mid-side nodes after the corners (every edge of a chain is a quad edge). Quads come first so that readers
 //!   which map `$ElementData` onto the element blocks positionally (meshio) give the scaled Jacobian to the quads;
 //! - `$ElementData` "scaled_jacobian" (time 0): each quad's own value, and for each line / point element the
@@ -67,16 +70,20 @@ pub fn write_msh(e: &Export) -> String {
 
 /// Physical names: the corners, the chains, the surface.
 fn write_physical_names(out: &mut String, e: &Export) {
+    let groups = &e.answer.groups;
     let _ = writeln!(
         out,
         "$PhysicalNames\n{}",
-        1 + e.chains.len() + e.corners.len()
+        1 + e.chains.len() + groups.len() + e.corners.len()
     );
     for (i, _) in e.corners.iter().enumerate() {
         let _ = writeln!(out, "0 {} {}", i + 1, quoted(&format!("corner_{}", i + 1)));
     }
     for (j, c) in e.chains.iter().enumerate() {
         let _ = writeln!(out, "1 {} {}", j + 1, quoted(&c.name));
+    }
+    for (g, group) in groups.iter().enumerate() {
+        let _ = writeln!(out, "1 {} {}", e.chains.len() + g + 1, quoted(&group.name));
     }
     let _ = writeln!(out, "2 1 {}", quoted("surface"));
     out.push_str("$EndPhysicalNames\n");
@@ -86,7 +93,13 @@ fn write_physical_names(out: &mut String, e: &Export) {
 fn write_entities(out: &mut String, e: &Export) {
     let a = e.answer;
     let vert = |v: u32| -> Option<&Pt> { a.vertices.get(v as usize) };
-    let _ = writeln!(out, "$Entities\n{} {} 1 0", e.corners.len(), e.chains.len());
+    let groups = &a.groups;
+    let _ = writeln!(
+        out,
+        "$Entities\n{} {} 1 0",
+        e.corners.len(),
+        e.chains.len() + groups.len()
+    );
     for (i, &v) in e.corners.iter().enumerate() {
         let p = vert(v).copied().unwrap_or([0.0, 0.0]);
         let _ = write!(out, "{} ", i + 1);
@@ -100,6 +113,12 @@ fn write_entities(out: &mut String, e: &Export) {
         let _ = write!(out, "{} ", j + 1);
         push_bbox(out, b);
         let _ = writeln!(out, " 1 {} 0", j + 1);
+    }
+    for (g, group) in groups.iter().enumerate() {
+        let tag = e.chains.len() + g + 1;
+        let _ = write!(out, "{tag} ");
+        push_bbox(out, bbox(group.vertices.iter().filter_map(|&v| vert(v))));
+        let _ = writeln!(out, " 1 {tag} 0");
     }
     out.push_str("1 ");
     push_bbox(out, bbox(&a.vertices));
@@ -142,10 +161,12 @@ struct Elements {
 /// Elements: the quads, then the chains' edges, then the corner points.
 fn write_elements(out: &mut String, e: &Export) -> Elements {
     let a = e.answer;
+    // the chains' curves, then the named groups' (their edges again, on curves of their own)
     let edges: Vec<Vec<[u32; 2]>> = e
         .chains
         .iter()
         .map(|c| chain_edges(&c.vertices, c.closed))
+        .chain(a.groups.iter().map(|g| g.edges.clone()))
         .collect();
     let mut blocks = 0usize;
     let mut count = 0usize;
@@ -417,6 +438,35 @@ mod tests {
             );
             assert_eq!(f[3], "0");
         }
+    }
+
+    #[test]
+    fn groups_are_physical_curves_of_their_own() {
+        let mut a = tiny_answer();
+        a.groups = vec![crate::request::GroupAnswer {
+            name: "bottom".into(),
+            loops: vec![0],
+            edges: vec![[0, 1], [1, 2]],
+            vertices: vec![0, 1, 2],
+        }];
+        let t = write_msh(&tiny_export(&a));
+        let names = &sections(&t, "PhysicalNames")[0];
+        assert_eq!(names[0], "5");
+        assert_eq!(names[4], "1 3 \"bottom\"");
+        let ent = &sections(&t, "Entities")[0];
+        assert_eq!(ent[0], "1 3 1 0");
+        assert_eq!(ent[4], "3 0 0 0 2 0 0 1 3 0");
+        // the surface is bounded by the outer loop only
+        assert_eq!(ent[5], "1 0 0 0 2 1 0 1 1 1 1");
+        let el = &sections(&t, "Elements")[0];
+        // 2 quads + 6 outer + 1 feature + 2 group edges + 1 point
+        assert_eq!(el[0], "5 12 1 12");
+        assert_eq!(el[13..16], ["1 3 1 2", "10 1 2", "11 2 3"]);
+        assert_eq!(el[16..18], ["0 1 15 1", "12 1"]);
+        // the group's lines have scaled Jacobians too (meshio needs every element covered)
+        let ed = &sections(&t, "ElementData")[0];
+        assert_eq!(ed[7], "12");
+        assert_eq!(ed.len(), 8 + 12);
     }
 
     #[test]

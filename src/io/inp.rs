@@ -12,7 +12,10 @@
 //! - per loop `*SURFACE, NAME=<loop>_surf, TYPE=ELEMENT` (each boundary edge as `element, Sf`, face f joining
 //!   the element's nodes f and f+1, so pressure or contact applies directly); per feature two surfaces,
 //!   `<feature>_left_surf` and `<feature>_right_surf`: the faces of the elements to the left and right of the
-//!   feature's direction (first to last input point). Set names are case-insensitive in both programs.
+//!   feature's direction (first to last input point). Set names are case-insensitive in both programs;
+//! - per named boundary group (`answer.groups`, last): `*NSET` of its edges' nodes (mid-side nodes too),
+//!   `*ELSET` of the elements with an edge in it and `*SURFACE, NAME=<group>_surf, TYPE=ELEMENT` of those edges'
+//!   faces, numbered as the loops' surfaces.
 
 use super::Export;
 use std::collections::HashMap;
@@ -211,6 +214,35 @@ fn write_sets_and_surfaces(out: &mut String, e: &Export) {
         let _ = writeln!(out, "*ELSET, ELSET=corner_{}", k + 1);
         push_ids(out, at_vertex.get(&c).cloned().unwrap_or_default());
     }
+    write_groups(out, e, &faces);
+}
+
+/// The named boundary groups (`answer.groups`): node set (the group's `vertices`, mid-side nodes included),
+/// element set and element-face surface `<name>_surf`, faces numbered as the loops' surfaces are. A group without
+/// edges (none the request can make) writes no surface: an empty `*SURFACE` is an error in CalculiX.
+fn write_groups(out: &mut String, e: &Export, faces: &HashMap<(u32, u32), Vec<(u32, u8)>>) {
+    for g in &e.answer.groups {
+        let name = label(&g.name);
+        let mut sides: Vec<(u32, u8)> = g
+            .edges
+            .iter()
+            .filter_map(|&[u, v]| faces.get(&(u.min(v), u.max(v))))
+            .flatten()
+            .copied()
+            .collect();
+        sides.sort_unstable();
+        sides.dedup();
+        let _ = writeln!(out, "*NSET, NSET={name}");
+        push_ids(out, g.vertices.iter().copied());
+        let _ = writeln!(out, "*ELSET, ELSET={name}");
+        push_ids(out, sides.iter().map(|s| s.0));
+        if !sides.is_empty() {
+            let _ = writeln!(out, "*SURFACE, NAME={name}_surf, TYPE=ELEMENT");
+            for (qi, f) in sides {
+                let _ = writeln!(out, "{}, S{}", qi + 1, f + 1);
+            }
+        }
+    }
 }
 
 #[cfg(test)]
@@ -287,6 +319,39 @@ mod tests {
         let outer = block(&t, "*NSET, NSET=outer");
         assert_eq!(outer.len(), 8);
         assert!(outer.iter().all(|l| l.split(", ").count() <= 10));
+    }
+
+    #[test]
+    fn groups_are_sets_and_surfaces() {
+        let mut a = tiny_answer();
+        // outer loop 0-1-2-5-4-3: the bottom edges 0-1 (element 1, S1) and 1-2 (element 2, S1), the top 5-4 (2, S3)
+        a.groups = vec![
+            crate::request::GroupAnswer {
+                name: "bottom".into(),
+                loops: vec![0],
+                edges: vec![[0, 1], [1, 2]],
+                vertices: vec![0, 1, 2],
+            },
+            crate::request::GroupAnswer {
+                name: "Top_right".into(),
+                loops: vec![0],
+                edges: vec![[5, 4]],
+                vertices: vec![4, 5],
+            },
+        ];
+        let t = write_inp(&tiny_export(&a));
+        assert_eq!(block(&t, "*NSET, NSET=bottom"), ["1, 2, 3"]);
+        assert_eq!(block(&t, "*ELSET, ELSET=bottom"), ["1, 2"]);
+        assert_eq!(
+            block(&t, "*SURFACE, NAME=bottom_surf, TYPE=ELEMENT"),
+            ["1, S1", "2, S1"]
+        );
+        assert_eq!(block(&t, "*NSET, NSET=Top_right"), ["5, 6"]);
+        assert_eq!(block(&t, "*ELSET, ELSET=Top_right"), ["2"]);
+        assert_eq!(
+            block(&t, "*SURFACE, NAME=Top_right_surf, TYPE=ELEMENT"),
+            ["2, S3"]
+        );
     }
 
     #[test]

@@ -148,6 +148,7 @@ pub(crate) mod testutil {
             vertices,
             quads,
             boundary,
+            groups: Vec::new(),
             steps,
             timings_ms: Default::default(),
             mid_nodes: Vec::new(),

@@ -232,6 +232,8 @@ pub fn finish(
         vertices: q.verts.iter().map(|&v| t.to_user(v)).collect(),
         quads: q.quads.clone(),
         boundary,
+        // filled in by the driver once the mesh is final (`groups::attach`, after order 2's mid-side nodes)
+        groups: Vec::new(),
         steps: steps
             .iter()
             .map(|s| s.iter().map(|&v| t.to_user(v)).collect())

@@ -4,9 +4,12 @@
 //! (`input::dxf`, flattened for the h the mesh will use; its exact curves ride along in the `Job` for order 2's
 //! boundary nodes, `second_order`), runs the quadcover search (`strategy`) when quadcover is
 //! asked for, and otherwise — or when the search found no valid mesh — the tri-split baseline, whose answer says
-//! why (`diagnostics.fallback_reason`). Every returned mesh has passed `finish::validate_quads`.
+//! why (`diagnostics.fallback_reason`). Every returned mesh has passed `finish::validate_quads`. Named boundary
+//! groups (`geometry.groups`, checked before any meshing; a drawing's layers) are mapped onto the final mesh's
+//! boundary edges last (`groups`), so they never change a mesh.
 
 pub mod finish;
+pub mod groups;
 pub mod job;
 pub mod prepare;
 pub mod second_order;
@@ -42,6 +45,15 @@ pub fn mesh_with(
     overlays: bool,
 ) -> Result<Meshed> {
     let settings = MeshSettings::resolve_capped(req, limits.max_quads, limits.max_quads_origin)?;
+    if let Geometry::Polygon {
+        outer,
+        holes,
+        groups,
+        ..
+    } = &req.geometry
+    {
+        crate::request::groups::check_polygon_groups(groups, outer, holes)?;
+    }
     let drawing = from_dxf(req, &settings, limits)?;
     let job = Job {
         name: req.name.clone(),
@@ -71,6 +83,10 @@ fn run(job: &Job<'_>, budget: &Budget) -> Result<Meshed> {
         Ending::Fallback(f) => baseline(job, *f, timer, budget)?,
     };
     fem_extras(&mut m, job.settings, job.curves)?;
+    // after order 2: the groups list their edges' mid-side nodes
+    if let Geometry::Polygon { groups, .. } = job.geometry {
+        groups::attach(&mut m, groups);
+    }
     Ok(m)
 }
 
@@ -140,6 +156,7 @@ fn from_dxf(
         outer: s.outer.clone(),
         holes: s.holes.clone(),
         features: Vec::new(),
+        groups: s.groups.clone(),
     };
     Ok(Some((s, g)))
 }

@@ -95,6 +95,7 @@ pub fn prepare(
             outer,
             holes,
             features,
+            ..
         } => {
             let n = domain::polygon_point_count(outer, holes, features);
             check_vertex_count(n, limits, "/geometry")?;

@@ -40,7 +40,7 @@ use std::collections::HashMap;
 /// follow the polyline (a vertex was located on another part of it): its node stays on the chord.
 const MAX_ARC_OVER_CHORD: f64 = 3.0;
 /// A vertex within this fraction of h of an input segment is located on it (the search stops there).
-const ON_POLYLINE_REL: f64 = 1e-6;
+pub(super) const ON_POLYLINE_REL: f64 = 1e-6;
 /// Offsets below this fraction of the edge length count as straight.
 const STRAIGHT_REL: f64 = 1e-12;
 
@@ -107,15 +107,15 @@ fn min_rel_det(p: &[Pt; 8]) -> f64 {
     }
 }
 
-/// An input polyline with its cumulative arc lengths.
-struct Polyline<'a> {
+/// An input polyline with its cumulative arc lengths (also the groups' locator, `groups`).
+pub(super) struct Polyline<'a> {
     pts: &'a [Pt],
     closed: bool,
     cum: Vec<f64>,
 }
 
 impl<'a> Polyline<'a> {
-    fn new(pts: &'a [Pt], closed: bool) -> Self {
+    pub(super) fn new(pts: &'a [Pt], closed: bool) -> Self {
         let n = pts.len();
         let segs = if closed { n } else { n.saturating_sub(1) };
         let mut cum = vec![0.0];
@@ -128,7 +128,7 @@ impl<'a> Polyline<'a> {
     fn segments(&self) -> usize {
         self.cum.len() - 1
     }
-    fn length(&self) -> f64 {
+    pub(super) fn length(&self) -> f64 {
         self.cum.last().copied().unwrap_or(0.0)
     }
     /// Distance from p to segment i and the arc length of the nearest point.
@@ -150,7 +150,7 @@ impl<'a> Polyline<'a> {
     }
     /// Arc length of p's nearest point, searching outwards from segment `hint`; stops at the first segment
     /// within `tol`. Returns (arc length, segment).
-    fn locate(&self, p: Pt, hint: usize, tol: f64) -> Option<(f64, usize)> {
+    pub(super) fn locate(&self, p: Pt, hint: usize, tol: f64) -> Option<(f64, usize)> {
         let m = self.segments();
         if m == 0 {
             return None;
@@ -184,7 +184,7 @@ impl<'a> Polyline<'a> {
         }
     }
     /// The segment holding arc length s (wrapped) and the fraction along it.
-    fn position(&self, s: f64) -> (usize, f64) {
+    pub(super) fn position(&self, s: f64) -> (usize, f64) {
         self.position_in(self.wrap(s), 0, self.segments())
     }
     /// The segment among `first..last` holding arc length s (not wrapped: s is clamped to those segments) and

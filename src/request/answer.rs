@@ -122,6 +122,23 @@ pub struct Diagnostics {
     pub second_order: Option<SecondOrderDiagnostics>,
 }
 
+/// A named boundary group of the mesh: the quad edges on its input edges.
+#[derive(Debug, Clone, Serialize, Deserialize, ToSchema, PartialEq, Eq)]
+pub struct GroupAnswer {
+    /// The group's name (a DXF layer's as sanitised, see docs/api.md).
+    #[schema(example = "top")]
+    pub name: String,
+    /// The loops its edges lie on (0: outer, k: hole k); one for a request's group, any for a DXF layer.
+    #[schema(example = json!([0]))]
+    pub loops: Vec<usize>,
+    /// Its quad edges as vertex pairs `[a, b]` in the direction of the loop's `boundary` chain, in chain order.
+    #[schema(value_type = Vec<[u32; 2]>, example = json!([[2, 3]]))]
+    pub edges: Vec<[u32; 2]>,
+    /// The vertices of those edges, ascending; with order 2 also their mid-side nodes (the `inp` node set).
+    #[schema(example = json!([2, 3]))]
+    pub vertices: Vec<u32>,
+}
+
 /// The meshing answer (JSON format).
 #[derive(Debug, Clone, Serialize, Deserialize, ToSchema)]
 pub struct MeshAnswer {
@@ -137,6 +154,10 @@ pub struct MeshAnswer {
     /// vertex not repeated), then for each feature the open chain.
     #[schema(example = json!([[0, 1, 2, 3]]))]
     pub boundary: Vec<Vec<u32>>,
+    /// The named boundary groups (`geometry.groups`, or a DXF drawing's layers), in request order (DXF: by layer
+    /// name); empty without groups.
+    #[serde(default)]
+    pub groups: Vec<GroupAnswer>,
     /// One entry per request step: every quad vertex's position at that step.
     #[schema(value_type = Vec<Vec<[f64; 2]>>, example = json!([]))]
     pub steps: Vec<Vec<Pt>>,

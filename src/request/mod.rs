@@ -1,8 +1,9 @@
 //! The API's data: what a client sends (`types`), what it gets back (`answer`, `diagnostics`), how a body is read
-//! (`parse`) and the one resolved set of options with every default (`settings`).
+//! (`parse`), the rules of named boundary groups (`groups`) and the one resolved set of options with every default (`settings`).
 
 pub mod answer;
 pub mod diagnostics;
+pub mod groups;
 pub mod parse;
 pub mod settings;
 pub mod sizes;

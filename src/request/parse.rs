@@ -1,7 +1,7 @@
 //! A request body to a `MeshRequest`: JSON syntax errors are 400, schema errors 422 with a JSON pointer to the
 //! offending field.
 
-use super::types::{MeshRequest, Pt};
+use super::types::{BoundaryGroup, MeshRequest, Pt};
 use crate::problem::{Problem, ProblemKind, Result};
 
 /// Parses a JSON request body. Syntax errors (including numbers out of range and nesting too deep) are 400;
@@ -50,6 +50,8 @@ fn locate_geometry_error(body: &[u8]) -> Option<(String, String)> {
         holes: Vec<Vec<Pt>>,
         #[serde(default)]
         features: Vec<Vec<Pt>>,
+        #[serde(default)]
+        groups: Vec<BoundaryGroup>,
     }
     #[derive(serde::Deserialize)]
     #[serde(deny_unknown_fields)]

@@ -38,6 +38,10 @@ pub enum Geometry {
         #[serde(default)]
         #[schema(value_type = Vec<Vec<[f64; 2]>>, example = json!([]))]
         features: Vec<Vec<Pt>>,
+        /// Named boundary groups: sets of input edges of one loop each, written as node, element and surface sets.
+        #[serde(default)]
+        #[schema(example = json!([{"name": "top", "loop": 0, "edges": [2]}, {"name": "bore", "loop": 1, "edges": [0, 1, 2, 3]}]))]
+        groups: Vec<BoundaryGroup>,
     },
     /// A triangle mesh; `features` are edges `[i, j]` kept as quad-mesh edges.
     Triangles {
@@ -216,6 +220,26 @@ impl Element {
             (Element::Axisymmetric, true) => "CAX8",
         }
     }
+}
+
+/// A named boundary group: input edges of one loop. Edge e joins vertex e to vertex e + 1 (the last one to vertex
+/// 0) of the loop as the request lists it (a repeated closing point dropped). The mesh edges on those input edges
+/// become the node set, element set and surface `<name>_surf` of the `inp` deck, a physical curve of the MSH file
+/// and an entry of the answer's `groups`.
+#[derive(Debug, Clone, Deserialize, Serialize, ToSchema, PartialEq, Eq)]
+#[serde(deny_unknown_fields)]
+pub struct BoundaryGroup {
+    /// An Abaqus set name: a letter, then letters, digits or `_`, at most 70 characters; not `all`, `surface`,
+    /// `outer`, `hole_<n>…`, `feature_<n>…`, `corner_<n>…` nor ending in `_surf`; unique without regard to case.
+    #[schema(example = "top")]
+    pub name: String,
+    /// 0: the outer loop; k: hole k (holes in request order).
+    #[serde(rename = "loop")]
+    #[schema(example = 0)]
+    pub loop_index: usize,
+    /// The loop's input edges in the group (at least one).
+    #[schema(example = json!([2]))]
+    pub edges: Vec<usize>,
 }
 
 /// A local size: within `radius` of a point (`at`) or of an input curve (`curve`, named as in the answer's

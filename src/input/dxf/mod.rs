@@ -10,6 +10,8 @@
 //! (`SAGITTA_REL`), turning at most `MAX_TURN_DEG` or half the corner angle. Every entity end stays a polyline
 //! vertex, so the pipeline's corner rule sees the drawing's real turn where entities meet: a tangent join turns by
 //! half a chord's angle, a sharp one by its angle.
+//! Every layer holding entities of the chosen region's loops becomes a named boundary group of the polyline
+//! segments flattened from them (`DxfSection::groups`, named by `request::groups::layer_group_names`).
 //! Each loop's curved pieces are kept beside its polyline (`DxfSection::curves`, `input::curves`): the run of
 //! vertices each curve was flattened into and the curve parameter at each, for placing order 2's boundary nodes on
 //! the exact curve; adjacent arcs of one circle are one piece there.
@@ -27,6 +29,8 @@ mod tests;
 use crate::input::curves::BoundaryCurves;
 use crate::mesh::geom::{self, P2};
 use crate::problem::{Problem, ProblemKind, Result};
+use crate::request::groups::layer_group_names;
+use crate::request::BoundaryGroup;
 use curve::Tol;
 use loops::{FineLoop, Gap, Region};
 use read::{Piece, Read};
@@ -79,6 +83,8 @@ pub struct DxfSection {
     pub h: f64,
     /// Per loop (outer, then the holes in order) its curved pieces and their parameters at its vertices.
     pub curves: BoundaryCurves,
+    /// Each layer that holds entities of the section's loops as a boundary group of its segments (`layer_groups`).
+    pub groups: Vec<BoundaryGroup>,
 }
 
 /// The section of a DXF drawing: parse, read, assemble, nest, choose, flatten.
@@ -152,7 +158,12 @@ pub fn section(content: &str, choice: &Choice<'_>) -> Result<DxfSection> {
         loops::flatten_loop(&loops[i], &pieces, &tol, &mut budget)
             .map(|mut f| {
                 f.curves.merge_cocircular(COCIRCULAR_REL * extent);
-                (f.points, f.curves)
+                let layers: Vec<&str> = f
+                    .piece_of
+                    .iter()
+                    .map(|&p| read.sources[pieces[p].source].layer.as_str())
+                    .collect();
+                (f.points, f.curves, layers)
             })
             .map_err(|_| {
                 too_many(
@@ -162,22 +173,49 @@ pub fn section(content: &str, choice: &Choice<'_>) -> Result<DxfSection> {
                 )
             })
     };
-    let (outer, outer_curves) = flat(r.outer)?;
+    let (outer, outer_curves, outer_layers) = flat(r.outer)?;
     let mut curves = BoundaryCurves {
         loops: vec![outer_curves],
     };
+    let mut layers = vec![outer_layers];
     let mut holes = Vec::with_capacity(r.holes.len());
     for &i in &r.holes {
-        let (points, c) = flat(i)?;
+        let (points, c, l) = flat(i)?;
         holes.push(points);
         curves.loops.push(c);
+        layers.push(l);
     }
     Ok(DxfSection {
         outer,
         holes,
         h,
         curves,
+        groups: layer_groups(&layers),
     })
+}
+
+/// The section's layers as boundary groups: `segment_layers[k][e]` is the layer of the entity that loop k's
+/// segment e (vertex e to e + 1) was flattened from. One entry per layer and loop, layers in the order of their
+/// names, named by `request::groups::layer_group_names` (valid, unique set names).
+fn layer_groups(segment_layers: &[Vec<&str>]) -> Vec<BoundaryGroup> {
+    let mut distinct: Vec<&str> = segment_layers.iter().flatten().copied().collect();
+    distinct.sort_unstable();
+    distinct.dedup();
+    let names = layer_group_names(&distinct.iter().map(|l| l.to_string()).collect::<Vec<_>>());
+    let mut groups = Vec::new();
+    for (layer, name) in distinct.iter().zip(names) {
+        for (k, segs) in segment_layers.iter().enumerate() {
+            let edges: Vec<usize> = (0..segs.len()).filter(|&e| segs[e] == *layer).collect();
+            if !edges.is_empty() {
+                groups.push(BoundaryGroup {
+                    name: name.clone(),
+                    loop_index: k,
+                    edges,
+                });
+            }
+        }
+    }
+    groups
 }
 
 /// The drawing, or a 422 naming the parser's reason. The parser is third-party code on untrusted text: a panic in

@@ -441,6 +441,7 @@ fn polygon_problems_move_to_the_content() {
         holes: vec![vec![[0.5, 0.2], [0.6, 0.2], [0.6, 0.3]]],
         h: 0.1,
         curves: Default::default(),
+        groups: Vec::new(),
     };
     let p = Problem::at(ProblemKind::InvalidGeometry, "/geometry/holes/0/1", "x");
     let q = relocate(p, &s);
