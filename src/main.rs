@@ -90,6 +90,34 @@ struct MeshArgs {
     layers: String,
 }
 
+/// `quadmesh loop`'s arguments.
+#[derive(clap::Args)]
+struct LoopArgs {
+    /// The request file (a polygon request: the POST /quadmesh body).
+    request: PathBuf,
+    /// The CalculiX / Abaqus analysis deck: it `*INCLUDE`s mesh.inp and names the mesh's sets.
+    #[arg(long)]
+    analysis: PathBuf,
+    /// Output directory: iter_0, iter_1, ..., report.json, final_worst.svg.
+    #[arg(long)]
+    out: PathBuf,
+    /// Every converged increment must keep its quads' min scaled Jacobian at least this.
+    #[arg(long, default_value_t = 0.3, allow_negative_numbers = true)]
+    min_sj: f64,
+    /// Iterations at most (the first mesh included).
+    #[arg(long, default_value_t = 4)]
+    max_iterations: usize,
+    /// The solver command, run as `CMD -i analysis` in each iteration's directory.
+    #[arg(long, default_value = "ccx")]
+    solver: String,
+    /// A solver run past this many seconds is stopped (a failed iteration).
+    #[arg(long, default_value_t = 1800)]
+    solver_timeout: u64,
+    /// Converged increments handed to the next mesh as steps, at most.
+    #[arg(long, default_value_t = 8)]
+    max_steps: usize,
+}
+
 #[derive(Subcommand)]
 enum Cmd {
     /// Run the HTTP service (POST /quadmesh, GET /openapi.json, /healthz, /readyz, /metrics).
@@ -127,6 +155,11 @@ enum Cmd {
     /// Every option flag overrides the request file's `options` field of the same name. Exit code 0 on success,
     /// 2 on bad input (the problem JSON on stderr), 1 on any other failure.
     Mesh(MeshArgs),
+    /// The simulation loop: mesh, run the solver on the analysis deck, re-mesh from the converged increments'
+    /// geometries until every increment keeps min SJ >= --min-sj (DIR/iter_k/, DIR/report.json).
+    ///
+    /// Exit code 0 when an iteration passed, 1 when none did (or the machine failed), 2 on bad input.
+    Loop(LoopArgs),
     /// Print the OpenAPI spec.
     Openapi {
         /// Write to this file instead of stdout.
@@ -244,6 +277,7 @@ fn main() -> ExitCode {
             }
         }
         Cmd::Mesh(args) => mesh_file(&args),
+        Cmd::Loop(args) => sim_loop(&args),
         Cmd::Openapi { out } => {
             let s = service::openapi_json();
             match out {
@@ -569,6 +603,88 @@ fn mesh_file(a: &MeshArgs) -> ExitCode {
             .unwrap_or_default()
     );
     ExitCode::SUCCESS
+}
+
+/// `quadmesh loop`: the library's loop, a progress line per iteration on stderr.
+fn sim_loop(a: &LoopArgs) -> ExitCode {
+    use quadmesh::simloop::{self, LoopError, LoopSettings};
+    let read = |p: &std::path::Path| std::fs::read(p).map_err(|e| format!("{}: {e}", p.display()));
+    let (req, deck) = match (read(&a.request), read(&a.analysis)) {
+        (Ok(r), Ok(d)) => (r, d),
+        (Err(e), _) | (_, Err(e)) => {
+            eprintln!("quadmesh loop: {e}");
+            return ExitCode::from(2);
+        }
+    };
+    let req = match pipeline::parse_request(&req) {
+        Ok(r) => r,
+        Err(p) => {
+            eprintln!(
+                "{}",
+                serde_json::to_string_pretty(&p.body()).unwrap_or_else(|_| p.to_string())
+            );
+            return ExitCode::from(2);
+        }
+    };
+    let deck = String::from_utf8_lossy(&deck);
+    let deck_dir = a
+        .analysis
+        .parent()
+        .filter(|p| !p.as_os_str().is_empty())
+        .map_or_else(|| PathBuf::from("."), std::path::Path::to_path_buf);
+    let deck_dir = std::fs::canonicalize(&deck_dir).unwrap_or(deck_dir);
+    let s = LoopSettings {
+        min_sj: a.min_sj,
+        max_iterations: a.max_iterations,
+        solver: a.solver.clone(),
+        solver_timeout: Duration::from_secs(a.solver_timeout),
+        max_steps: a.max_steps,
+        ..LoopSettings::default()
+    };
+    let mut progress = |it: &simloop::IterationReport| {
+        eprintln!(
+            "{}: {} quads ({}), {} steps; solver {}, load {:.3}, {} increments, worst min SJ {} at {}; {} ({:.1} s)",
+            it.dir,
+            it.quads,
+            it.algorithm,
+            it.mesh_steps,
+            if it.solver_finished { "finished" } else { "stopped" },
+            it.fraction,
+            it.increments,
+            it.worst_sj.map_or("-".into(), |w| format!("{w:.3}")),
+            it.worst_increment.map_or("-".into(), |i| i.to_string()),
+            if it.passed { "PASS" } else { "fail" },
+            it.seconds
+        );
+    };
+    match simloop::run(&req, &deck, &deck_dir, &a.out, &s, &mut progress) {
+        Ok(r) => {
+            eprintln!(
+                "quadmesh loop: {} after {} iteration(s), {:.1} s; {}",
+                if r.completed {
+                    "completed"
+                } else {
+                    "not completed"
+                },
+                r.iterations.len(),
+                r.seconds,
+                a.out.join("report.json").display()
+            );
+            if r.completed {
+                ExitCode::SUCCESS
+            } else {
+                ExitCode::FAILURE
+            }
+        }
+        Err(LoopError::Input(e)) => {
+            eprintln!("quadmesh loop: {e}");
+            ExitCode::from(2)
+        }
+        Err(LoopError::Io(e)) => {
+            eprintln!("quadmesh loop: {e}");
+            ExitCode::FAILURE
+        }
+    }
 }
 
 fn health(listen: &str) -> ExitCode {
