@@ -54,7 +54,8 @@ fn locate_edges(verts: &[Pt], chain: &NamedChain, h: f64) -> Vec<LocatedEdge> {
         })
         .collect();
     let n = chain.vertices.len();
-    if n < 3 || !(len > 0.0) {
+    // a NaN length (non-finite input) counts as empty
+    if n < 3 || len.is_nan() || len <= 0.0 {
         return Vec::new();
     }
     (0..n)

@@ -230,7 +230,8 @@ impl Element {
 #[serde(deny_unknown_fields)]
 pub struct BoundaryGroup {
     /// An Abaqus set name: a letter, then letters, digits or `_`, at most 70 characters; not `all`, `surface`,
-    /// `outer`, `hole_<n>…`, `feature_<n>…`, `corner_<n>…` nor ending in `_surf`; unique without regard to case.
+    /// `outer`, `outer_surf`, `hole_<n>…`, `feature_<n>…` or `corner_<n>…`; unique without regard to case, and not
+    /// another group's name followed by `_surf`.
     #[schema(example = "top")]
     pub name: String,
     /// 0: the outer loop; k: hole k (holes in request order).
