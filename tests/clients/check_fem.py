@@ -5,7 +5,8 @@ Gauss points), an order-2 .vtu with meshio (quad8 cells).
 
 Usage: python3 tests/clients/check_fem.py ANSWER.json FILE.inp|FILE.msh|FILE.vtu ...
 
-ANSWER.json is the JSON answer of the same request (quads with 4 or 8 indices). Prints one line per check and a
+ANSWER.json is the JSON answer of the same request (quads with 4 or 8 indices; its `groups`, when listed, must be
+node sets, element sets and surfaces `<name>_surf` of the deck). Prints one line per check and a
 closing "N passed, M failed" line; exits 1 on any failure, 2 on bad usage or missing modules.
 
 Reader quirk: meshio 5.3 knows CPS4 and S8R but not the plane-strain / axisymmetric names (CPE4, CPE8, CAX4,
@@ -112,10 +113,11 @@ def check_inp(path, exp):
     on_chains = {v for c in exp["boundary"] for v in c}
     check("meshio inp: any further corner_k is a boundary chain vertex",
           all(v in on_chains for v in nodes[n_corners:]), f"{len(nodes) - n_corners} further")
-    want_sets = chain_names(exp) + [f"corner_{k}" for k in range(1, corners + 1)]
-    check("meshio inp: NSETs (chains, corners, all)", sorted(m.point_sets) == sorted(want_sets + ["all"]),
+    groups = exp.get("groups") or []
+    want_sets = chain_names(exp) + [f"corner_{k}" for k in range(1, corners + 1)] + [g["name"] for g in groups]
+    check("meshio inp: NSETs (chains, corners, groups, all)", sorted(m.point_sets) == sorted(want_sets + ["all"]),
           f"{sorted(m.point_sets)}")
-    check("meshio inp: ELSETs (chains, corners, all)", sorted(m.cell_sets) == sorted(want_sets + ["all"]),
+    check("meshio inp: ELSETs (chains, corners, groups, all)", sorted(m.cell_sets) == sorted(want_sets + ["all"]),
           f"{sorted(m.cell_sets)}")
     # each chain's node set: its vertices (and with order 2 the mid-side nodes of its edges)
     faces = {}
@@ -147,6 +149,33 @@ def check_inp(path, exp):
         want_faces = {(min(u, v), max(u, v)) for u, v in edges}
         check(f"deck: *SURFACE {'/'.join(names)} faces = the chain's edges", got_faces == want_faces,
               f"{len(got_faces)} vs {len(want_faces)}")
+    # each named boundary group: its nodes (with order 2 its edges' mid-side nodes), the elements with an edge in
+    # it, and the faces of its surface <name>_surf, all from the answer's group edges
+    loop_edges = {(min(u, v), max(u, v)) for c, name in zip(exp["boundary"], chain_names(exp))
+                  if not name.startswith("feature_") for u, v in chain_edges(c, True)}
+    for g in groups:
+        name, edges = g["name"], [tuple(e) for e in g["edges"]]
+        keys = {(min(u, v), max(u, v)) for u, v in edges}
+        check(f"answer: group {name} has edges, all on boundary loops", bool(keys) and keys <= loop_edges)
+        want = {v for e in edges for v in e}
+        if per == 8:
+            for k in keys:
+                qi, f = faces[k][0]
+                want.add(quads[qi][4 + f])
+        check(f"answer: group {name} vertices = its edges' nodes", set(g["vertices"]) == want)
+        check(f"meshio inp: NSET {name} = the group's nodes", set(m.point_sets.get(name, []).tolist()) == want,
+              f"{len(m.point_sets.get(name, []))} vs {len(want)}")
+        elems = {qi for k in keys for qi, _ in faces.get(k, [])}
+        got = set(np.concatenate(m.cell_sets.get(name, [[]])).astype(int).tolist())
+        check(f"meshio inp: ELSET {name} = the elements with a group edge", got == elems,
+              f"{len(got)} vs {len(elems)}")
+        got_faces = set()
+        for e, f in surf.get(f"{name}_surf", []):
+            q = quads[e - 1]
+            u, v = q[f - 1], q[f % 4]
+            got_faces.add((min(u, v), max(u, v)))
+        check(f"deck: *SURFACE {name}_surf faces = the group's edges", got_faces == keys,
+              f"{len(got_faces)} vs {len(keys)}")
 
 
 def check_msh2(path, exp):

@@ -4,7 +4,8 @@
 Usage: python3 tests/clients/check_formats.py OUT.msh OUT.vtu OUT.vtk EXPECT.json
 
 EXPECT.json is the JSON answer of the same request (fields vertices, quads, boundary, steps; optional name,
-diagnostics.algorithm). The input corners the physical points must name come from the repository request of the
+diagnostics.algorithm, groups: each named boundary group must be a physical curve of its own holding exactly its
+edges, for gmsh and for meshio). The input corners the physical points must name come from the repository request of the
 answer's name (tests/data/shapes, tests/data/deform) or else from the answer's boundary chains (corners.py), not
 from the file checked nor from diagnostics.corners. Prints one line per check and a closing "N passed, M failed"
 line; exits 1 on any failure, 2 on bad usage or missing modules.
@@ -86,12 +87,18 @@ def check_gmsh(path, exp):
         check("gmsh: dim-2 name", [gmsh.model.getPhysicalName(2, t) for _, t in g2] == ["surface"])
 
         g1 = sorted(gmsh.model.getPhysicalGroups(1), key=lambda dt: dt[1])
-        check("gmsh: dim-1 physical groups == len(boundary)", len(g1) == len(boundary), f"{len(g1)} != {len(boundary)}")
+        # the chains' physical curves, then one per named boundary group (the answer's groups, in order)
+        groups = exp.get("groups") or []
+        check("gmsh: dim-1 physical groups == len(boundary) + len(groups)", len(g1) == len(boundary) + len(groups),
+              f"{len(g1)} != {len(boundary)} + {len(groups)}")
         names1 = [gmsh.model.getPhysicalName(1, t) for _, t in g1]
         pattern = re.compile(r"^(outer|hole_\d+|feature_\d+)$")
-        check("gmsh: dim-1 names", all(pattern.match(n) for n in names1) and len(set(names1)) == len(names1)
+        chain_names1 = names1[:len(boundary)]
+        check("gmsh: dim-1 names", all(pattern.match(n) for n in chain_names1)
+              and len(set(chain_names1)) == len(chain_names1)
               and (not names1 or names1[0] == "outer"), f"{names1}")
-        for (_, ptag), name, chain in zip(g1, names1, boundary):
+
+        def curve_edges(ptag):
             edges = []
             for ent in gmsh.model.getEntitiesForPhysicalGroup(1, ptag):
                 ltypes, _, lnodes = gmsh.model.mesh.getElements(1, int(ent))
@@ -99,9 +106,24 @@ def check_gmsh(path, exp):
                     if t == 1:
                         n = np.asarray(lnodes[i], dtype=np.int64) - 1
                         edges += [tuple(e) for e in n.reshape(-1, 2).tolist()]
+            return edges
+
+        for (_, ptag), name, chain in zip(g1, names1, boundary):
+            edges = curve_edges(ptag)
             want = chain_edges(chain, chain_is_closed(name))
             check(f"gmsh: curve '{name}' edges follow its boundary chain", edges == want,
                   f"{len(edges)} edges vs {len(want)} expected")
+        if groups:
+            check("gmsh: group curve names (after the chains, in answer order)",
+                  names1[len(boundary):] == [g["name"] for g in groups], f"{names1[len(boundary):]}")
+            loop_edges = {frozenset(e) for c in boundary for e in chain_edges(c, True)}
+            for (_, ptag), g in zip(g1[len(boundary):], groups):
+                edges = curve_edges(ptag)
+                want = [tuple(e) for e in g["edges"]]
+                check(f"gmsh: group '{g['name']}' curve = its edges", edges == want,
+                      f"{len(edges)} edges vs {len(want)} expected")
+                check(f"gmsh: group '{g['name']}' edges are boundary loop edges",
+                      bool(want) and all(frozenset(e) in loop_edges for e in want))
 
         g0 = sorted(gmsh.model.getPhysicalGroups(0), key=lambda dt: dt[1])
         names0 = [gmsh.model.getPhysicalName(0, t) for _, t in g0]
@@ -192,6 +214,23 @@ def check_meshio(path, fmt, exp):
                 d = np.asarray(m.point_data[key])
                 want_d = np.array(step, dtype=float).reshape(-1, 2) - verts
                 check(f"meshio {fmt}: {key} exact", d.shape == (len(verts), 3) and np.array_equal(d[:, :2], want_d))
+    groups = exp.get("groups") or []
+    if fmt == "gmsh" and groups:
+        # meshio: each group is a named dim-1 physical tag whose line cells are exactly its edges
+        phys = m.cell_data.get("gmsh:physical")
+        for g in groups:
+            tag_dim = m.field_data.get(g["name"])
+            ok_name = tag_dim is not None and int(tag_dim[1]) == 1
+            if not check(f"meshio {fmt}: group '{g['name']}' is a dim-1 physical name", ok_name,
+                         f"{sorted(m.field_data)}"):
+                continue
+            got = []
+            for i, c in enumerate(m.cells):
+                if c.type == "line" and phys is not None:
+                    got += [tuple(e) for e in np.asarray(c.data)[np.asarray(phys[i]) == int(tag_dim[0])].tolist()]
+            want = [tuple(e) for e in g["edges"]]
+            check(f"meshio {fmt}: group '{g['name']}' line cells = its edges", got == want,
+                  f"{len(got)} vs {len(want)}")
     sj = m.cell_data.get("scaled_jacobian")
     if check(f"meshio {fmt}: cell data scaled_jacobian", sj is not None, f"{sorted(m.cell_data)}"):
         blocks = [np.asarray(sj[i]) for i, c in enumerate(m.cells) if c.type == "quad"]
