@@ -100,6 +100,13 @@ fn a_failed_iteration_hands_its_increments_to_the_next_mesh_as_steps() {
         "{r}"
     );
     assert_eq!(its[1]["mesh_steps"], 4);
+    // the final mesh is the better of the two, not the last
+    let w = |i: usize| its[i]["worst_sj"].as_f64().unwrap_or(f64::NAN);
+    assert_eq!(
+        r["final"],
+        if w(1) > w(0) { "iter_1" } else { "iter_0" },
+        "{r}"
+    );
     // the exit code follows the report
     let completed = r["completed"] == true;
     assert_eq!(completed, its[1]["passed"] == true);

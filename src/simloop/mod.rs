@@ -88,7 +88,9 @@ pub struct IterationReport {
 #[derive(Debug, Clone, Serialize)]
 pub struct LoopReport {
     pub completed: bool,
-    /// The directory of the last iteration that produced a mesh.
+    /// The best iteration: the one that passed, else the one that got furthest (load fraction, then worst min
+    /// SJ). Re-meshing is not monotone (a mesh for nearly the same geometries can come out worse), so the answer
+    /// is the best mesh seen, not the last.
     #[serde(rename = "final")]
     pub final_dir: Option<String>,
     pub min_sj: f64,
@@ -256,7 +258,7 @@ pub fn run(
     // every simulated geometry known so far, by iteration
     let mut known: Vec<Vec<Geometry2>> = Vec::new();
     let mut steps: Vec<Geometry2> = Vec::new();
-    let mut last: Option<(Meshed, Option<Worst>)> = None;
+    let mut best: Option<(Score, Meshed, Option<Worst>)> = None;
     for k in 0..s.max_iterations {
         let ti = Instant::now();
         let name = format!("iter_{k}");
@@ -309,14 +311,17 @@ pub fn run(
         };
         progress(&it);
         report.iterations.push(it);
-        report.final_dir = Some(name);
         let worst = worst_increment.map(|i| Worst {
             increment: i + 1,
             verts: deformed(&m.answer.vertices, &sol.incs[i].u),
             time: sol.incs[i].time,
         });
         let geoms = simulated(&m, &sol, &lists, loops, deck.total_time);
-        last = Some((m, worst));
+        let score = (passed, sol.fraction, worst_sj.unwrap_or(f64::NEG_INFINITY));
+        if best.as_ref().is_none_or(|(b, ..)| better(score, *b)) {
+            report.final_dir = Some(name);
+            best = Some((score, m, worst));
+        }
         if passed {
             report.completed = true;
             break;
@@ -332,7 +337,7 @@ pub fn run(
         known.push(geoms);
         steps = spread(&load_path(&known), s.max_steps);
     }
-    if let Some((m, Some(w))) = &last {
+    if let Some((_, m, Some(w))) = &best {
         let file = "final_worst.svg";
         let p = out.join(file);
         std::fs::write(&p, worst_svg(m, w)).map_err(io_err(&p))?;
@@ -343,6 +348,20 @@ pub fn run(
     let text = serde_json::to_string_pretty(&report).map_err(|e| LoopError::Io(e.to_string()))?;
     std::fs::write(&p, text + "\n").map_err(io_err(&p))?;
     Ok(report)
+}
+
+/// An iteration's (passed, load fraction, worst min SJ).
+type Score = (bool, f64, f64);
+
+/// Whether an iteration's score beats another's, in that order.
+fn better(a: Score, b: Score) -> bool {
+    if a.0 != b.0 {
+        return a.0;
+    }
+    if (a.1 - b.1).abs() > 1e-9 {
+        return a.1 > b.1;
+    }
+    a.2 > b.2
 }
 
 fn failed_mesh(name: &str, steps: usize, why: &str, t: Instant) -> IterationReport {
@@ -490,6 +509,14 @@ mod tests {
         let known = vec![vec![g(0.2), g(0.4), g(0.7)], vec![g(0.1), g(0.5)]];
         let f: Vec<f64> = load_path(&known).iter().map(|g| g.fraction).collect();
         assert_eq!(f, [0.1, 0.5, 0.7]);
+    }
+
+    #[test]
+    fn the_best_iteration_passed_else_got_furthest_else_kept_the_best_quads() {
+        assert!(better((true, 1.0, 0.31), (false, 1.0, 0.9)));
+        assert!(better((false, 0.8, -0.5), (false, 0.6, 0.9)));
+        assert!(better((false, 1.0, 0.42), (false, 1.0, 0.33)));
+        assert!(!better((false, 1.0, 0.30), (false, 1.0, 0.42)));
     }
 
     #[test]
