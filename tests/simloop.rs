@@ -82,9 +82,12 @@ fn a_gentle_load_passes_at_the_first_mesh() {
     assert_eq!(r["svg"], "final_worst.svg");
 }
 
+/// The stand-in solver writes 7 significant digits (ccx's `.dat` format), displacements up to 20 here.
+const DAT_TOL: f64 = 2e-5;
+
 /// The harsh field is affine: the harmonic extension of the transferred boundary motion reproduces it exactly,
-/// so the second mesh's steps are its vertices moved by t (4 y, 0) at t = 0.25 ... 1, which checks the transfer
-/// from the solution to the request's points end to end.
+/// and so does the simulated field the interior follows: the second mesh's steps are its vertices moved by
+/// t (4 y, 0) at t = 0.25 ... 1, which checks the transfer from the solution to the next mesh end to end.
 #[test]
 fn a_failed_iteration_hands_its_increments_to_the_next_mesh_as_steps() {
     let d = work("harsh");
@@ -131,7 +134,7 @@ fn a_failed_iteration_hands_its_increments_to_the_next_mesh_as_steps() {
                 s[1].as_f64().unwrap_or(f64::NAN),
             );
             assert!(
-                (sx - (x + t * 4.0 * y)).abs() < 1e-6 && (sy - y).abs() < 1e-6,
+                (sx - (x + t * 4.0 * y)).abs() < DAT_TOL && (sy - y).abs() < DAT_TOL,
                 "step {k}: ({x}, {y}) -> ({sx}, {sy})"
             );
         }

@@ -39,6 +39,49 @@ pub fn check_steps(steps: &[Vec<Pt>], n: usize, t: &Transform) -> Result<Vec<Vec
 /// What `diagnostics.steps_motion` says for polygon input with steps.
 pub const HARMONIC_MOTION: &str = "harmonic: the steps move the polygon's points; boundary and feature vertices of the triangulation follow their input segment linearly, interior vertices by a P1 Laplace solve per step with those Dirichlet values (one factorisation)";
 
+/// Places the interior (free) vertices of `tm` at each step where `m` says they are, keeping the boundary and
+/// feature vertices of `steps` (the harmonic extension's Dirichlet values). A step where the field leaves a
+/// vertex without a value or would invert a triangle keeps its harmonic positions, so every step stays a valid
+/// (orientation-preserving) geometry of the triangulation.
+pub fn follow_motion(
+    d: &PolygonDomain,
+    tm: &TriMesh,
+    steps: &mut [Vec<P2>],
+    m: &dyn crate::multi::motion::Motion,
+) {
+    let segs = input_segments(d);
+    let fix = dirichlet_vertices(d, tm, &segs);
+    for (k, step) in steps.iter_mut().enumerate() {
+        let mut moved = step.clone();
+        let mut ok = true;
+        for v in 0..tm.n_verts() {
+            if !matches!(fix[v], Fix::Free) {
+                continue;
+            }
+            match m.at(k, d.transform.to_user(tm.verts[v])) {
+                Some(q) if q[0].is_finite() && q[1].is_finite() => {
+                    moved[v] = d.transform.to_internal(q);
+                }
+                _ => {
+                    ok = false;
+                    break;
+                }
+            }
+        }
+        ok = ok
+            && tm.tris.iter().all(|t| {
+                geom::orient(
+                    moved[t[0] as usize],
+                    moved[t[1] as usize],
+                    moved[t[2] as usize],
+                ) > 0.0
+            });
+        if ok {
+            *step = moved;
+        }
+    }
+}
+
 /// Dirichlet vertices: (segment end a, end b, parameter s) or an input point; Free vertices are the unknowns.
 #[derive(Clone, Copy)]
 enum Fix {

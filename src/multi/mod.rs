@@ -5,6 +5,7 @@
 
 pub mod counts;
 pub mod models;
+pub mod motion;
 pub mod steps;
 
 use crate::mesh::geom::P2;

@@ -62,4 +62,6 @@ pub struct Job<'a> {
     pub overlays: bool,
     /// The exact curves the polygon's loops were flattened from (DXF input), for order 2's boundary nodes.
     pub curves: Option<&'a BoundaryCurves>,
+    /// The interior motion of the steps when a simulation knows it (the loop); None: harmonic.
+    pub motion: Option<&'a dyn crate::multi::motion::Motion>,
 }

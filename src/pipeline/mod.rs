@@ -44,6 +44,26 @@ pub fn mesh_with(
     budget: &Budget,
     overlays: bool,
 ) -> Result<Meshed> {
+    mesh_job(req, limits, budget, overlays, None)
+}
+
+/// `mesh` for a polygon request whose steps' interior motion is known (`multi::motion`): the simulation loop.
+pub fn mesh_moving(
+    req: &MeshRequest,
+    limits: &Limits,
+    budget: &Budget,
+    motion: &dyn crate::multi::motion::Motion,
+) -> Result<Meshed> {
+    mesh_job(req, limits, budget, false, Some(motion))
+}
+
+fn mesh_job(
+    req: &MeshRequest,
+    limits: &Limits,
+    budget: &Budget,
+    overlays: bool,
+    motion: Option<&dyn crate::multi::motion::Motion>,
+) -> Result<Meshed> {
     let settings = MeshSettings::resolve_capped(req, limits.max_quads, limits.max_quads_origin)?;
     if let Geometry::Polygon {
         outer,
@@ -63,6 +83,7 @@ pub fn mesh_with(
         limits,
         overlays,
         curves: drawing.as_ref().map(|d| &d.0.curves),
+        motion,
     };
     // the polygon's problems point into fields a DXF request does not have
     run(&job, budget).map_err(|p| match &drawing {

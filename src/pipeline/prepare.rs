@@ -163,9 +163,13 @@ fn prepare_polygon(
         Purpose::TriSplit => h_tri,
     };
     let tm = triangulate(d, h_tri, h_interior, h, &size, true, budget)?;
-    let steps = crate::input::steps::harmonic_steps(d, &tm, &steps_pts)?;
-    let steps_motion =
+    let mut steps = crate::input::steps::harmonic_steps(d, &tm, &steps_pts)?;
+    let mut steps_motion =
         (!steps.is_empty()).then(|| crate::input::steps::HARMONIC_MOTION.to_string());
+    if let Some(m) = job.motion.filter(|m| m.steps() == steps.len()) {
+        crate::input::steps::follow_motion(d, &tm, &mut steps, m);
+        steps_motion = Some(crate::multi::motion::FIELD_MOTION.to_string());
+    }
     let mut input_boundary = Vec::new();
     for ring in &d.rings {
         for i in 0..ring.len() {

@@ -16,6 +16,7 @@
 
 pub mod ccx;
 pub mod deck;
+pub mod field;
 pub mod transfer;
 
 use crate::budget::Budget;
@@ -27,6 +28,7 @@ use crate::quality::scaled_jacobians;
 use crate::request::{Geometry, MeshRequest, StepsMode};
 use serde::Serialize;
 use std::path::Path;
+use std::sync::Arc;
 use std::time::{Duration, Instant};
 
 /// The loop's parameters; `Default` is the CLI's defaults.
@@ -142,11 +144,13 @@ fn request_points(req: &MeshRequest) -> Result<(Vec<Vec<P2>>, usize), LoopError>
     }
 }
 
-/// A simulated geometry: the request's points at one converged increment, and its load fraction.
+/// A simulated geometry: the request's points at one converged increment, its load fraction, and the simulated
+/// mesh with its displacement there (the interior motion the next mesh follows).
 #[derive(Debug, Clone)]
 struct Geometry2 {
     fraction: f64,
     points: Vec<[f64; 2]>,
+    field: Option<(Arc<field::MeshField>, Arc<Vec<P2>>)>,
 }
 
 /// The min scaled Jacobian of the deformed quads at each increment.
@@ -189,6 +193,27 @@ fn mesh_request(req: &MeshRequest, steps: &[Geometry2]) -> MeshRequest {
         r.options = Some(o);
     }
     r
+}
+
+/// The mesh of an iteration: the request, or the request with the simulated geometries as steps whose interior
+/// follows the simulated displacement fields.
+fn mesh_for(
+    req: &MeshRequest,
+    steps: &[Geometry2],
+    limits: &Limits,
+    budget: &Budget,
+) -> crate::problem::Result<Meshed> {
+    let r = mesh_request(req, steps);
+    let fields: Option<Vec<_>> = steps
+        .iter()
+        .map(|g| g.field.as_ref().map(|(f, u)| (f.clone(), u.to_vec())))
+        .collect();
+    match fields {
+        Some(f) if !f.is_empty() => {
+            pipeline::mesh_moving(&r, limits, budget, &field::SimulatedMotion { steps: f })
+        }
+        _ => pipeline::mesh(&r, limits, budget),
+    }
 }
 
 /// What one solver run gave: the judged increments and the geometries for the next mesh.
@@ -264,11 +289,7 @@ pub fn run(
         let name = format!("iter_{k}");
         let dir = out.join(&name);
         std::fs::create_dir_all(&dir).map_err(io_err(&dir))?;
-        let m = match pipeline::mesh(
-            &mesh_request(req, &steps),
-            &limits,
-            &Budget::new(s.mesh_deadline),
-        ) {
+        let m = match mesh_for(req, &steps, &limits, &Budget::new(s.mesh_deadline)) {
             Ok(m) => m,
             Err(p) if k == 0 => {
                 let body =
@@ -410,6 +431,7 @@ fn simulated(
     total: f64,
 ) -> Vec<Geometry2> {
     let refs: Vec<&[P2]> = lists.iter().map(Vec::as_slice).collect();
+    let mesh_field = Arc::new(field::MeshField::new(&m.answer.vertices, &m.answer.quads));
     sol.incs
         .iter()
         .filter_map(|inc| {
@@ -429,6 +451,7 @@ fn simulated(
             Some(Geometry2 {
                 fraction: inc.time / total,
                 points,
+                field: Some((mesh_field.clone(), Arc::new(inc.u.clone()))),
             })
         })
         .collect()
@@ -501,6 +524,7 @@ mod tests {
         Geometry2 {
             fraction: f,
             points: vec![[f, 0.0]],
+            field: None,
         }
     }
 
