@@ -183,7 +183,7 @@ fn bad_input_exits_2_and_says_why() {
         (
             r#"{"geometry": {"type": "triangles", "vertices": [[0,0],[1,0],[0,1]], "triangles": [[0,1,2]]}}"#,
             DECK,
-            "polygon request",
+            "polygon or DXF request",
         ),
         (
             r#"{"geometry": {"type": "polygon", "outer": [[0,0],[1,0]]}}"#,
@@ -199,4 +199,31 @@ fn bad_input_exits_2_and_says_why() {
         assert_eq!(o.status.code(), Some(2), "{want}: {err}");
         assert!(err.contains(want), "want {want:?} in {err}");
     }
+}
+
+/// A DXF request: the loop meshes its region's polygon (its layers as groups) at every iteration.
+#[test]
+fn a_dxf_request_loops_on_its_flattened_polygon() {
+    let d = work("dxf");
+    let dxf = std::fs::read_to_string(
+        Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/data/dxf/small_r13.dxf"),
+    )
+    .expect("dxf fixture");
+    let req = serde_json::json!({"name": "pad", "geometry": {"type": "dxf", "content": dxf, "layer": "FOOT_PRINT",
+        "region": 0}});
+    std::fs::write(d.join("request.json"), req.to_string()).expect("request");
+    let o = run_loop(&d, "harsh", &["--max-iterations", "2"]);
+    let err = String::from_utf8_lossy(&o.stderr);
+    let r = json(&d.join("out/report.json"));
+    assert_eq!(r["iterations"].as_array().map(Vec::len), Some(2), "{err}");
+    assert_eq!(r["iterations"][1]["mesh_steps"], 4, "{r}");
+    let m0 = json(&d.join("out/iter_0/mesh.json"));
+    let m1 = json(&d.join("out/iter_1/mesh.json"));
+    assert!(
+        m0["groups"].as_array().is_some_and(|g| !g.is_empty()),
+        "the layer groups: {}",
+        m0["groups"]
+    );
+    assert_eq!(m0["groups"][0]["name"], m1["groups"][0]["name"]);
+    assert_eq!(m1["steps"].as_array().map(Vec::len), Some(4));
 }

@@ -142,6 +142,18 @@ fn fem_extras(
 }
 
 /// A DXF drawing as the polygon of its chosen region, flattened for the h the mesh will use (None: not DXF).
+/// The request with a DXF drawing replaced by the polygon of its chosen region (flattened for the request's h,
+/// its layers as groups); any other request as it is. The simulation loop meshes that polygon at every
+/// iteration, so that its steps (positions of the polygon's points) keep one vertex order.
+pub fn as_polygon(req: &MeshRequest, limits: &Limits) -> Result<MeshRequest> {
+    let settings = MeshSettings::resolve_capped(req, limits.max_quads, limits.max_quads_origin)?;
+    let mut r = req.clone();
+    if let Some((_, g)) = from_dxf(req, &settings, limits)? {
+        r.geometry = g;
+    }
+    Ok(r)
+}
+
 fn from_dxf(
     req: &MeshRequest,
     settings: &MeshSettings,

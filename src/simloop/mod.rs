@@ -137,8 +137,8 @@ fn request_points(req: &MeshRequest) -> Result<(Vec<Vec<P2>>, usize), LoopError>
             Ok((lists, loops))
         }
         _ => Err(LoopError::Input(
-            "the loop re-meshes a polygon request (geometry.type \"polygon\"): the simulated geometries are \
-             given as positions of its points"
+            "the loop re-meshes a polygon or DXF request (geometry.type \"polygon\" or \"dxf\"): the \
+             simulated geometries are given as positions of the section's points"
                 .into(),
         )),
     }
@@ -263,6 +263,13 @@ pub fn run(
     progress: &mut dyn FnMut(&IterationReport),
 ) -> Result<LoopReport, LoopError> {
     let t0 = Instant::now();
+    let limits = Limits::default();
+    let input_problem = |p: crate::problem::Problem| {
+        LoopError::Input(serde_json::to_string_pretty(&p.body()).unwrap_or_else(|_| p.to_string()))
+    };
+    // a DXF drawing becomes its region's polygon once, so every iteration's steps keep its point order
+    let polygon = pipeline::as_polygon(req, &limits).map_err(input_problem)?;
+    let req = &polygon;
     let (lists, loops) = request_points(req)?;
     let deck = deck::prepare(deck_text, deck_dir).map_err(|e| LoopError::Input(e.to_string()))?;
     if !(s.min_sj > -1.0 && s.min_sj <= 1.0) || s.max_iterations == 0 {
@@ -271,7 +278,6 @@ pub fn run(
         ));
     }
     std::fs::create_dir_all(out).map_err(io_err(out))?;
-    let limits = Limits::default();
     let mut report = LoopReport {
         completed: false,
         final_dir: None,
