@@ -217,6 +217,7 @@ fn a_dxf_request_loops_on_its_flattened_polygon() {
     let r = json(&d.join("out/report.json"));
     assert_eq!(r["iterations"].as_array().map(Vec::len), Some(2), "{err}");
     assert_eq!(r["iterations"][1]["mesh_steps"], 4, "{r}");
+    // the harsh shear's mesh need not be worth solving; its files are written either way
     let m0 = json(&d.join("out/iter_0/mesh.json"));
     let m1 = json(&d.join("out/iter_1/mesh.json"));
     assert!(
@@ -226,4 +227,56 @@ fn a_dxf_request_loops_on_its_flattened_polygon() {
     );
     assert_eq!(m0["groups"][0]["name"], m1["groups"][0]["name"]);
     assert_eq!(m1["steps"].as_array().map(Vec::len), Some(4));
+}
+
+/// A run whose section passes through itself (a deck without self-contact) is not a pass, whatever its quads.
+#[test]
+fn an_increment_whose_boundary_crosses_itself_fails_the_iteration() {
+    let d = work("fold");
+    let o = run_loop(&d, "fold", &["--max-iterations", "1", "--min-sj", "-0.99"]);
+    assert_eq!(
+        o.status.code(),
+        Some(1),
+        "{}",
+        String::from_utf8_lossy(&o.stderr)
+    );
+    let r = json(&d.join("out/report.json"));
+    let it = &r["iterations"][0];
+    assert_eq!(it["self_crossing_increment"], 2, "{it}");
+    assert_eq!(it["passed"], false);
+    assert!(
+        it["message"]
+            .as_str()
+            .unwrap_or("")
+            .contains("crosses itself from increment 2"),
+        "{it}"
+    );
+    // the gentle field never folds the strip
+    let g = work("nofold");
+    let _ = run_loop(&g, "gentle", &[]);
+    assert!(json(&g.join("out/report.json"))["iterations"][0]["self_crossing_increment"].is_null());
+}
+
+/// A re-mesh that starts below --min-sj before any load cannot pass: it is written but not solved.
+#[test]
+fn a_new_mesh_below_the_bar_before_any_load_is_not_solved() {
+    let d = work("bar");
+    let o = run_loop(&d, "harsh", &["--max-iterations", "3", "--min-sj", "0.95"]);
+    assert_eq!(o.status.code(), Some(1));
+    let r = json(&d.join("out/report.json"));
+    let its = r["iterations"].as_array().expect("iterations");
+    // the first mesh (a grid, min SJ 1.0) is solved; the one built for the sheared steps starts at about 0.36
+    assert_eq!(its[0]["increments"], 4, "{r}");
+    assert_eq!(its.len(), 2, "{r}");
+    assert_eq!(its[1]["increments"], 0);
+    assert!(
+        its[1]["message"]
+            .as_str()
+            .unwrap_or("")
+            .contains("before any load: not solved"),
+        "{r}"
+    );
+    assert!(
+        d.join("out/iter_1/mesh.json").is_file() && !d.join("out/iter_1/analysis.dat").exists()
+    );
 }

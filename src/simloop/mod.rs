@@ -17,6 +17,7 @@
 pub mod ccx;
 pub mod deck;
 pub mod field;
+pub mod judge;
 pub mod transfer;
 
 use crate::budget::Budget;
@@ -26,6 +27,7 @@ use crate::mesh::geom::P2;
 use crate::pipeline::{self, Limits, Meshed};
 use crate::quality::scaled_jacobians;
 use crate::request::{Geometry, MeshRequest, StepsMode};
+use judge::deformed;
 use serde::Serialize;
 use std::path::Path;
 use std::sync::Arc;
@@ -78,6 +80,10 @@ pub struct IterationReport {
     pub worst_sj: Option<f64>,
     /// The increment (1-based) where it is lowest.
     pub worst_increment: Option<usize>,
+    /// The first increment (1-based) whose deformed boundary crosses itself: the rubber passed through itself
+    /// (the deck models no self-contact there). Such an iteration does not pass, and only the increments
+    /// before it shape the next mesh.
+    pub self_crossing_increment: Option<usize>,
     /// Steps (simulated geometries) the mesh was built for; 0 for the first mesh.
     pub mesh_steps: usize,
     pub passed: bool,
@@ -153,24 +159,28 @@ struct Geometry2 {
     field: Option<(Arc<field::MeshField>, Arc<Vec<P2>>)>,
 }
 
-/// The min scaled Jacobian of the deformed quads at each increment.
-fn judge(m: &Meshed, incs: &[ccx::Increment]) -> Vec<f64> {
-    incs.iter()
-        .map(|inc| {
-            let v = deformed(&m.answer.vertices, &inc.u);
-            scaled_jacobians(&v, &m.answer.quads)
-                .into_iter()
-                .fold(f64::INFINITY, f64::min)
-        })
-        .collect()
-}
-
-fn deformed(verts: &[P2], u: &[P2]) -> Vec<P2> {
-    verts
+/// The min scaled Jacobian of the deformed quads at each increment, and the first increment whose deformed
+/// boundary crosses itself (None: none does).
+fn judge_all(m: &Meshed, incs: &[ccx::Increment]) -> (Vec<f64>, Option<usize>) {
+    let loops = m
+        .chains
         .iter()
-        .zip(u)
-        .map(|(p, d)| [p[0] + d[0], p[1] + d[1]])
-        .collect()
+        .filter(|c| c.closed)
+        .map(|c| c.vertices.clone())
+        .collect::<Vec<_>>();
+    let mut crossing = None;
+    let sj = incs
+        .iter()
+        .enumerate()
+        .map(|(k, inc)| {
+            let v = deformed(&m.answer.vertices, &inc.u);
+            if crossing.is_none() && judge::loops_cross(&v, &loops) {
+                crossing = Some(k);
+            }
+            judge::min_sj(&v, &m.answer.quads)
+        })
+        .collect();
+    (sj, crossing)
 }
 
 /// At most `max` of `g` (sorted by fraction), spread evenly over the list, the last always kept.
@@ -216,12 +226,38 @@ fn mesh_for(
     }
 }
 
+/// The increment (0-based) of the lowest min SJ, and that value; the first one on ties.
+fn worst_of(sj: &[f64]) -> (Option<usize>, Option<f64>) {
+    sj.iter()
+        .enumerate()
+        .fold(None, |acc: Option<(usize, f64)>, (i, &v)| match acc {
+            Some((_, w)) if w <= v => acc,
+            _ => Some((i, v)),
+        })
+        .unzip()
+}
+
+/// An iteration's mesh files: the deck the analysis includes and the service's JSON answer.
+fn write_mesh(m: &Meshed, dir: &Path) -> Result<(), LoopError> {
+    let write = |name: &str, bytes: &[u8]| {
+        let p = dir.join(name);
+        std::fs::write(&p, bytes).map_err(io_err(&p))
+    };
+    write(
+        deck::MESH_INCLUDE,
+        crate::io::inp::write_inp(&m.export()).as_bytes(),
+    )?;
+    write("mesh.json", &m.answer.to_json().unwrap_or_default())
+}
+
 /// What one solver run gave: the judged increments and the geometries for the next mesh.
 struct Solved {
     run: ccx::SolverRun,
     incs: Vec<ccx::Increment>,
     sj: Vec<f64>,
     fraction: f64,
+    /// The first increment (0-based) whose deformed boundary crosses itself.
+    crossing: Option<usize>,
 }
 
 fn solve(
@@ -230,25 +266,20 @@ fn solve(
     deck: &deck::PreparedDeck,
     s: &LoopSettings,
 ) -> Result<Solved, LoopError> {
-    let e = m.export();
-    let write = |name: &str, bytes: &[u8]| {
-        let p = dir.join(name);
-        std::fs::write(&p, bytes).map_err(io_err(&p))
-    };
-    write(deck::MESH_INCLUDE, crate::io::inp::write_inp(&e).as_bytes())?;
-    write("mesh.json", &m.answer.to_json().unwrap_or_default())?;
-    write("analysis.inp", deck.text.as_bytes())?;
+    let p = dir.join("analysis.inp");
+    std::fs::write(&p, deck.text.as_bytes()).map_err(io_err(&p))?;
     let run = ccx::run(&s.solver, dir, "analysis", s.solver_timeout)
         .map_err(|e| LoopError::Io(e.to_string()))?;
     let dat = std::fs::read_to_string(dir.join("analysis.dat")).unwrap_or_default();
     let incs = ccx::increments(&dat, m.answer.vertices.len());
-    let sj = judge(m, &incs);
+    let (sj, crossing) = judge_all(m, &incs);
     let fraction = incs.last().map_or(0.0, |i| i.time / deck.total_time);
     Ok(Solved {
         run,
         incs,
         sj,
         fraction,
+        crossing,
     })
 }
 
@@ -290,6 +321,8 @@ pub fn run(
     let mut known: Vec<Vec<Geometry2>> = Vec::new();
     let mut steps: Vec<Geometry2> = Vec::new();
     let mut best: Option<(Score, Meshed, Option<Worst>)> = None;
+    // each iteration's mesh fingerprint: a mesh met again would give the same run again
+    let mut seen: Vec<(u64, String)> = Vec::new();
     for k in 0..s.max_iterations {
         let ti = Instant::now();
         let name = format!("iter_{k}");
@@ -297,11 +330,7 @@ pub fn run(
         std::fs::create_dir_all(&dir).map_err(io_err(&dir))?;
         let m = match mesh_for(req, &steps, &limits, &Budget::new(s.mesh_deadline)) {
             Ok(m) => m,
-            Err(p) if k == 0 => {
-                let body =
-                    serde_json::to_string_pretty(&p.body()).unwrap_or_else(|_| p.to_string());
-                return Err(LoopError::Input(body));
-            }
+            Err(p) if k == 0 => return Err(input_problem(p)),
             Err(p) => {
                 let it = failed_mesh(&name, steps.len(), &p.to_string(), ti);
                 progress(&it);
@@ -309,18 +338,23 @@ pub fn run(
                 break;
             }
         };
+        write_mesh(&m, &dir)?;
+        if let Some(why) = not_worth_solving(&m, s.min_sj, &mut seen, &name) {
+            let mut it = failed_mesh(&name, steps.len(), &why, ti);
+            it.quads = m.answer.quads.len();
+            it.algorithm = m.answer.diagnostics.algorithm.to_string();
+            it.message = why;
+            progress(&it);
+            report.iterations.push(it);
+            break;
+        }
         let sol = solve(&m, &dir, &deck, s)?;
-        let (worst_increment, worst_sj) = sol
-            .sj
-            .iter()
-            .enumerate()
-            .fold(None, |acc: Option<(usize, f64)>, (i, &v)| match acc {
-                Some((_, w)) if w <= v => acc,
-                _ => Some((i, v)),
-            })
-            .unzip();
+        let (worst_increment, worst_sj) = worst_of(&sol.sj);
         let full = sol.fraction >= 1.0 - 1e-9;
-        let passed = sol.run.finished && full && worst_sj.is_some_and(|w| w >= s.min_sj);
+        let passed = sol.run.finished
+            && full
+            && sol.crossing.is_none()
+            && worst_sj.is_some_and(|w| w >= s.min_sj);
         let message = verdict(&sol, worst_sj, s.min_sj, full);
         let it = IterationReport {
             dir: name.clone(),
@@ -331,6 +365,7 @@ pub fn run(
             increments: sol.incs.len(),
             worst_sj,
             worst_increment: worst_increment.map(|i| i + 1),
+            self_crossing_increment: sol.crossing.map(|i| i + 1),
             mesh_steps: steps.len(),
             passed,
             message,
@@ -401,6 +436,7 @@ fn failed_mesh(name: &str, steps: usize, why: &str, t: Instant) -> IterationRepo
         increments: 0,
         worst_sj: None,
         worst_increment: None,
+        self_crossing_increment: None,
         mesh_steps: steps,
         passed: false,
         message: format!("no mesh for the simulated geometries: {why}"),
@@ -416,6 +452,14 @@ fn verdict(sol: &Solved, worst: Option<f64>, min_sj: f64, full: bool) -> String 
     if !full {
         why.push(format!("load fraction {:.3} reached", sol.fraction));
     }
+    if let Some(k) = sol.crossing {
+        why.push(format!(
+            "the deformed boundary crosses itself from increment {} (load {:.3}): the section passes through itself \
+             where the deck has no self-contact",
+            k + 1,
+            sol.fraction_at(k)
+        ));
+    }
     match worst {
         None => why.push("no converged increment".into()),
         Some(w) if w < min_sj => why.push(format!("min SJ {w:.3} < {min_sj}")),
@@ -426,6 +470,51 @@ fn verdict(sol: &Solved, worst: Option<f64>, min_sj: f64, full: bool) -> String 
     } else {
         why.join("; ")
     }
+}
+
+impl Solved {
+    fn fraction_at(&self, k: usize) -> f64 {
+        if self.incs.is_empty() || self.fraction <= 0.0 {
+            return 0.0;
+        }
+        let last = self.incs[self.incs.len() - 1].time;
+        self.incs
+            .get(k)
+            .map_or(0.0, |i| i.time / last * self.fraction)
+    }
+}
+
+/// Why a new mesh is not worth a solver run: it starts below `min_sj` (no increment can do better than the
+/// undeformed mesh, in practice), or it is a mesh an earlier iteration already ran. None: solve it.
+fn not_worth_solving(
+    m: &Meshed,
+    min_sj: f64,
+    seen: &mut Vec<(u64, String)>,
+    name: &str,
+) -> Option<String> {
+    use std::hash::{Hash, Hasher};
+    let mut h = std::collections::hash_map::DefaultHasher::new();
+    m.answer.quads.hash(&mut h);
+    for p in &m.answer.vertices {
+        p[0].to_bits().hash(&mut h);
+        p[1].to_bits().hash(&mut h);
+    }
+    let fp = h.finish();
+    if let Some((_, other)) = seen.iter().find(|(f, _)| *f == fp) {
+        return Some(format!(
+            "the mesh for the simulated geometries is {other}'s again: the loop stops"
+        ));
+    }
+    seen.push((fp, name.to_string()));
+    let sj0 = judge::min_sj(&m.answer.vertices, &m.answer.quads);
+    (sj0 < min_sj).then(|| {
+        format!(
+            "the mesh for the simulated geometries ({}, {} quads) starts at min SJ {sj0:.3} < {min_sj} before \
+             any load: not solved, the loop stops",
+            m.answer.diagnostics.algorithm,
+            m.answer.quads.len()
+        )
+    })
 }
 
 /// The request's points at every converged increment of this run.
@@ -440,6 +529,7 @@ fn simulated(
     let mesh_field = Arc::new(field::MeshField::new(&m.answer.vertices, &m.answer.quads));
     sol.incs
         .iter()
+        .take(sol.crossing.unwrap_or(usize::MAX))
         .filter_map(|inc| {
             let d = transfer::point_displacements(
                 &refs,

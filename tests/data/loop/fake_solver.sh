@@ -5,6 +5,7 @@
 #   gentle  u = (0.1 y, -0.1 y)             (a mild shear and compression: every quad stays good)
 #   harsh   u = (4 y, 0)                    (a shear of 4: a square's angle goes to 14 degrees, SJ 0.24)
 #   stop    as gentle, but only up to time 0.5, then "*ERROR: too many cutbacks" and exit 1
+#   fold    u = (0, -0.3 x y)               (the strip's top edge swings down through its bottom edge at t = 0.5)
 mode=$1
 job=$3
 [ "$2" = "-i" ] || { echo "usage: fake_solver.sh MODE -i JOB" >&2; exit 2; }
@@ -18,7 +19,9 @@ awk -v mode="$mode" '
       t = k / 4
       printf "\n displacements (vx,vy,vz) for set ALL and time  %.7E\n\n", t
       for (i = 1; i <= n; i++) {
-        if (mode == "harsh") { ux = 4 * y[i]; uy = 0 } else { ux = 0.1 * y[i]; uy = -0.1 * y[i] }
+        if (mode == "harsh") { ux = 4 * y[i]; uy = 0 }
+        else if (mode == "fold") { ux = 0; uy = -0.3 * x[i] * y[i] }
+        else { ux = 0.1 * y[i]; uy = -0.1 * y[i] }
         printf "%10d  %.6E  %.6E  0.000000E+00\n", id[i], t * ux, t * uy
       }
     }
