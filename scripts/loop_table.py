@@ -1,7 +1,7 @@
 #!/usr/bin/env python3
 """The README's simulation-loop table: per load case, three meshes through CalculiX on the same deck.
 
-Usage: scripts/loop_table.py --bin target/release/quadmesh --out DIR CASE.json:DECK.inp [...]
+Usage: scripts/loop_table.py --bin target/release/quadmesh --out DIR CASE.json:DECK.inp[:MIN_SJ] [...]
 
 Rows per case:
 - gmsh frontal: Gmsh's frontal-Delaunay for quads with blossom recombination and subdivision into all quads
@@ -162,13 +162,14 @@ def gmsh_row(req, deck_text, work):
     }
 
 
-def loop_rows(binary, case, deck, work):
+def loop_rows(binary, case, deck, work, min_sj):
     t0 = time.time()
-    p = subprocess.run([binary, "loop", case, "--analysis", deck, "--out", work], capture_output=True, text=True)
+    p = subprocess.run([binary, "loop", case, "--analysis", deck, "--out", work, "--min-sj", str(min_sj)],
+                       capture_output=True, text=True)
     sys.stderr.write(p.stderr)
     r = json.load(open(os.path.join(work, "report.json")))
     its = r["iterations"]
-    first, last = its[0], its[-1]
+    first, last = its[0], next(it for it in its if it["dir"] == r["final"])
 
     def row(name, it, n, seconds):
         return {"mesh": name, "quads": it["quads"], "finished": it["solver_finished"], "fraction": it["fraction"],
@@ -185,13 +186,19 @@ def main():
     ap.add_argument("cases", nargs="+", help="REQUEST.json:DECK.inp")
     a = ap.parse_args()
     rows = []
+    gmsh_done = {}
     for c in a.cases:
-        case, deck = c.split(":")
+        case, deck, *rest = c.split(":")
+        min_sj = float(rest[0]) if rest else 0.3
         name = os.path.splitext(os.path.basename(deck))[0]
         req = json.load(open(case))
-        work = os.path.join(a.out, name)
-        rows.append((name, gmsh_row(req, open(deck).read(), os.path.join(work, "gmsh"))))
-        rows += [(name, r) for r in loop_rows(os.path.abspath(a.bin), case, deck, os.path.join(work, "loop"))]
+        work = os.path.join(a.out, f"{name}_sj{min_sj}")
+        if deck not in gmsh_done:
+            gmsh_done[deck] = gmsh_row(req, open(deck).read(), os.path.join(work, "gmsh"))
+            rows.append((name, gmsh_done[deck]))
+        rows += [(f"{name} (--min-sj {min_sj})", r)
+                 for r in loop_rows(os.path.abspath(a.bin), case, deck, os.path.join(work, "loop"), min_sj)]
+        print(f"{name} done", file=sys.stderr)
     print("| case | mesh | quads | finished | load reached | worst min SJ (increment) | iterations | time |")
     print("|---|---|---|---|---|---|---|---|")
     for name, r in rows:
