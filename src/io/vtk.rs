@@ -1,7 +1,9 @@
 //! VTK writers: XML UnstructuredGrid (.vtu) and legacy ASCII (.vtk), quads only (VTK_QUAD = 9, or
 //! VTK_QUADRATIC_QUAD = 23 for order 2), z = 0.
 //!
-//! Data: CellData "scaled_jacobian"; PointData "displacement_step_k" (dx, dy, 0) for each step k = 1..K.
+//! Data: CellData "scaled_jacobian"; PointData "displacement_step_k" (dx, dy, 0) for each step k = 1..K, and per
+//! named boundary group a PointData mask "group_<name>" (1 on the group's nodes, 0 elsewhere: VTK has no named
+//! node sets; ParaView's threshold filter or meshio's point_data select them).
 //!
 //! Metadata strings ("name", "algorithm", "fallback_reason"):
 //! - .vtu: FieldData arrays of type UInt8 holding the UTF-8 bytes followed by one 0 byte (so an absent or empty
@@ -25,6 +27,24 @@ fn cells(e: &Export) -> (Vec<Vec<u32>>, u8) {
         Some(q8) => (q8.iter().map(|q| q.to_vec()).collect(), VTK_QUADRATIC_QUAD),
         None => (a.quads.iter().map(|q| q.to_vec()).collect(), VTK_QUAD),
     }
+}
+
+/// Per group, its name and a 0/1 mask over the vertices.
+fn group_masks(e: &Export) -> Vec<(String, Vec<u8>)> {
+    let nv = e.answer.vertices.len();
+    e.answer
+        .groups
+        .iter()
+        .map(|g| {
+            let mut m = vec![0u8; nv];
+            for &v in &g.vertices {
+                if let Some(x) = m.get_mut(v as usize) {
+                    *x = 1;
+                }
+            }
+            (format!("group_{}", g.name), m)
+        })
+        .collect()
 }
 
 fn join(ids: &[u32]) -> String {
@@ -99,6 +119,16 @@ pub fn write_vtu(e: &Export) -> String {
             out.push('\n');
         }
         out.push_str("        </DataArray>\n");
+    }
+    for (name, mask) in group_masks(e) {
+        let _ = write!(
+            out,
+            "        <DataArray type=\"UInt8\" Name=\"{name}\" format=\"ascii\">\n          "
+        );
+        for m in mask {
+            let _ = write!(out, "{m} ");
+        }
+        out.push_str("\n        </DataArray>\n");
     }
     out.push_str("      </PointData>\n");
 
@@ -202,7 +232,8 @@ pub fn write_vtk(e: &Export) -> String {
             out.push('\n');
         }
     }
-    if nv > 0 && !a.steps.is_empty() {
+    let masks = group_masks(e);
+    if nv > 0 && (!a.steps.is_empty() || !masks.is_empty()) {
         let _ = writeln!(out, "POINT_DATA {nv}");
         for k in 1..=a.steps.len() {
             let _ = writeln!(out, "VECTORS displacement_step_{k} double");
@@ -210,6 +241,14 @@ pub fn write_vtk(e: &Export) -> String {
                 push_point(&mut out, displacement(a, k - 1, i));
                 out.push('\n');
             }
+        }
+        for (name, mask) in masks {
+            let _ = writeln!(out, "SCALARS {name} unsigned_char 1\nLOOKUP_TABLE default");
+            let _ = writeln!(
+                out,
+                "{}",
+                mask.iter().map(u8::to_string).collect::<Vec<_>>().join(" ")
+            );
         }
     }
     out
@@ -365,5 +404,32 @@ mod tests {
         assert!(l1.len() <= 255 && l1.is_ascii());
         assert!(l1.starts_with("quadmesh name=long_name _ xxx"));
         assert_eq!(t.lines().nth(2), Some("ASCII"));
+    }
+
+    #[test]
+    fn groups_are_point_masks_in_both_files() {
+        let mut a = tiny_answer();
+        a.groups = vec![crate::request::GroupAnswer {
+            name: "bottom".into(),
+            loops: vec![0],
+            edges: vec![[0, 1], [1, 2]],
+            vertices: vec![0, 1, 2],
+        }];
+        let e = tiny_export(&a);
+        let x = write_vtu(&e);
+        assert!(x.contains("<DataArray type=\"UInt8\" Name=\"group_bottom\""));
+        let (_, body) = element(&x, "Name=\"group_bottom\"");
+        assert_eq!(
+            body.split_whitespace().collect::<Vec<_>>(),
+            ["1", "1", "1", "0", "0", "0"]
+        );
+        let v = write_vtk(&e);
+        let at = v
+            .find("SCALARS group_bottom unsigned_char 1\nLOOKUP_TABLE default\n")
+            .expect("mask");
+        let rest = &v[at..];
+        assert_eq!(rest.lines().nth(2), Some("1 1 1 0 0 0"));
+        // one POINT_DATA section for the steps and the masks
+        assert_eq!(v.matches("POINT_DATA").count(), 1);
     }
 }

@@ -5,7 +5,8 @@ Usage: python3 tests/clients/check_formats.py OUT.msh OUT.vtu OUT.vtk EXPECT.jso
 
 EXPECT.json is the JSON answer of the same request (fields vertices, quads, boundary, steps; optional name,
 diagnostics.algorithm, groups: each named boundary group must be a physical curve of its own holding exactly its
-edges, for gmsh and for meshio). The input corners the physical points must name come from the repository request of the
+edges, for gmsh and for meshio, and in the VTU / VTK files a point mask group_<name> that is 1 exactly on its
+nodes). The input corners the physical points must name come from the repository request of the
 answer's name (tests/data/shapes, tests/data/deform) or else from the answer's boundary chains (corners.py), not
 from the file checked nor from diagnostics.corners. Prints one line per check and a closing "N passed, M failed"
 line; exits 1 on any failure, 2 on bad usage or missing modules.
@@ -196,7 +197,17 @@ def check_meshio(path, fmt, exp):
     check(f"meshio {fmt}: quad cells", nq == len(quads), f"{nq} != {len(quads)}")
     if qc:
         check(f"meshio {fmt}: quad connectivity", np.array_equal(np.concatenate([c.data for c in qc]), quads))
-    names = sorted(k for k in m.point_data if not k.startswith("gmsh:"))
+    groups = exp.get("groups") or []
+    if fmt != "gmsh":
+        # VTK: each named boundary group is a 0/1 point mask "group_<name>", 1 exactly on its nodes
+        for g in groups:
+            key = f"group_{g['name']}"
+            mask = m.point_data.get(key)
+            if check(f"meshio {fmt}: point mask {key}", mask is not None, f"{sorted(m.point_data)}"):
+                got = sorted(np.flatnonzero(np.asarray(mask).reshape(-1)).tolist())
+                check(f"meshio {fmt}: {key} is 1 exactly on the group's nodes", got == sorted(g["vertices"]),
+                      f"{len(got)} vs {len(g['vertices'])}")
+    names = sorted(k for k in m.point_data if not k.startswith("gmsh:") and not k.startswith("group_"))
     if fmt == "gmsh":
         want = ["displacement"] if steps else []
         check(f"meshio {fmt}: point data names (one view, last step kept)", names == want, f"{names}")
@@ -214,7 +225,6 @@ def check_meshio(path, fmt, exp):
                 d = np.asarray(m.point_data[key])
                 want_d = np.array(step, dtype=float).reshape(-1, 2) - verts
                 check(f"meshio {fmt}: {key} exact", d.shape == (len(verts), 3) and np.array_equal(d[:, :2], want_d))
-    groups = exp.get("groups") or []
     if fmt == "gmsh" and groups:
         # meshio: each group is a named dim-1 physical tag whose line cells are exactly its edges
         phys = m.cell_data.get("gmsh:physical")
