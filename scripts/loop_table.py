@@ -15,7 +15,6 @@ increments and its increment, iterations, total time (meshing + solver). Prints 
 """
 import argparse
 import json
-import math
 import os
 import re
 import subprocess
@@ -24,36 +23,11 @@ import time
 
 import numpy as np
 
-sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+HERE = os.path.dirname(os.path.abspath(__file__))
+sys.path.insert(0, HERE)
+sys.path.insert(0, os.path.join(HERE, "..", "tests", "clients"))
 import gmsh_reference  # noqa: E402
-
-
-def min_sj(P, Q):
-    best = math.inf
-    for q in Q:
-        p = P[q]
-        for k in range(4):
-            a, b = p[(k + 1) % 4] - p[k], p[(k - 1) % 4] - p[k]
-            na, nb = np.linalg.norm(a), np.linalg.norm(b)
-            best = min(best, (a[0] * b[1] - a[1] * b[0]) / (na * nb) if na * nb > 0 else -1.0)
-    return best
-
-
-def increments(dat, n):
-    out, lines, i = [], dat.splitlines(), 0
-    while i < len(lines):
-        if "displacements (vx,vy,vz) for set ALL and time" in lines[i]:
-            t = float(lines[i].split()[-1])
-            U = np.zeros((n, 2))
-            i += 2
-            while i < len(lines) and lines[i].strip():
-                f = lines[i].split()
-                U[int(f[0]) - 1] = [float(f[1]), float(f[2])]
-                i += 1
-            if not out or abs(out[-1][0] - t) > 1e-12:
-                out.append((t, U))
-        i += 1
-    return out
+from check_loop import dat_increments, min_sj  # noqa: E402 - the CI check's readers, one copy
 
 
 def total_time(deck):
@@ -151,7 +125,7 @@ def gmsh_row(req, deck_text, work):
     p = subprocess.run(["ccx", "-i", "analysis"], cwd=work, capture_output=True, text=True)
     log = p.stdout + p.stderr
     finished = p.returncode == 0 and "Job finished" in log and "*ERROR" not in log
-    incs = increments(open(os.path.join(work, "analysis.dat")).read(), len(V))
+    incs = dat_increments(os.path.join(work, "analysis.dat"), len(V))
     sj = [min_sj(V + U, Q) for _, U in incs]
     worst = int(np.argmin(sj)) if sj else None
     return {

@@ -443,12 +443,7 @@ mod tests {
     #[test]
     fn groups_are_physical_curves_of_their_own() {
         let mut a = tiny_answer();
-        a.groups = vec![crate::request::GroupAnswer {
-            name: "bottom".into(),
-            loops: vec![0],
-            edges: vec![[0, 1], [1, 2]],
-            vertices: vec![0, 1, 2],
-        }];
+        a.groups = vec![bottom_group()];
         let t = write_msh(&tiny_export(&a));
         let names = &sections(&t, "PhysicalNames")[0];
         assert_eq!(names[0], "5");

@@ -326,12 +326,7 @@ mod tests {
         let mut a = tiny_answer();
         // outer loop 0-1-2-5-4-3: the bottom edges 0-1 (element 1, S1) and 1-2 (element 2, S1), the top 5-4 (2, S3)
         a.groups = vec![
-            crate::request::GroupAnswer {
-                name: "bottom".into(),
-                loops: vec![0],
-                edges: vec![[0, 1], [1, 2]],
-                vertices: vec![0, 1, 2],
-            },
+            bottom_group(),
             crate::request::GroupAnswer {
                 name: "Top_right".into(),
                 loops: vec![0],

@@ -179,6 +179,16 @@ pub(crate) mod testutil {
         )
     }
 
+    /// The tiny answer's bottom edges 0-1 and 1-2 as a named group.
+    pub fn bottom_group() -> crate::request::GroupAnswer {
+        crate::request::GroupAnswer {
+            name: "bottom".into(),
+            loops: vec![0],
+            edges: vec![[0, 1], [1, 2]],
+            vertices: vec![0, 1, 2],
+        }
+    }
+
     pub fn tiny_export(a: &MeshAnswer) -> Export<'_> {
         Export {
             answer: a,

@@ -409,12 +409,7 @@ mod tests {
     #[test]
     fn groups_are_point_masks_in_both_files() {
         let mut a = tiny_answer();
-        a.groups = vec![crate::request::GroupAnswer {
-            name: "bottom".into(),
-            loops: vec![0],
-            edges: vec![[0, 1], [1, 2]],
-            vertices: vec![0, 1, 2],
-        }];
+        a.groups = vec![bottom_group()];
         let e = tiny_export(&a);
         let x = write_vtu(&e);
         assert!(x.contains("<DataArray type=\"UInt8\" Name=\"group_bottom\""));

@@ -5,7 +5,7 @@
 //! well shaped while the body overlaps itself. Such an increment is not a result, and its boundary is not a
 //! polygon the next mesh could be built for, so the loop stops trusting the run there.
 
-use crate::mesh::geom::{orient, P2};
+use crate::mesh::geom::{segment_contact, Contact, P2};
 use crate::quality::scaled_jacobians;
 
 /// `verts` moved by `u`.
@@ -22,26 +22,6 @@ pub fn min_sj(v: &[P2], quads: &[[u32; 4]]) -> f64 {
     scaled_jacobians(v, quads)
         .into_iter()
         .fold(f64::INFINITY, f64::min)
-}
-
-/// Whether two segments cross or touch other than at a shared end (exact orientation signs).
-fn segments_meet(a: P2, b: P2, c: P2, d: P2) -> bool {
-    let (o1, o2) = (orient(a, b, c), orient(a, b, d));
-    let (o3, o4) = (orient(c, d, a), orient(c, d, b));
-    if o1 * o2 < 0.0 && o3 * o4 < 0.0 {
-        return true;
-    }
-    // collinear overlap or an end on the other segment
-    let on = |p: P2, q: P2, r: P2| {
-        r[0] >= p[0].min(q[0])
-            && r[0] <= p[0].max(q[0])
-            && r[1] >= p[1].min(q[1])
-            && r[1] <= p[1].max(q[1])
-    };
-    (o1 == 0.0 && on(a, b, c))
-        || (o2 == 0.0 && on(a, b, d))
-        || (o3 == 0.0 && on(c, d, a))
-        || (o4 == 0.0 && on(c, d, b))
 }
 
 /// Whether the closed `loops` (vertex indices into `v`) cross themselves or each other at positions `v`. Edges
@@ -80,12 +60,8 @@ pub fn loops_cross(v: &[P2], loops: &[Vec<u32>]) -> bool {
             if e.0 == f.0 || e.0 == f.1 || e.1 == f.0 || e.1 == f.1 {
                 continue;
             }
-            if segments_meet(
-                v[e.0 as usize],
-                v[e.1 as usize],
-                v[f.0 as usize],
-                v[f.1 as usize],
-            ) {
+            let (a, b) = (v[e.0 as usize], v[e.1 as usize]);
+            if segment_contact(a, b, v[f.0 as usize], v[f.1 as usize]) != Contact::None {
                 return true;
             }
         }
