@@ -46,6 +46,8 @@ struct Outcome {
     quadcover: bool,
     /// The variant and refinement retries of the quadcover mesh ("v0 r1").
     attempt: String,
+    /// Quad chords split lengthwise to fit the boundary (`diagnostics.post_processing.chord_splits`).
+    splits: usize,
     /// Wall time by stage over every attempt of the request (the answer's `timings_ms`).
     stage_ms: BTreeMap<String, f64>,
     /// What the gates read.
@@ -102,6 +104,7 @@ fn mesh_case(path: &Path, deadline: Duration) -> Outcome {
         ms: 0.0,
         quadcover: false,
         attempt: String::new(),
+        splits: 0,
         stage_ms: BTreeMap::new(),
     };
     let req = match std::fs::read(path)
@@ -136,6 +139,9 @@ fn mesh_case(path: &Path, deadline: Duration) -> Outcome {
             o.hd = q.boundary_hausdorff_rel;
             o.quadcover = a.diagnostics.algorithm == Algorithm::Quadcover;
             o.stage_ms = a.timings_ms.clone();
+            if let Some(post) = &a.diagnostics.post_processing {
+                o.splits = post.chord_splits;
+            }
             if let Some(at) = &a.diagnostics.attempts {
                 o.attempt = format!("v{} r{}", at.variant, at.refinement_retries);
             }
@@ -388,14 +394,39 @@ fn report(out: &[Outcome], workers: usize, wall: f64) -> String {
     let mut s = String::new();
     let _ = writeln!(
         s,
-        "{:<18} {:<44} {:>7} {:>6} {:>6} {:>4} {:>7} {:>8} {:>6}",
-        "case", "class", "quads", "minSJ", "cap", "irr", "hd/h", "ms", "run"
+        "{:<18} {:<44} {:>7} {:>6} {:>6} {:>4} {:>7} {:>6} {:>8} {:>7} {:>6} {:>8} {:>6}",
+        "case",
+        "class",
+        "quads",
+        "minSJ",
+        "cap",
+        "irr",
+        "hd/h",
+        "dens",
+        "ratio",
+        "minE/h",
+        "splits",
+        "ms",
+        "run"
     );
     for o in out {
+        let f = &o.figures;
         let _ = writeln!(
             s,
-            "{:<18} {:<44} {:>7} {:>6.3} {:>6.3} {:>4} {:>7.3} {:>8.0} {:>6}",
-            o.name, o.class, o.quads, o.sj, o.cap, o.irregular, o.hd, o.ms, o.attempt
+            "{:<18} {:<44} {:>7} {:>6.3} {:>6.3} {:>4} {:>7.3} {:>6.3} {:>8.2} {:>7.4} {:>6} {:>8.0} {:>6}",
+            o.name,
+            o.class,
+            o.quads,
+            o.sj,
+            o.cap,
+            o.irregular,
+            o.hd,
+            f.density,
+            f.max_edge_ratio,
+            f.min_edge_rel,
+            o.splits,
+            o.ms,
+            o.attempt
         );
     }
     let n = out.len();

@@ -23,6 +23,9 @@ use std::collections::HashMap;
 
 /// Deviation (in h) above which a boundary edge is refitted.
 pub const TOLERANCE: f64 = 0.04;
+/// Deviation (in h) past which a boundary edge's chord is split (`post::refine`): the 0.05 h a mesh on the boundary
+/// keeps (`Policy::boundary_target`), less a margin for the sampled Hausdorff distance that measures it.
+pub const MUST_FIT: f64 = 0.049;
 /// Smallest scaled Jacobian a slide may leave in the quads around the moved vertex (or the one before, if lower):
 /// a stricter bound refuses slides that a curved boundary needs, a looser one trades quad shape for boundary fit.
 const MIN_SJ: f64 = 0.4;
@@ -322,6 +325,93 @@ impl<'a> Fit<'a> {
     }
 }
 
+/// Equalizing slides: how many edges on each side of a boundary edge still off by more than `TOLERANCE`·h after
+/// the vertex fit take part in spreading its deviation (the window's end vertices stay where they are).
+const EQUALIZE_WINDOW: usize = 3;
+/// Equalizing slides: Gauss-Seidel passes over a window at most.
+const EQUALIZE_PASSES: usize = 8;
+/// Equalizing slides: a boundary edge may grow to this many local sizes where that brings its neighbours within
+/// `TOLERANCE`·h.
+const EQUALIZE_LENGTH: f64 = 1.5;
+/// Equalizing slides: no edge of the window becomes shorter than this many local sizes.
+const EQUALIZE_MIN_EDGE: f64 = 0.3;
+/// Equalizing slides: the least drop of a vertex's badness (below) that moves it.
+const EQUALIZE_GAIN: f64 = 1e-3;
+
+/// Equalizing slides: bisection steps for a position along the polyline (2^-40 of the span between two vertices).
+const BISECTIONS: usize = 40;
+
+/// One position tried for an equalizing slide: the point and its origin, then for the vertex's edges to its loop
+/// neighbour before and after it, their deviations and badness, and the shorter edge in local sizes.
+struct Trial {
+    p: P2,
+    origin: Origin,
+    dev: [f64; 2],
+    badness: [f64; 2],
+    shortest: f64,
+}
+
+/// Equalizing slides (after `fit_boundary`): where a boundary edge is still more than `TOLERANCE`·h off the
+/// polyline, the free vertices within `EQUALIZE_WINDOW` edges of it slide along the polyline so that the badness
+/// max(deviation / (`TOLERANCE`·h), length / (`EQUALIZE_LENGTH`·L)) of their two edges is equal (L the local size):
+/// a Gauss-Seidel pass of one-dimensional bisections, which moves the deviation of a tight curve onto the straighter
+/// edges beside it (the minimax placement of the window's vertices when it converges). A vertex moves only when its
+/// badness is above 1 and drops, the edge that grows stays within `MUST_FIT`·h if it was (so a slide never
+/// gives the chord splits an edge more), no edge falls below `EQUALIZE_MIN_EDGE`·L, and its quads keep a scaled
+/// Jacobian of `MIN_SJ` (or their worst before) at the initial geometry and every step. This fits the boundary by where the
+/// vertices lie, before `post::refine` splits chords for what placement cannot do (a curve with too few vertices).
+/// Loops whose edges all fit are left as they are. Returns the number of slides.
+pub fn equalize_deviation(q: &mut QuadMesh, tm: &TriMesh, steps: &[Vec<P2>]) -> usize {
+    let mut fit = Fit::new(q, tm, steps);
+    let tri_on = edge_triangles(tm);
+    let mut slides = 0;
+    for (li, qloop) in q.loops.clone().iter().enumerate() {
+        let Some(tloop) = tm.loops.get(li) else {
+            continue;
+        };
+        let (n, m) = (tloop.len(), qloop.len());
+        if n < 3 || m < 3 {
+            continue;
+        }
+        let lf = LoopFit {
+            lp: LoopParam::new(tm, li),
+            qloop,
+            n,
+            m,
+        };
+        let bad: Vec<usize> = (0..m)
+            .filter(|&e| {
+                let (a, b) = (qloop[e] as usize, qloop[(e + 1) % m] as usize);
+                fit.edge_badness(q, &lf, a, b, q.verts[a], q.verts[b], None)
+                    .is_some_and(|(dev, _)| dev > TOLERANCE * tm.h)
+            })
+            .collect();
+        if bad.is_empty() {
+            continue;
+        }
+        let mut window = vec![false; m];
+        for &e in &bad {
+            // vertices e - WINDOW + 1 ..= e + WINDOW
+            for d in 0..2 * EQUALIZE_WINDOW {
+                window[(e + m + d + 1 - EQUALIZE_WINDOW) % m] = true;
+            }
+        }
+        for _ in 0..EQUALIZE_PASSES {
+            let mut moved = false;
+            for k in (0..m).filter(|&k| window[k]) {
+                if fit.equalize_vertex(q, &lf, &tri_on, k) {
+                    slides += 1;
+                    moved = true;
+                }
+            }
+            if !moved {
+                break;
+            }
+        }
+    }
+    slides
+}
+
 /// Slides of boundary quad vertices along the polyline for quality (see the module doc): a vertex (not a corner,
 /// not on a feature) whose worst quad is below `SLIDE_BELOW` tries `SLIDE_FRACTIONS` of the way towards either
 /// loop neighbour and takes the position with the best worst scaled Jacobian over the initial geometry and every
@@ -413,6 +503,152 @@ impl Fit<'_> {
         for (ps, s) in self.pos_steps.iter_mut().zip(self.steps) {
             ps[v] = interpolate(self.tm, origin, s);
         }
+    }
+
+    /// The local size at loop parameter s (the size field at the loop vertex before it, h without one).
+    fn size_at(&self, lf: &LoopFit, s: f64) -> f64 {
+        let tm = self.tm;
+        let j = (s.floor() as usize) % lf.n;
+        match tm.size.get(lf.lp.tloop[j] as usize) {
+            Some(&l) if tm.size.len() == tm.verts.len() => l,
+            _ => tm.h,
+        }
+    }
+
+    /// The boundary edge (a, b) with a at `pa` and b at `pb`: its deviation from the polyline and its badness
+    /// (see `equalize_deviation`), a's and b's loop parameters given by `params` or read from their origins.
+    #[allow(clippy::too_many_arguments)]
+    fn edge_badness(
+        &self,
+        q: &QuadMesh,
+        lf: &LoopFit,
+        a: usize,
+        b: usize,
+        pa: P2,
+        pb: P2,
+        params: Option<(f64, f64)>,
+    ) -> Option<(f64, f64)> {
+        let tm = self.tm;
+        let (sa, sb) = match params {
+            Some(p) => p,
+            None => (lf.param(tm, q.origin[a])?, lf.param(tm, q.origin[b])?),
+        };
+        let dev = lf
+            .lp
+            .between(sa, sb)
+            .iter()
+            .map(|&j| geom::point_segment_distance(tm.verts[j as usize], pa, pb))
+            .fold(0.0, f64::max);
+        let mid = (sa + 0.5 * (sb - sa).rem_euclid(lf.n as f64)).rem_euclid(lf.n as f64);
+        let size = self.size_at(lf, mid);
+        let badness = (dev / (TOLERANCE * tm.h)).max(geom::dist(pa, pb) / (EQUALIZE_LENGTH * size));
+        Some((dev, badness))
+    }
+
+    /// One equalizing slide of the k-th vertex of a loop (see `equalize_deviation`); whether it moved.
+    fn equalize_vertex(
+        &mut self,
+        q: &mut QuadMesh,
+        lf: &LoopFit,
+        tri_on: &EdgeTriangles,
+        k: usize,
+    ) -> bool {
+        let (tm, m, n) = (self.tm, lf.m, lf.n as f64);
+        let v = lf.qloop[k] as usize;
+        if self.is_corner[v] || !q.on_boundary[v] {
+            return false;
+        }
+        let (u, w) = (
+            lf.qloop[(k + m - 1) % m] as usize,
+            lf.qloop[(k + 1) % m] as usize,
+        );
+        let (Some(su), Some(sv), Some(sw)) = (
+            lf.param(tm, q.origin[u]),
+            lf.param(tm, q.origin[v]),
+            lf.param(tm, q.origin[w]),
+        ) else {
+            return false;
+        };
+        let span = (sw - su).rem_euclid(n);
+        let tv = (sv - su).rem_euclid(n);
+        if span <= 0.0 || tv <= 0.0 || tv >= span {
+            return false;
+        }
+        let (pu, pw) = (q.verts[u], q.verts[w]);
+        // v at fraction t of the way from u to w along the polyline
+        let at = |fit: &Self, q: &QuadMesh, t: f64| -> Option<Trial> {
+            let s = (su + t * span).rem_euclid(n);
+            let (p, origin) = fit.loop_point(lf, tri_on, s)?;
+            let (dev_u, gu) = fit.edge_badness(q, lf, u, v, pu, p, Some((su, s)))?;
+            let (dev_w, gw) = fit.edge_badness(q, lf, v, w, p, pw, Some((s, sw)))?;
+            let local = fit
+                .size_at(lf, s)
+                .min(fit.size_at(lf, su))
+                .min(fit.size_at(lf, sw));
+            Some(Trial {
+                p,
+                origin,
+                dev: [dev_u, dev_w],
+                badness: [gu, gw],
+                shortest: geom::dist(pu, p).min(geom::dist(p, pw)) / local,
+            })
+        };
+        let t0 = tv / span;
+        let Some(now) = at(self, q, t0) else {
+            return false;
+        };
+        let before = now.badness[0].max(now.badness[1]);
+        if before <= 1.0 {
+            // both edges fit and neither is too long: a move here changes no edge that needs it (a worse edge
+            // beside them pulls this vertex once one of its own edges has taken on part of the deviation)
+            return false;
+        }
+        // bisection for the fraction where the two edges are equally bad: the edge from u only grows with t, the
+        // edge to w only shrinks
+        let (mut lo, mut hi) = (0.0f64, 1.0f64);
+        for _ in 0..BISECTIONS {
+            let mid = 0.5 * (lo + hi);
+            let Some(tr) = at(self, q, mid) else {
+                return false;
+            };
+            if tr.badness[0] < tr.badness[1] {
+                lo = mid;
+            } else {
+                hi = mid;
+            }
+        }
+        let mut t = 0.5 * (lo + hi);
+        // the edge that grows stays within MUST_FIT if it was: a move never adds an edge for the splits
+        let grows = usize::from(t < t0);
+        let must = MUST_FIT * tm.h;
+        if now.dev[grows] <= must && at(self, q, t).is_some_and(|tr| tr.dev[grows] > must) {
+            let (mut inside, mut outside) = (t0, t);
+            for _ in 0..BISECTIONS {
+                let mid = 0.5 * (inside + outside);
+                match at(self, q, mid) {
+                    Some(tr) if tr.dev[grows] <= must => inside = mid,
+                    _ => outside = mid,
+                }
+            }
+            t = inside;
+        }
+        let sj_before = self.worst(q, v);
+        let old = (q.verts[v], q.origin[v]);
+        // that point, then halfway back towards v's position, twice, where the quads refuse it
+        for _ in 0..3 {
+            if let Some(tr) = at(self, q, t) {
+                let after = tr.badness[0].max(tr.badness[1]);
+                if after < before - EQUALIZE_GAIN && tr.shortest >= EQUALIZE_MIN_EDGE {
+                    self.place(q, v, tr.p, tr.origin);
+                    if self.worst(q, v) >= MIN_SJ.min(sj_before) {
+                        return true;
+                    }
+                    self.place(q, v, old.0, old.1);
+                }
+            }
+            t = 0.5 * (t + t0);
+        }
+        false
     }
 
     /// One quality slide of the k-th vertex of a loop (see `slide_for_quality`); whether it moved.
@@ -601,6 +837,76 @@ mod tests {
         }
         // the moved vertices sit exactly on their origins
         assert_on_origins(&q, &mesh);
+    }
+
+    /// The loop edges of q more than 0.05 h (`refine::OFF`) off the polyline, and the largest deviation, in h.
+    fn edges_off(q: &QuadMesh, tm: &TriMesh) -> (usize, f64) {
+        let (mut off, mut worst) = (0, 0.0f64);
+        for (li, l) in q.loops.iter().enumerate() {
+            let lp = LoopParam::new(tm, li);
+            for i in 0..l.len() {
+                let (a, b) = (l[i] as usize, l[(i + 1) % l.len()] as usize);
+                let (Some(sa), Some(sb)) = (lp.param(tm, q.origin[a]), lp.param(tm, q.origin[b]))
+                else {
+                    continue;
+                };
+                let d = lp
+                    .between(sa, sb)
+                    .iter()
+                    .map(|&j| {
+                        geom::point_segment_distance(tm.verts[j as usize], q.verts[a], q.verts[b])
+                    })
+                    .fold(0.0, f64::max)
+                    / tm.h;
+                worst = worst.max(d);
+                off += usize::from(d > 0.05);
+            }
+        }
+        (off, worst)
+    }
+
+    /// bracket's round ends (soft boundary, the first variant) keep edges off the polyline after the vertex fit:
+    /// the equalizing slides lower the worst deviation and bring some of the edges off by more than the 0.05 h a
+    /// mesh on the boundary keeps within it, by moving their neighbours along the curve, with the corners in place,
+    /// every vertex on its exact origin, the loops in order and every quad valid.
+    #[test]
+    fn equalizing_slides_spread_the_deviation_of_a_curve_onto_its_neighbours() {
+        let (mesh, mut q) = extracted("bracket", 1.0, true);
+        fit_boundary(&mut q, &mesh, &[]);
+        let (off0, worst0) = edges_off(&q, &mesh);
+        assert!(
+            off0 > 0,
+            "bracket's fit leaves no edge off (worst {worst0:.3} h)"
+        );
+        let corners: Vec<P2> = q.corners.iter().map(|&c| q.verts[c as usize]).collect();
+        let slides = equalize_deviation(&mut q, &mesh, &[]);
+        let (off1, worst1) = edges_off(&q, &mesh);
+        assert!(slides > 0);
+        assert!(
+            off1 < off0 && worst1 < worst0,
+            "edges off {off0} -> {off1}, worst {worst0:.3} -> {worst1:.3} h after {slides} slides"
+        );
+        for (&c, p) in q.corners.iter().zip(&corners) {
+            assert_eq!(q.verts[c as usize], *p, "a corner moved");
+        }
+        assert_on_origins(&q, &mesh);
+        for (k, quad) in q.quads.iter().enumerate() {
+            let sj = quad_min_sj(quad.map(|i| q.verts[i as usize]));
+            assert!(sj > 0.0, "quad {k} has SJ {sj}");
+        }
+        for (li, l) in q.loops.iter().enumerate() {
+            let lp = LoopParam::new(&mesh, li);
+            let n = lp.tloop.len() as f64;
+            let params: Vec<f64> = l
+                .iter()
+                .filter_map(|&v| lp.param(&mesh, q.origin[v as usize]))
+                .collect();
+            assert_eq!(params.len(), l.len(), "loop {li}: a vertex left its loop");
+            let turns: f64 = (0..params.len())
+                .map(|i| (params[(i + 1) % params.len()] - params[i]).rem_euclid(n))
+                .sum();
+            assert!((turns - n).abs() < 1e-6, "loop {li} out of order");
+        }
     }
 
     /// slotted_plate (boundary weight 50, soft integers) after the fit and the smoothing: the quality slides raise

@@ -1,5 +1,6 @@
-//! After extraction: boundary quad vertices onto the input polyline (`boundary_fit`), quad chords split where a
-//! boundary edge still cuts across the input (`refine`), quality-monotone smoothing (`smooth`), then boundary
+//! After extraction: boundary quad vertices onto the input polyline (`boundary_fit`), the deviation of the edges
+//! still off spread along the polyline by where the vertices lie (`boundary_fit::equalize_deviation`), quad chords
+//! split where a boundary edge still cuts across the input (`refine`), quality-monotone smoothing (`smooth`), then boundary
 //! vertices of poor quads slid along the polyline (`boundary_fit::slide_for_quality`), the interior smoothed
 //! again after them, and last the free vertices of the poor quads polished by a pattern search
 //! (`smooth::smooth_and_polish`).
@@ -34,7 +35,8 @@ pub fn post_process(
     smoothing_passes: usize,
     budget: &Budget,
 ) -> Result<(PostDiagnostics, Option<Relaxed>)> {
-    let boundary_slides = boundary_fit::fit_boundary(q, tm, steps);
+    let boundary_slides =
+        boundary_fit::fit_boundary(q, tm, steps) + boundary_fit::equalize_deviation(q, tm, steps);
     let fitted = q.clone();
     let post = after_fit(
         q,
@@ -55,7 +57,7 @@ pub fn post_process(
             refine::Splits::Relaxed,
             budget,
         )?;
-        if !refine::is_off(&quads, tm, refine::MUST_FIT) {
+        if !refine::is_off(&quads, tm, boundary_fit::MUST_FIT) {
             relaxed = Some(Relaxed {
                 quads,
                 diagnostics: PostDiagnostics {
@@ -118,7 +120,7 @@ mod tests {
         let (tm, mut q) = boundary_fit::test_support::extracted("bracket", 1.0, true);
         let (post, relaxed) =
             post_process(&mut q, &tm, &[], 20, &Budget::unlimited()).expect("in time");
-        assert!(!refine::is_off(&q, &tm, refine::MUST_FIT));
+        assert!(!refine::is_off(&q, &tm, boundary_fit::MUST_FIT));
         assert!(
             post.chord_splits > 0,
             "bracket's round ends need chord splits"

@@ -10,11 +10,13 @@
 //! The split adds no irregular vertex (new interior vertices have four quads, new boundary vertices two), keeps every
 //! input corner, and adds as many quads as the chord has (three more where it crosses itself). A chord is split only
 //! when it crosses no feature, when its new quads have a scaled Jacobian of at least `MIN_SJ` (or the worst of the
-//! quads they replace, if lower) at the initial geometry and at every step, and when the quads stay within a room,
-//! in two tiers: edges more than `TOLERANCE`·h off while the mesh has at most `MAX_PER_AREA` · area / h² quads (or
-//! `MIN_ADDED` more than before), then edges more than `MUST_FIT`·h off — the deviation a mesh on the boundary
-//! keeps — up to `MAX_PER_AREA_TO_FIT` · area / h². The boundary is part of a valid mesh, the quad count a soft
-//! expectation: the second tier spends quads only where the boundary would be missed. A last tier goes on up to
+//! quads they replace, if lower) at the initial geometry and at every step, and when the quads stay within a room:
+//! edges more than `MUST_FIT`·h off — the deviation a mesh on the boundary keeps — while the mesh has at most
+//! `MAX_PER_AREA_TO_FIT` · area / h² quads (or `MIN_ADDED` more than before). A split adds a whole strip of quads
+//! across the part, halved lengthwise, so it is spent only where the boundary would be missed: an edge between
+//! `boundary_fit::TOLERANCE` and `MUST_FIT` is left to the fit (a first tier splitting from `TOLERANCE` on, up to
+//! 1.2 area / h², raised the median density on corpus seeds 0–199 of the three families from 1.10 to 1.15 and
+//! bought no mesh). A last tier goes on up to
 //! `MAX_PER_AREA_LAST` · area / h² where an edge is more than `OFF`·h off, and is kept only if it brings every
 //! boundary edge within `MUST_FIT`·h, so that no mesh pays those quads and still misses the boundary. The interior
 //! smoothing follows.
@@ -26,7 +28,7 @@ use crate::mesh::quadmesh::QuadMesh;
 use crate::mesh::trimesh::TriMesh;
 use crate::problem::Problem;
 use crate::quadcover::post::boundary_fit::{
-    edge_origin, edge_triangles, EdgeTriangles, LoopParam, TOLERANCE,
+    edge_origin, edge_triangles, EdgeTriangles, LoopParam, MUST_FIT,
 };
 use crate::quality::quad_min_sj;
 use std::collections::{HashMap, HashSet};
@@ -46,14 +48,9 @@ const MIN_SJ_TO_FIT: f64 = -1.0;
 const SJ_SLACK: f64 = 1e-6;
 /// Most chords split in one mesh (each after a fresh look at the deviating edges).
 const MAX_CHORDS: usize = 64;
-/// Most quads the splits may leave, as a multiple of area / h² (a user expects the quad count within ±25 % of area/h²)...
-const MAX_PER_AREA: f64 = 1.2;
-/// ...but they may always add this fraction of the quads (a mesh refined by the size field has more than area / h²).
+/// The splits may always add this fraction of the quads (a mesh refined by the size field has more than area / h²).
 const MIN_ADDED: f64 = 0.05;
-/// Deviation (in h) past which the second tier splits: the 0.05 h a mesh on the boundary keeps
-/// (`Policy::boundary_target`), less a margin for the sampled Hausdorff distance that measures it.
-pub const MUST_FIT: f64 = 0.049;
-/// Most quads the second tier may leave, as a multiple of area / h²: on corpus seeds 0–999, 1.2 left 70 meshes
+/// Most quads the splits may leave, as a multiple of area / h²: on corpus seeds 0–999, 1.2 left 70 meshes
 /// 0.05–0.2 h off the boundary that 1.5 brings onto it.
 const MAX_PER_AREA_TO_FIT: f64 = 1.5;
 
@@ -102,15 +99,9 @@ pub fn refine_chords(
         Splits::Strict => MIN_SJ,
         Splits::Relaxed => MIN_SJ_TO_FIT,
     };
-    let tiers = [
-        (TOLERANCE, quad_limit(q, tm.h, MAX_PER_AREA)),
-        (MUST_FIT, quad_limit(q, tm.h, MAX_PER_AREA_TO_FIT)),
-    ];
     let mut ctx: Option<Context> = None;
-    for (tolerance, limit) in tiers {
-        let tier = (tolerance, limit, min_sj);
-        split += refine_tier(q, tm, steps, tier, split, &mut ctx, budget)?;
-    }
+    let tier = (MUST_FIT, quad_limit(q, tm.h, MAX_PER_AREA_TO_FIT), min_sj);
+    split += refine_tier(q, tm, steps, tier, split, &mut ctx, budget)?;
     if split < MAX_CHORDS && is_off(q, tm, OFF) {
         let before = (q.clone(), split);
         let tier = (MUST_FIT, quad_limit(q, tm.h, MAX_PER_AREA_LAST), min_sj);
@@ -817,7 +808,7 @@ mod tests {
             on_boundary: vec![true; 4],
         };
         assert!(
-            deviation(&q, &tm) > TOLERANCE,
+            deviation(&q, &tm) > crate::quadcover::post::boundary_fit::TOLERANCE,
             "the dip is off the quad edge"
         );
         assert_eq!(
