@@ -128,6 +128,10 @@ pub struct PostDiagnostics {
     pub smoothing_moves: usize,
     /// Boundary quad vertices moved along the polyline for the quality of their quads.
     pub quality_slides: usize,
+    /// Boundary quad vertices moved along the polyline to lengthen a boundary edge shorter than a quarter of the
+    /// local size.
+    #[serde(default)]
+    pub short_edge_slides: usize,
     /// Whether the chord splits were the relaxed ones (no bound on their new quads before smoothing; the finished mesh passed the same check), run because
     /// the strict ones left the mesh off the boundary.
     #[serde(default)]

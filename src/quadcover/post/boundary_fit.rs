@@ -412,6 +412,52 @@ pub fn equalize_deviation(q: &mut QuadMesh, tm: &TriMesh, steps: &[Vec<P2>]) -> 
     slides
 }
 
+/// Short-edge slides: a boundary edge shorter than this many local sizes has its free ends slide away from each
+/// other (an edge far below the size ruins the conditioning of its element; the bound is 0.1 h).
+const SHORT_EDGE: f64 = 0.25;
+/// Short-edge slides: the least growth of the shorter edge at the vertex, in local sizes, that moves it.
+const SHORT_GAIN: f64 = 0.01;
+
+/// Short-edge slides (after the chord splits, before the smoothing): a free boundary vertex one of whose two
+/// boundary edges is shorter than `SHORT_EDGE` local sizes slides along the polyline towards the point where its
+/// two edges are equally long, as far as each edge stays within max(`TOLERANCE`·h, its deviation before) and its
+/// quads keep a scaled Jacobian of `MIN_SJ` (or their worst before) at the initial geometry and every step. The
+/// boundary fit, the equalizing slides and the chord splits all put vertices where the polyline or the fit asks,
+/// and two of them can end up a sliver apart; corners and feature vertices stay. Returns the number of slides.
+pub fn lengthen_short_edges(q: &mut QuadMesh, tm: &TriMesh, steps: &[Vec<P2>]) -> usize {
+    let mut fit = Fit::new(q, tm, steps);
+    let tri_on = edge_triangles(tm);
+    let mut slides = 0;
+    for (li, qloop) in q.loops.clone().iter().enumerate() {
+        let Some(tloop) = tm.loops.get(li) else {
+            continue;
+        };
+        let (n, m) = (tloop.len(), qloop.len());
+        if n < 3 || m < 3 {
+            continue;
+        }
+        let lf = LoopFit {
+            lp: LoopParam::new(tm, li),
+            qloop,
+            n,
+            m,
+        };
+        for _ in 0..PASSES {
+            let mut moved = false;
+            for k in 0..m {
+                if fit.lengthen_at(q, &lf, &tri_on, k) {
+                    slides += 1;
+                    moved = true;
+                }
+            }
+            if !moved {
+                break;
+            }
+        }
+    }
+    slides
+}
+
 /// Slides of boundary quad vertices along the polyline for quality (see the module doc): a vertex (not a corner,
 /// not on a feature) whose worst quad is below `SLIDE_BELOW` tries `SLIDE_FRACTIONS` of the way towards either
 /// loop neighbour and takes the position with the best worst scaled Jacobian over the initial geometry and every
@@ -640,6 +686,102 @@ impl Fit<'_> {
                 let after = tr.badness[0].max(tr.badness[1]);
                 if after < before - EQUALIZE_GAIN && tr.shortest >= EQUALIZE_MIN_EDGE {
                     self.place(q, v, tr.p, tr.origin);
+                    if self.worst(q, v) >= MIN_SJ.min(sj_before) {
+                        return true;
+                    }
+                    self.place(q, v, old.0, old.1);
+                }
+            }
+            t = 0.5 * (t + t0);
+        }
+        false
+    }
+
+    /// One short-edge slide of the k-th vertex of a loop (see `lengthen_short_edges`); whether it moved.
+    fn lengthen_at(
+        &mut self,
+        q: &mut QuadMesh,
+        lf: &LoopFit,
+        tri_on: &EdgeTriangles,
+        k: usize,
+    ) -> bool {
+        let (tm, m, n) = (self.tm, lf.m, lf.n as f64);
+        let v = lf.qloop[k] as usize;
+        if self.is_corner[v] || !q.on_boundary[v] {
+            return false;
+        }
+        let (u, w) = (
+            lf.qloop[(k + m - 1) % m] as usize,
+            lf.qloop[(k + 1) % m] as usize,
+        );
+        let (Some(su), Some(sv), Some(sw)) = (
+            lf.param(tm, q.origin[u]),
+            lf.param(tm, q.origin[v]),
+            lf.param(tm, q.origin[w]),
+        ) else {
+            return false;
+        };
+        let span = (sw - su).rem_euclid(n);
+        let tv = (sv - su).rem_euclid(n);
+        if span <= 0.0 || tv <= 0.0 || tv >= span {
+            return false;
+        }
+        let (pu, pv, pw) = (q.verts[u], q.verts[v], q.verts[w]);
+        let local = self
+            .size_at(lf, su)
+            .min(self.size_at(lf, sv))
+            .min(self.size_at(lf, sw));
+        let shorter = |p: P2| geom::dist(pu, p).min(geom::dist(p, pw)) / local;
+        let now = shorter(pv);
+        if now >= SHORT_EDGE {
+            return false;
+        }
+        let limits = [
+            (TOLERANCE * tm.h).max(edges_deviation(tm, lf, q, [u, v, v], pv, sv)),
+            (TOLERANCE * tm.h).max(edges_deviation(tm, lf, q, [v, v, w], pv, sv)),
+        ];
+        // v at fraction t from u to w: its point, origin, and whether both edges stay within their limits
+        let at = |fit: &Self, q: &QuadMesh, t: f64| -> Option<(P2, Origin, bool)> {
+            let s = (su + t * span).rem_euclid(n);
+            let (p, origin) = fit.loop_point(lf, tri_on, s)?;
+            let within = edges_deviation(tm, lf, q, [u, v, v], p, s) <= limits[0]
+                && edges_deviation(tm, lf, q, [v, v, w], p, s) <= limits[1];
+            Some((p, origin, within))
+        };
+        // bisection for the fraction where the two edges are equally long
+        let (mut lo, mut hi) = (0.0f64, 1.0f64);
+        for _ in 0..BISECTIONS {
+            let mid = 0.5 * (lo + hi);
+            let Some((p, _, _)) = at(self, q, mid) else {
+                return false;
+            };
+            if geom::dist(pu, p) < geom::dist(p, pw) {
+                lo = mid;
+            } else {
+                hi = mid;
+            }
+        }
+        let t0 = tv / span;
+        let mut t = 0.5 * (lo + hi);
+        // as far towards it as the deviation limits allow (v's own position is within them)
+        if !at(self, q, t).is_some_and(|(_, _, within)| within) {
+            let (mut inside, mut outside) = (t0, t);
+            for _ in 0..BISECTIONS {
+                let mid = 0.5 * (inside + outside);
+                match at(self, q, mid) {
+                    Some((_, _, true)) => inside = mid,
+                    _ => outside = mid,
+                }
+            }
+            t = inside;
+        }
+        let sj_before = self.worst(q, v);
+        let old = (q.verts[v], q.origin[v]);
+        // that point, then halfway back towards v's position, twice, where the quads refuse it
+        for _ in 0..3 {
+            if let Some((p, origin, true)) = at(self, q, t) {
+                if shorter(p) >= now + SHORT_GAIN {
+                    self.place(q, v, p, origin);
                     if self.worst(q, v) >= MIN_SJ.min(sj_before) {
                         return true;
                     }
@@ -907,6 +1049,68 @@ mod tests {
                 .sum();
             assert!((turns - n).abs() < 1e-6, "loop {li} out of order");
         }
+    }
+
+    /// A free boundary vertex of bracket's outer loop moved to 3 % of the way from its loop neighbour (a sliver
+    /// edge): the short-edge slide moves it back along the polyline until its shorter edge is at least the bound,
+    /// on an exact origin, with the loop in order and its quads valid.
+    #[test]
+    fn a_short_boundary_edge_is_lengthened_along_the_polyline() {
+        let (mesh, mut q) = extracted("bracket", 1.0, true);
+        fit_boundary(&mut q, &mesh, &[]);
+        let lf_loop = q.loops[0].clone();
+        let m = lf_loop.len();
+        let mut fit = Fit::new(&q, &mesh, &[]);
+        let tri_on = edge_triangles(&mesh);
+        let lp = LoopParam::new(&mesh, 0);
+        let n = lp.tloop.len() as f64;
+        // a free vertex whose quads stay valid with it next to its neighbour
+        let moved = (0..m).find_map(|k| {
+            let (u, v) = (lf_loop[(k + m - 1) % m] as usize, lf_loop[k] as usize);
+            if fit.is_corner[v] {
+                return None;
+            }
+            let (su, sv) = (lp.param(&mesh, q.origin[u])?, lp.param(&mesh, q.origin[v])?);
+            let s = (su + 0.03 * (sv - su).rem_euclid(n)).rem_euclid(n);
+            let lf = LoopFit {
+                lp: LoopParam::new(&mesh, 0),
+                qloop: &lf_loop,
+                n: lp.tloop.len(),
+                m,
+            };
+            let (p, origin) = fit.loop_point(&lf, &tri_on, s)?;
+            let old = (q.verts[v], q.origin[v]);
+            fit.place(&mut q, v, p, origin);
+            if fit.worst(&q, v) > 0.0 {
+                Some((u, v))
+            } else {
+                fit.place(&mut q, v, old.0, old.1);
+                None
+            }
+        });
+        let (u, v) = moved.expect("a free vertex that can sit next to its neighbour");
+        let before = geom::dist(q.verts[u], q.verts[v]) / mesh.h;
+        assert!(before < 0.1, "edge {before:.3} h");
+        let slides = lengthen_short_edges(&mut q, &mesh, &[]);
+        let after = geom::dist(q.verts[u], q.verts[v]) / mesh.h;
+        assert!(slides > 0);
+        assert!(
+            after >= SHORT_EDGE - 1e-9,
+            "edge {before:.3} -> {after:.3} h after {slides} slides"
+        );
+        assert_on_origins(&q, &mesh);
+        for (k, quad) in q.quads.iter().enumerate() {
+            let sj = quad_min_sj(quad.map(|i| q.verts[i as usize]));
+            assert!(sj > 0.0, "quad {k} has SJ {sj}");
+        }
+        let params: Vec<f64> = q.loops[0]
+            .iter()
+            .filter_map(|&x| lp.param(&mesh, q.origin[x as usize]))
+            .collect();
+        let turns: f64 = (0..params.len())
+            .map(|i| (params[(i + 1) % params.len()] - params[i]).rem_euclid(n))
+            .sum();
+        assert!((turns - n).abs() < 1e-6, "loop out of order");
     }
 
     /// slotted_plate (boundary weight 50, soft integers) after the fit and the smoothing: the quality slides raise

@@ -86,6 +86,7 @@ fn after_fit(
     budget: &Budget,
 ) -> Result<PostDiagnostics> {
     let chord_splits = refine::refine_chords(q, tm, steps, splits, budget)?;
+    let short_slides = boundary_fit::lengthen_short_edges(q, tm, steps);
     let averaged = smooth::smooth(q, tm, steps, smoothing_passes);
     let mut smoothing_moves = averaged.moves;
     budget.check(crate::budget::Stage::Smoothing)?;
@@ -105,6 +106,7 @@ fn after_fit(
         chord_splits,
         smoothing_moves,
         quality_slides,
+        short_edge_slides: short_slides,
         relaxed_splits: false,
         polish_moves,
         min_sj_before_polish,
