@@ -63,19 +63,6 @@ const MAX_PER_AREA_LAST: f64 = 2.0;
 /// 961 on the boundary).
 pub const OFF: f64 = 0.05;
 
-/// Shortest edge a split may leave, in local sizes: a chord split halves every edge of its class, and a strip
-/// split again and again where it narrows (towards a corner) became needles (corpus mixed_80051: quads 0.0019 h by
-/// 0.8 h, edge ratio 429, after 9 splits). The size field asks for small quads where the part needs them, so the
-/// bound is on the local size, not on h.
-const MIN_HALF_EDGE: f64 = 0.1;
-
-/// The length of quad edge e in local sizes (the size field at the triangles its ends lie in; h without one).
-fn edge_in_sizes(q: &QuadMesh, tm: &TriMesh, (a, b): (u32, u32)) -> f64 {
-    let (oa, ob) = (q.origin[a as usize], q.origin[b as usize]);
-    let local = tm.tri_size(oa.0 as usize).min(tm.tri_size(ob.0 as usize));
-    geom::dist(q.verts[a as usize], q.verts[b as usize]) / local
-}
-
 /// The most quads the splits may leave in q at `per_area` (and `MIN_ADDED`).
 fn quad_limit(q: &QuadMesh, h: f64, per_area: f64) -> usize {
     let area: f64 = (0..q.quads.len()).map(|k| q.quad_area(k)).sum();
@@ -308,10 +295,6 @@ fn refine_round(
             };
             if !strip {
                 why = Some("not a strip of quads");
-                break;
-            }
-            if edge_in_sizes(q, tm, e) < 2.0 * MIN_HALF_EDGE {
-                why = Some("an edge too short to halve");
                 break;
             }
             for &(k, j) in edge_quads.get(&e).into_iter().flatten() {
@@ -793,52 +776,6 @@ mod tests {
                 "vertex {v}"
             );
         }
-    }
-
-    /// One quad over a pentagon whose bottom dips to (1, −1.2), at a uniform size h = 16: the bottom edge is
-    /// 0.075 h off the polyline, but halving the chord (the bottom and top edges, 1/8 h) would leave edges of
-    /// 1/16 h, below `MIN_HALF_EDGE` of the local size, so the split is refused (even relaxed) and the quad stays.
-    #[test]
-    fn a_chord_whose_halves_would_be_needles_is_not_split() {
-        let path =
-            std::env::temp_dir().join(format!("quadmesh_refine_short_{}.json", std::process::id()));
-        std::fs::write(
-            &path,
-            r#"{"geometry": {"type": "polygon", "outer": [[0, 0], [1, -1.2], [2, 0], [2, 1], [0, 1]]},
-                "options": {"target_edge_length": 16.0}}"#,
-        )
-        .expect("write");
-        let (_, tm) = crate::bench::seamless::load_shape(&path).expect("shape");
-        let _ = std::fs::remove_file(&path);
-        let pv = |i: usize| tm.point_vertex[i];
-        let test_ctx = Context::new(&tm);
-        let ids = [pv(0), pv(2), pv(3), pv(4)];
-        let mut q = QuadMesh {
-            verts: ids.iter().map(|&v| tm.verts[v as usize]).collect(),
-            quads: vec![[0, 1, 2, 3]],
-            origin: ids
-                .iter()
-                .map(|&v| test_ctx.vertex_origin(v).expect("origin"))
-                .collect(),
-            loops: vec![vec![0, 1, 2, 3]],
-            features: Vec::new(),
-            corners: vec![0, 1, 2, 3],
-            on_boundary: vec![true; 4],
-        };
-        assert!(
-            deviation(&q, &tm) > MUST_FIT,
-            "the dip is off the quad edge"
-        );
-        let bottom = edge_in_sizes(&q, &tm, (0, 1));
-        assert!(bottom < 2.0 * MIN_HALF_EDGE, "{bottom}");
-        let before = q.clone();
-        assert_eq!(
-            refine_chords(&mut q, &tm, &[], Splits::Relaxed, &Budget::unlimited())
-                .expect("in time"),
-            0
-        );
-        assert_eq!(q.quads, before.quads);
-        assert_eq!(q.verts, before.verts);
     }
 
     /// One quad over a pentagon whose bottom polyline dips to (1, −0.2): the chord through the bottom edge is the
