@@ -390,7 +390,8 @@ fn percentile(v: &[f64], p: f64) -> f64 {
     v[k.min(v.len() - 1)]
 }
 
-fn report(out: &[Outcome], workers: usize, wall: f64) -> String {
+/// One line per case: class, figures, time and the attempt that answered.
+fn case_lines(out: &[Outcome]) -> String {
     let mut s = String::new();
     let _ = writeln!(
         s,
@@ -429,6 +430,11 @@ fn report(out: &[Outcome], workers: usize, wall: f64) -> String {
             o.attempt
         );
     }
+    s
+}
+
+fn report(out: &[Outcome], workers: usize, wall: f64) -> String {
+    let mut s = case_lines(out);
     let n = out.len();
     let valid: Vec<&Outcome> = out.iter().filter(|o| o.quadcover).collect();
     let on = valid.iter().filter(|o| o.hd <= ON_BOUNDARY).count();
