@@ -362,6 +362,36 @@ struct Trial {
 /// vertices lie, before `post::refine` splits chords for what placement cannot do (a curve with too few vertices).
 /// Loops whose edges all fit are left as they are. Returns the number of slides.
 pub fn equalize_deviation(q: &mut QuadMesh, tm: &TriMesh, steps: &[Vec<P2>]) -> usize {
+    let window = |fit: &Fit, q: &QuadMesh, lf: &LoopFit| -> Vec<usize> {
+        let m = lf.m;
+        let mut window = vec![false; m];
+        for e in 0..m {
+            let (a, b) = (lf.qloop[e] as usize, lf.qloop[(e + 1) % m] as usize);
+            let off = fit
+                .edge_badness(q, lf, a, b, q.verts[a], q.verts[b], None)
+                .is_some_and(|(dev, _)| dev > TOLERANCE * tm.h);
+            if off {
+                // vertices e - WINDOW + 1 ..= e + WINDOW
+                for d in 0..2 * EQUALIZE_WINDOW {
+                    window[(e + m + d + 1 - EQUALIZE_WINDOW) % m] = true;
+                }
+            }
+        }
+        (0..m).filter(|&k| window[k]).collect()
+    };
+    slide_loops(q, tm, steps, EQUALIZE_PASSES, window, Fit::equalize_vertex)
+}
+
+/// Up to `passes` Gauss-Seidel passes of `slide` (one try at the k-th vertex of a loop: whether it moved) over
+/// the vertices `pick` chooses in each boundary loop, until a pass moves none; the number of slides.
+fn slide_loops<'t>(
+    q: &mut QuadMesh,
+    tm: &'t TriMesh,
+    steps: &'t [Vec<P2>],
+    passes: usize,
+    pick: impl Fn(&Fit<'t>, &QuadMesh, &LoopFit) -> Vec<usize>,
+    mut slide: impl FnMut(&mut Fit<'t>, &mut QuadMesh, &LoopFit, &EdgeTriangles, usize) -> bool,
+) -> usize {
     let mut fit = Fit::new(q, tm, steps);
     let tri_on = edge_triangles(tm);
     let mut slides = 0;
@@ -379,27 +409,11 @@ pub fn equalize_deviation(q: &mut QuadMesh, tm: &TriMesh, steps: &[Vec<P2>]) -> 
             n,
             m,
         };
-        let bad: Vec<usize> = (0..m)
-            .filter(|&e| {
-                let (a, b) = (qloop[e] as usize, qloop[(e + 1) % m] as usize);
-                fit.edge_badness(q, &lf, a, b, q.verts[a], q.verts[b], None)
-                    .is_some_and(|(dev, _)| dev > TOLERANCE * tm.h)
-            })
-            .collect();
-        if bad.is_empty() {
-            continue;
-        }
-        let mut window = vec![false; m];
-        for &e in &bad {
-            // vertices e - WINDOW + 1 ..= e + WINDOW
-            for d in 0..2 * EQUALIZE_WINDOW {
-                window[(e + m + d + 1 - EQUALIZE_WINDOW) % m] = true;
-            }
-        }
-        for _ in 0..EQUALIZE_PASSES {
+        let ks = pick(&fit, q, &lf);
+        for _ in 0..passes {
             let mut moved = false;
-            for k in (0..m).filter(|&k| window[k]) {
-                if fit.equalize_vertex(q, &lf, &tri_on, k) {
+            for &k in &ks {
+                if slide(&mut fit, q, &lf, &tri_on, k) {
                     slides += 1;
                     moved = true;
                 }
@@ -425,37 +439,8 @@ const SHORT_GAIN: f64 = 0.01;
 /// boundary fit, the equalizing slides and the chord splits all put vertices where the polyline or the fit asks,
 /// and two of them can end up a sliver apart; corners and feature vertices stay. Returns the number of slides.
 pub fn lengthen_short_edges(q: &mut QuadMesh, tm: &TriMesh, steps: &[Vec<P2>]) -> usize {
-    let mut fit = Fit::new(q, tm, steps);
-    let tri_on = edge_triangles(tm);
-    let mut slides = 0;
-    for (li, qloop) in q.loops.clone().iter().enumerate() {
-        let Some(tloop) = tm.loops.get(li) else {
-            continue;
-        };
-        let (n, m) = (tloop.len(), qloop.len());
-        if n < 3 || m < 3 {
-            continue;
-        }
-        let lf = LoopFit {
-            lp: LoopParam::new(tm, li),
-            qloop,
-            n,
-            m,
-        };
-        for _ in 0..PASSES {
-            let mut moved = false;
-            for k in 0..m {
-                if fit.lengthen_at(q, &lf, &tri_on, k) {
-                    slides += 1;
-                    moved = true;
-                }
-            }
-            if !moved {
-                break;
-            }
-        }
-    }
-    slides
+    let every = |_: &Fit, _: &QuadMesh, lf: &LoopFit| (0..lf.m).collect();
+    slide_loops(q, tm, steps, PASSES, every, Fit::lengthen_at)
 }
 
 /// Slides of boundary quad vertices along the polyline for quality (see the module doc): a vertex (not a corner,
@@ -465,37 +450,8 @@ pub fn lengthen_short_edges(q: &mut QuadMesh, tm: &TriMesh, steps: &[Vec<P2>]) -
 /// max(`TOLERANCE`·h, its deviation before). The vertex stays on the polyline, between its neighbours, with an exact origin on a
 /// triangulation boundary edge. Returns the number of slides.
 pub fn slide_for_quality(q: &mut QuadMesh, tm: &TriMesh, steps: &[Vec<P2>]) -> usize {
-    let mut fit = Fit::new(q, tm, steps);
-    let tri_on = edge_triangles(tm);
-    let mut slides = 0;
-    for (li, qloop) in q.loops.clone().iter().enumerate() {
-        let Some(tloop) = tm.loops.get(li) else {
-            continue;
-        };
-        let (n, m) = (tloop.len(), qloop.len());
-        if n < 3 || m < 3 {
-            continue;
-        }
-        let lf = LoopFit {
-            lp: LoopParam::new(tm, li),
-            qloop,
-            n,
-            m,
-        };
-        for _ in 0..PASSES {
-            let mut moved = false;
-            for k in 0..m {
-                if fit.slide_for_quality(q, &lf, &tri_on, k) {
-                    slides += 1;
-                    moved = true;
-                }
-            }
-            if !moved {
-                break;
-            }
-        }
-    }
-    slides
+    let every = |_: &Fit, _: &QuadMesh, lf: &LoopFit| (0..lf.m).collect();
+    slide_loops(q, tm, steps, PASSES, every, Fit::slide_for_quality)
 }
 
 /// A triangle on each triangulation edge (by sorted vertex pair), with the corners of the pair's vertices.
