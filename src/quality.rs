@@ -13,6 +13,20 @@ pub fn quad_min_sj(p: [P2; 4]) -> f64 {
     quad_min_sj_of(&e, &e.map(geom::norm))
 }
 
+/// The edge ratio of a quad: its longest edge over its shortest (infinite for a collapsed edge): what
+/// `max_edge_ratio` reports the maximum of.
+pub fn edge_ratio(p: [P2; 4]) -> f64 {
+    let l = [0, 1, 2, 3].map(|i| geom::dist(p[i], p[(i + 1) % 4]));
+    let (lo, hi) = l.iter().fold((f64::INFINITY, 0.0f64), |(lo, hi), &x| {
+        (lo.min(x), hi.max(x))
+    });
+    if lo > 0.0 {
+        hi / lo
+    } else {
+        f64::INFINITY
+    }
+}
+
 /// The edge vectors e_i = p_{i+1} − p_i of a quad.
 pub fn quad_edges(p: [P2; 4]) -> [P2; 4] {
     [
@@ -473,6 +487,13 @@ pub fn corner_sj_cap(verts: &[P2], loops: &[Vec<u32>], reversed: &[bool], corner
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn the_edge_ratio_is_the_longest_edge_over_the_shortest() {
+        let r = edge_ratio([[0.0, 0.0], [4.0, 0.0], [4.0, 1.0], [0.0, 1.0]]);
+        assert!((r - 4.0).abs() < 1e-12);
+        assert!(edge_ratio([[0.0, 0.0], [0.0, 0.0], [4.0, 1.0], [0.0, 1.0]]).is_infinite());
+    }
     const SQ: [P2; 4] = [[0., 0.], [1., 0.], [1., 1.], [0., 1.]];
     #[test]
     fn min_sj_alone_is_bit_identical() {

@@ -132,6 +132,10 @@ pub struct PostDiagnostics {
     /// local size.
     #[serde(default)]
     pub short_edge_slides: usize,
+    /// Quads alone at a sharp boundary corner with an edge ratio above 4, each split into three (two new boundary
+    /// vertices on its sides, one inside).
+    #[serde(default)]
+    pub tip_splits: usize,
     /// Whether the chord splits were the relaxed ones (no bound on their new quads before smoothing; the finished mesh passed the same check), run because
     /// the strict ones left the mesh off the boundary.
     #[serde(default)]

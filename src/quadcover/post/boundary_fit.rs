@@ -18,7 +18,7 @@ use crate::mesh::geom::{self, P2};
 use crate::mesh::locate::interpolate;
 use crate::mesh::quadmesh::QuadMesh;
 use crate::mesh::trimesh::TriMesh;
-use crate::quality::quad_min_sj;
+use crate::quality::{edge_ratio, quad_min_sj};
 use std::collections::HashMap;
 
 /// Deviation (in h) above which a boundary edge is refitted.
@@ -38,6 +38,9 @@ const SLIDE_BELOW: f64 = 0.9;
 const SLIDE_FRACTIONS: [f64; 6] = [0.05, -0.05, 0.15, -0.15, 0.3, -0.3];
 /// Quality slides: the least rise of the worst scaled Jacobian around the vertex that moves it.
 const SLIDE_GAIN: f64 = 1e-3;
+/// Quality slides: the worst edge ratio the quads around the vertex may reach (or their worst before, if higher):
+/// a slide that opens the corner of a sharp tip's quad stretches it along the wedge.
+const SLIDE_MAX_RATIO: f64 = 4.0;
 
 /// Positions along one triangulation boundary loop: a quad vertex's parameter (loop index + fraction along the edge
 /// to the next loop vertex) from its (triangle, barycentric) origin, and the loop vertices between two parameters.
@@ -189,6 +192,14 @@ impl<'a> Fit<'a> {
             vertex_origin,
             pos_steps,
         }
+    }
+
+    /// Worst edge ratio (`quality::edge_ratio`) of the quads around v at the initial geometry.
+    fn worst_ratio(&self, q: &QuadMesh, v: usize) -> f64 {
+        self.quads_of[v]
+            .iter()
+            .map(|&k| edge_ratio(q.quads[k as usize].map(|i| q.verts[i as usize])))
+            .fold(0.0, f64::max)
     }
 
     /// Worst scaled Jacobian of the quads around v over the initial geometry and the steps.
@@ -484,18 +495,33 @@ pub(crate) fn edge_origin(tri_on: &EdgeTriangles, x: u32, y: u32, f: f64) -> Opt
     Some((t, b))
 }
 
+/// The point and exact origin at parameter s of the loop `lp` (loop vertex j + fraction along the edge to j + 1);
+/// `vertex_origin` is `TriMesh::vertex_origins`.
+pub(crate) fn loop_point(
+    tm: &TriMesh,
+    lp: &LoopParam,
+    vertex_origin: &[Option<Origin>],
+    tri_on: &EdgeTriangles,
+    s: f64,
+) -> Option<(P2, Origin)> {
+    let n = lp.tloop.len();
+    if n == 0 || !s.is_finite() {
+        return None;
+    }
+    let j = (s.floor() as usize) % n;
+    let f = s - s.floor();
+    let (a, b) = (lp.tloop[j], lp.tloop[(j + 1) % n]);
+    if f <= 1e-12 {
+        return Some((tm.verts[a as usize], (*vertex_origin.get(a as usize)?)?));
+    }
+    let p = geom::lerp(tm.verts[a as usize], tm.verts[b as usize], f);
+    Some((p, edge_origin(tri_on, a, b, f)?))
+}
+
 impl Fit<'_> {
     /// The point and exact origin at loop parameter s (loop vertex j + fraction along the edge to j + 1).
     fn loop_point(&self, lf: &LoopFit, tri_on: &EdgeTriangles, s: f64) -> Option<(P2, Origin)> {
-        let n = lf.n;
-        let j = (s.floor() as usize) % n;
-        let f = s - s.floor();
-        let (a, b) = (lf.lp.tloop[j], lf.lp.tloop[(j + 1) % n]);
-        if f <= 1e-12 {
-            return Some((self.tm.verts[a as usize], self.vertex_origin[a as usize]?));
-        }
-        let p = geom::lerp(self.tm.verts[a as usize], self.tm.verts[b as usize], f);
-        Some((p, edge_origin(tri_on, a, b, f)?))
+        loop_point(self.tm, &lf.lp, &self.vertex_origin, tri_on, s)
     }
 
     /// Puts quad vertex v at `p` (origin `origin`), at the initial geometry and every step.
@@ -788,6 +814,7 @@ impl Fit<'_> {
             (TOLERANCE * tm.h).max(edges_deviation(tm, lf, q, [v, v, w], pv, sv)),
         ];
         let old = (q.verts[v], q.origin[v]);
+        let ratio_limit = self.worst_ratio(q, v).max(SLIDE_MAX_RATIO);
         let mut best: Option<(f64, P2, Origin)> = None;
         for t in SLIDE_FRACTIONS {
             let s = (sv + if t > 0.0 { t * dw } else { t * du }).rem_euclid(n);
@@ -798,7 +825,11 @@ impl Fit<'_> {
             let sj = self.worst(q, v);
             let within = edges_deviation(tm, lf, q, [u, v, v], p, s) <= limits[0]
                 && edges_deviation(tm, lf, q, [v, v, w], p, s) <= limits[1];
-            if sj >= before + SLIDE_GAIN && within && best.is_none_or(|b| sj > b.0) {
+            if sj >= before + SLIDE_GAIN
+                && within
+                && best.is_none_or(|b| sj > b.0)
+                && self.worst_ratio(q, v) <= ratio_limit
+            {
                 best = Some((sj, p, origin));
             }
         }

@@ -1,6 +1,8 @@
 //! After extraction: boundary quad vertices onto the input polyline (`boundary_fit`), the deviation of the edges
 //! still off spread along the polyline by where the vertices lie (`boundary_fit::equalize_deviation`), quad chords
-//! split where a boundary edge still cuts across the input (`refine`), quality-monotone smoothing (`smooth`), then boundary
+//! split where a boundary edge still cuts across the input (`refine`), short boundary edges lengthened
+//! (`boundary_fit::lengthen_short_edges`), the quad alone at a sharp tip split into three where it stretches along the
+//! wedge (`tips`), quality-monotone smoothing (`smooth`), then boundary
 //! vertices of poor quads slid along the polyline (`boundary_fit::slide_for_quality`), the interior smoothed
 //! again after them, and last the free vertices of the poor quads polished by a pattern search
 //! (`smooth::smooth_and_polish`).
@@ -8,6 +10,7 @@
 pub mod boundary_fit;
 pub mod refine;
 pub mod smooth;
+pub mod tips;
 
 use crate::budget::Budget;
 use crate::mesh::geom::P2;
@@ -87,6 +90,7 @@ fn after_fit(
 ) -> Result<PostDiagnostics> {
     let chord_splits = refine::refine_chords(q, tm, steps, splits, budget)?;
     let short_slides = boundary_fit::lengthen_short_edges(q, tm, steps);
+    let tip_splits = tips::split_tips(q, tm, steps);
     let averaged = smooth::smooth(q, tm, steps, smoothing_passes);
     let mut smoothing_moves = averaged.moves;
     budget.check(crate::budget::Stage::Smoothing)?;
@@ -107,6 +111,7 @@ fn after_fit(
         smoothing_moves,
         quality_slides,
         short_edge_slides: short_slides,
+        tip_splits,
         relaxed_splits: false,
         polish_moves,
         min_sj_before_polish,
