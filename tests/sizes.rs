@@ -375,3 +375,35 @@ fn cli_reads_sizes() {
     assert_eq!(p["errors"][0]["pointer"], "/options/sizes/0/curve");
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+#[tokio::test]
+async fn a_target_edge_length_far_above_the_part_is_clamped_to_what_it_allows() {
+    let app = app();
+    // the L-shape's mean width is 2·area / perimeter = 2·7500 / 400 = 37.5: a third of it is 12.5
+    let body = json!({
+        "geometry": {"type": "polygon",
+                     "outer": [[0, 0], [100, 0], [100, 50], [50, 50], [50, 100], [0, 100]]},
+        "options": {"target_edge_length": 10000.0}
+    });
+    let j = post(&app, "/quadmesh", body.to_string()).await.ok_json();
+    let d = &j["diagnostics"];
+    assert_eq!(d["algorithm"], "quadcover", "{}", d["fallback_reason"]);
+    assert_eq!(d["target_edge_length_asked"], 10000.0);
+    let h = d["target_edge_length"].as_f64().expect("h");
+    assert!((h - 12.5).abs() < 1e-9, "clamped to {h}");
+    let quads = j["quads"].as_array().expect("quads").len() as f64;
+    let density = quads / (7500.0 / (h * h));
+    assert!(
+        (0.75..=1.3).contains(&density),
+        "{quads} quads: {density:.2} area/h²"
+    );
+    // an h the part allows is kept, and the answer does not mention a clamp
+    let body = json!({
+        "geometry": {"type": "polygon",
+                     "outer": [[0, 0], [100, 0], [100, 50], [50, 50], [50, 100], [0, 100]]},
+        "options": {"target_edge_length": 10.0}
+    });
+    let j = post(&app, "/quadmesh", body.to_string()).await.ok_json();
+    assert_eq!(j["diagnostics"]["target_edge_length"], 10.0);
+    assert!(j["diagnostics"].get("target_edge_length_asked").is_none());
+}

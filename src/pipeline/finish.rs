@@ -135,6 +135,7 @@ pub fn diagnostics(p: &Prepared, prov: Provenance<'_>) -> Diagnostics {
         fallback_reason: prov.fallback_reason,
         triangles: prov.triangles,
         target_edge_length: p.h_user,
+        target_edge_length_asked: p.h_asked_user,
         corners: p.tm.corners.len(),
         steps_motion: p.steps_motion.clone(),
         field: r.and_then(|r| r.field.clone()).map(|mut f| {

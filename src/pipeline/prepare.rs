@@ -78,6 +78,9 @@ pub struct Prepared {
     pub input_boundary: Vec<(P2, P2)>,
     /// The target edge length h in user units.
     pub h_user: f64,
+    /// The target edge length the request asked for (user units), when it was above what the part allows
+    /// (`max_h`) and `h_user` is that limit instead.
+    pub h_asked_user: Option<f64>,
     /// How the steps reach the triangulation's interior (polygon input with steps).
     pub steps_motion: Option<String>,
 }
@@ -142,10 +145,24 @@ fn prepare_polygon(
     let steps_pts = crate::input::steps::check_steps(steps_in, d.points.len(), &d.transform)?;
     // sizes in internal units: area_user = area·s² overflows near 1e300 and underflows near 1e-300
     let scale = d.transform.scale;
-    let h = s.target_edge_length.map_or(
+    let h_asked = s.target_edge_length.map_or(
         (d.area / crate::request::settings::DEFAULT_QUADS).sqrt(),
         |hu| hu / scale,
     );
+    // quadcover clamps an h the part cannot take, where the mesh at the limit stays within the size limits;
+    // tri-split meshes at any h
+    let clamped = h_asked.min(max_h(d));
+    let h = match purpose {
+        Purpose::Quadcover
+            if clamped < h_asked
+                && too_large(d.area, clamped, scale, s).is_ok()
+                && boundary_too_long(d, clamped, purpose.tri_size(), scale, s).is_ok() =>
+        {
+            clamped
+        }
+        _ => h_asked,
+    };
+    let h_asked_user = (h < h_asked).then_some(h_asked * scale);
     too_large(d.area, h, scale, s)?;
     boundary_too_long(d, h, purpose.tri_size(), scale, s)?;
     let curves = super::sizes::domain_curves(d);
@@ -183,8 +200,33 @@ fn prepare_polygon(
         chains: Vec::new(),
         input_boundary,
         h_user: h * scale,
+        h_asked_user,
         steps_motion,
     })
+}
+
+/// Quads across the part's mean width at the largest h quadcover meshes it at (`max_h`): at h = width / 3 all 30
+/// shared shapes mesh with quadcover, at width / 2 gear and dart_10deg fall back (their teeth and tip get one quad).
+const MIN_QUADS_ACROSS: f64 = 3.0;
+
+/// The largest h quadcover meshes a polygon at: its mean width, 2·area / perimeter (a strip's width, an annulus's
+/// ring), over `MIN_QUADS_ACROSS`. A larger h leaves the field and the grid map too few triangles across the part
+/// (on the shared shapes at h = 10⁴, every one fell back to tri-split).
+fn max_h(d: &PolygonDomain) -> f64 {
+    let perimeter: f64 = d
+        .rings
+        .iter()
+        .map(|r| {
+            (0..r.len())
+                .map(|i| geom::dist(d.points[r[i]], d.points[r[(i + 1) % r.len()]]))
+                .sum::<f64>()
+        })
+        .sum();
+    if perimeter > 0.0 {
+        2.0 * d.area / perimeter / MIN_QUADS_ACROSS
+    } else {
+        f64::INFINITY
+    }
 }
 
 /// The loops then the features of a polygon request, a repeated closing point dropped.
@@ -290,6 +332,7 @@ fn prepare_mesh(
         chains,
         input_boundary,
         h_user,
+        h_asked_user: None,
         steps_motion: None,
     })
 }

@@ -9,7 +9,8 @@
 //! answer; a mesh on the boundary only with relaxed chord splits answers where no other is on it. A search that
 //! found no mesh, where a refinement was held at the size floor, runs a deep round within `deep_round` (the
 //! variants again, sources allowed below the floor); without a mesh after it, the driver falls back to tri-split
-//! and says why.
+//! and says why. The whole search runs within `search_time` of its start (or the request's deadline, if sooner):
+//! past it, the best mesh so far answers, else the fallback.
 
 use super::finish::{self, Origin, Provenance};
 use super::job::{Job, Meshed};
@@ -68,6 +69,10 @@ pub struct Policy {
     /// Time the deep round (`Search::deepen`) may take: it runs only for a search that found no mesh, whose
     /// answer is then the fallback, and a fallback should come within about 3 s.
     pub deep_round: std::time::Duration,
+    /// Time the whole search may take, the deep round included, whatever the request's deadline: past it the
+    /// best mesh so far answers, else the fallback, so that no request takes much over 10 s (the tri-split and its
+    /// check take well under a second below 50k quads).
+    pub search_time: std::time::Duration,
 }
 
 pub const POLICY: Policy = Policy {
@@ -100,6 +105,7 @@ pub const POLICY: Policy = Policy {
     cap_margin: 0.02,
     runs_ahead: 3,
     deep_round: std::time::Duration::from_secs(6),
+    search_time: std::time::Duration::from_secs(9),
 };
 
 /// A valid quadcover mesh and what chose it.
@@ -360,9 +366,15 @@ impl Search {
 pub fn run(job: &Job<'_>, budget: &Budget, timer: &mut Timer) -> Result<Ending> {
     let mut s = Search::new(POLICY);
     let mut shared: Option<Shared> = None;
-    // the deadline of the current round: the request's, then the deep round's allowance
-    let mut round = budget.clone();
-    // the deep round's allowance is over (not the request's deadline): the search ends with the fallback
+    // the search's own time, within the request's deadline
+    let search = budget.until(Instant::now() + s.policy.search_time);
+    // the deadline of the current round: the search's, then the deep round's allowance within it
+    let mut round = search.clone();
+    // what another run must fit before (`runs_ahead`): the request's deadline, then the deep round's allowance; the
+    // search's own time only stops the run it falls in, so that a case whose runs are long still gets its retries
+    let mut ahead = budget.deadline();
+    // the round's allowance is over (not the request's deadline): the search ends with the best mesh so far, else
+    // the fallback
     let round_over = |round: &Budget| {
         let now = Instant::now();
         now >= round.deadline()
@@ -377,18 +389,19 @@ pub fn run(job: &Job<'_>, budget: &Budget, timer: &mut Timer) -> Result<Ending> 
             Ok(a) => a,
             // the first preparation is the input's: its refusal is the answer
             Err(e) if s.runs == 0 => return Err(e),
-            Err(_) if s.deep && round_over(&round) => break,
+            Err(_) if round_over(&round) => break,
             Err(e) => return s.end_early(e),
         };
         s.runs += 1;
         let stop = matches!(&a.result, Err(f) if f.failure.ends_the_job());
-        if stop && s.deep && round_over(&round) {
+        if stop && round_over(&round) {
             break;
         }
-        let time_for_more = round
-            .deadline()
-            .checked_duration_since(Instant::now())
-            .is_some_and(|left| left > s.policy.runs_ahead * started.elapsed());
+        let now = Instant::now();
+        let time_for_more = now < round.deadline()
+            && ahead
+                .checked_duration_since(now)
+                .is_some_and(|left| left > s.policy.runs_ahead * started.elapsed());
         if let Err(f) = &a.result {
             if s.refine(f, &a.p.tm, time_for_more) {
                 continue;
@@ -398,7 +411,7 @@ pub fn run(job: &Job<'_>, budget: &Budget, timer: &mut Timer) -> Result<Ending> 
         match a.result {
             Ok(run) => match s.judge(job, &a.p, run, (a.optimize, a.cap), timer, &round) {
                 Ok(more) => next &= more,
-                Err(_) if s.deep && round_over(&round) => break,
+                Err(_) if round_over(&round) => break,
                 Err(e) => return s.end_early(e),
             },
             Err(f) => {
@@ -420,10 +433,14 @@ pub fn run(job: &Job<'_>, budget: &Budget, timer: &mut Timer) -> Result<Ending> 
             return Ok(Ending::Answer(Box::new(b.answer)));
         }
         if s.deepen(a.p.tm.h, time_for_more && !stop) {
-            round = budget.until(Instant::now() + s.policy.deep_round);
+            ahead = Instant::now() + s.policy.deep_round;
+            round = search.until(ahead);
             continue;
         }
         break;
+    }
+    if let Some(b) = s.answer() {
+        return Ok(Ending::Answer(Box::new(b.answer)));
     }
     Ok(Ending::Fallback(Box::new(Fallback {
         reason: s.fallback_reason,
