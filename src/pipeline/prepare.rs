@@ -78,8 +78,8 @@ pub struct Prepared {
     pub input_boundary: Vec<(P2, P2)>,
     /// The target edge length h in user units.
     pub h_user: f64,
-    /// The target edge length the request asked for (user units), when it was above what the part allows
-    /// (`max_h`) and `h_user` is that limit instead.
+    /// The target edge length the request asked for (user units), when it was above the part's mean width
+    /// (`mean_width`) and `h_user` is a third of that width instead.
     pub h_asked_user: Option<f64>,
     /// How the steps reach the triangulation's interior (polygon input with steps).
     pub steps_motion: Option<String>,
@@ -149,12 +149,13 @@ fn prepare_polygon(
         (d.area / crate::request::settings::DEFAULT_QUADS).sqrt(),
         |hu| hu / scale,
     );
-    // quadcover clamps an h the part cannot take, where the mesh at the limit stays within the size limits;
+    // quadcover clamps an h far above the part, where the mesh at the limit stays within the size limits;
     // tri-split meshes at any h
-    let clamped = h_asked.min(max_h(d));
+    let width = mean_width(d);
+    let clamped = width / MIN_QUADS_ACROSS;
     let h = match purpose {
         Purpose::Quadcover
-            if clamped < h_asked
+            if h_asked > width
                 && too_large(d.area, clamped, scale, s).is_ok()
                 && boundary_too_long(d, clamped, purpose.tri_size(), scale, s).is_ok() =>
         {
@@ -205,14 +206,16 @@ fn prepare_polygon(
     })
 }
 
-/// Quads across the part's mean width at the largest h quadcover meshes it at (`max_h`): at h = width / 3 all 30
-/// shared shapes mesh with quadcover, at width / 2 gear and dart_10deg fall back (their teeth and tip get one quad).
+/// Quads across the part's mean width (`mean_width`) that quadcover meshes an h above that width at: at h = width / 3
+/// all 30 shared shapes mesh with quadcover, at width / 2 gear and dart_10deg fall back (their teeth and tip get one
+/// quad). Only an h above the whole width is clamped: plate_holes (its holes' perimeters lower its mean width to 30)
+/// meshes at h = 12 with quadcover, and worse at the 10.0 of width / 3.
 const MIN_QUADS_ACROSS: f64 = 3.0;
 
-/// The largest h quadcover meshes a polygon at: its mean width, 2·area / perimeter (a strip's width, an annulus's
-/// ring), over `MIN_QUADS_ACROSS`. A larger h leaves the field and the grid map too few triangles across the part
-/// (on the shared shapes at h = 10⁴, every one fell back to tri-split).
-fn max_h(d: &PolygonDomain) -> f64 {
+/// A polygon's mean width: 2·area / perimeter (a strip's width, an annulus's ring). An h above it leaves the field
+/// and the grid map too few triangles across the part (on the shared shapes at h = 10⁴, every one fell back to
+/// tri-split).
+fn mean_width(d: &PolygonDomain) -> f64 {
     let perimeter: f64 = d
         .rings
         .iter()
@@ -223,7 +226,7 @@ fn max_h(d: &PolygonDomain) -> f64 {
         })
         .sum();
     if perimeter > 0.0 {
-        2.0 * d.area / perimeter / MIN_QUADS_ACROSS
+        2.0 * d.area / perimeter
     } else {
         f64::INFINITY
     }

@@ -90,8 +90,8 @@ pub struct Diagnostics {
     /// The target edge length used (input units).
     #[schema(example = 3.1)]
     pub target_edge_length: f64,
-    /// The target edge length the request asked for, when quadcover could not take it: above a third of the
-    /// part's mean width (2·area / perimeter), it meshed at that limit (`target_edge_length`) instead.
+    /// The target edge length the request asked for, when quadcover could not take it: above the part's mean
+    /// width (2·area / perimeter), it meshed at a third of that width (`target_edge_length`) instead.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub target_edge_length_asked: Option<f64>,
     /// Input corners (mesh vertices that every quad mesh keeps).
