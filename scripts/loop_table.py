@@ -1,5 +1,5 @@
 #!/usr/bin/env python3
-"""The README's simulation-loop table: per load case, three meshes through CalculiX on the same deck.
+"""The simulation-loop table of docs/loop.md: per load case, three meshes through CalculiX on the same deck.
 
 Usage: scripts/loop_table.py --bin target/release/quadmesh --out DIR CASE.json:DECK.inp[:MIN_SJ] [...]
 

@@ -352,6 +352,16 @@ const EQUALIZE_GAIN: f64 = 1e-3;
 /// Equalizing slides: bisection steps for a position along the polyline (2^-40 of the span between two vertices).
 const BISECTIONS: usize = 40;
 
+/// A boundary vertex v that may slide, its loop neighbours u (before) and w (after), and their loop parameters.
+struct Slider {
+    u: usize,
+    v: usize,
+    w: usize,
+    su: f64,
+    sv: f64,
+    sw: f64,
+}
+
 /// One position tried for an equalizing slide: the point and its origin, then for the vertex's edges to its loop
 /// neighbour before and after it, their deviations and badness, and the shorter edge in local sizes.
 struct Trial {
@@ -573,6 +583,28 @@ impl Fit<'_> {
         Some((dev, badness))
     }
 
+    /// The k-th vertex of a loop if it may slide (on the boundary, not a corner or feature vertex), with its loop
+    /// neighbours and the loop parameters of the three.
+    fn slider(&self, q: &QuadMesh, lf: &LoopFit, k: usize) -> Option<Slider> {
+        let m = lf.m;
+        let v = lf.qloop[k] as usize;
+        if self.is_corner[v] || !q.on_boundary[v] {
+            return None;
+        }
+        let (u, w) = (
+            lf.qloop[(k + m - 1) % m] as usize,
+            lf.qloop[(k + 1) % m] as usize,
+        );
+        Some(Slider {
+            u,
+            v,
+            w,
+            su: lf.param(self.tm, q.origin[u])?,
+            sv: lf.param(self.tm, q.origin[v])?,
+            sw: lf.param(self.tm, q.origin[w])?,
+        })
+    }
+
     /// One equalizing slide of the k-th vertex of a loop (see `equalize_deviation`); whether it moved.
     fn equalize_vertex(
         &mut self,
@@ -581,20 +613,16 @@ impl Fit<'_> {
         tri_on: &EdgeTriangles,
         k: usize,
     ) -> bool {
-        let (tm, m, n) = (self.tm, lf.m, lf.n as f64);
-        let v = lf.qloop[k] as usize;
-        if self.is_corner[v] || !q.on_boundary[v] {
-            return false;
-        }
-        let (u, w) = (
-            lf.qloop[(k + m - 1) % m] as usize,
-            lf.qloop[(k + 1) % m] as usize,
-        );
-        let (Some(su), Some(sv), Some(sw)) = (
-            lf.param(tm, q.origin[u]),
-            lf.param(tm, q.origin[v]),
-            lf.param(tm, q.origin[w]),
-        ) else {
+        let (tm, n) = (self.tm, lf.n as f64);
+        let Some(Slider {
+            u,
+            v,
+            w,
+            su,
+            sv,
+            sw,
+        }) = self.slider(q, lf, k)
+        else {
             return false;
         };
         let span = (sw - su).rem_euclid(n);
@@ -687,20 +715,16 @@ impl Fit<'_> {
         tri_on: &EdgeTriangles,
         k: usize,
     ) -> bool {
-        let (tm, m, n) = (self.tm, lf.m, lf.n as f64);
-        let v = lf.qloop[k] as usize;
-        if self.is_corner[v] || !q.on_boundary[v] {
-            return false;
-        }
-        let (u, w) = (
-            lf.qloop[(k + m - 1) % m] as usize,
-            lf.qloop[(k + 1) % m] as usize,
-        );
-        let (Some(su), Some(sv), Some(sw)) = (
-            lf.param(tm, q.origin[u]),
-            lf.param(tm, q.origin[v]),
-            lf.param(tm, q.origin[w]),
-        ) else {
+        let (tm, n) = (self.tm, lf.n as f64);
+        let Some(Slider {
+            u,
+            v,
+            w,
+            su,
+            sv,
+            sw,
+        }) = self.slider(q, lf, k)
+        else {
             return false;
         };
         let span = (sw - su).rem_euclid(n);
@@ -783,26 +807,22 @@ impl Fit<'_> {
         tri_on: &EdgeTriangles,
         k: usize,
     ) -> bool {
-        let (tm, m, n) = (self.tm, lf.m, lf.n as f64);
-        let v = lf.qloop[k] as usize;
-        if self.is_corner[v] || !q.on_boundary[v] {
+        let (tm, n) = (self.tm, lf.n as f64);
+        let Some(Slider {
+            u,
+            v,
+            w,
+            su,
+            sv,
+            sw,
+        }) = self.slider(q, lf, k)
+        else {
             return false;
-        }
+        };
         let before = self.worst(q, v);
         if before.is_nan() || before >= SLIDE_BELOW {
             return false;
         }
-        let (u, w) = (
-            lf.qloop[(k + m - 1) % m] as usize,
-            lf.qloop[(k + 1) % m] as usize,
-        );
-        let (Some(su), Some(sv), Some(sw)) = (
-            lf.param(tm, q.origin[u]),
-            lf.param(tm, q.origin[v]),
-            lf.param(tm, q.origin[w]),
-        ) else {
-            return false;
-        };
         let (du, dw) = ((sv - su).rem_euclid(n), (sw - sv).rem_euclid(n));
         if du <= 0.0 || dw <= 0.0 || du + dw >= n {
             return false;

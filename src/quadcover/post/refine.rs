@@ -166,17 +166,17 @@ struct Tier {
     min_sj: f64,
 }
 
-/// What the splits look up in the triangulation, built on the first split tried.
-struct Context {
-    locator: crate::mesh::locate::Locator,
+/// What the splits (and the tip splits, `post::tips`) look up in the triangulation, built on the first split tried.
+pub(crate) struct Context {
+    pub locator: crate::mesh::locate::Locator,
     /// The origin of each triangulation vertex itself (TriMesh::vertex_origins).
-    vertex_origin: Vec<Option<Origin>>,
+    pub vertex_origin: Vec<Option<Origin>>,
     /// A triangle on each triangulation edge (`boundary_fit::edge_triangles`).
-    tri_on: EdgeTriangles,
+    pub tri_on: EdgeTriangles,
 }
 
 impl Context {
-    fn new(tm: &TriMesh) -> Self {
+    pub fn new(tm: &TriMesh) -> Self {
         Context {
             locator: crate::mesh::locate::Locator::new(tm),
             vertex_origin: tm.vertex_origins(),
@@ -579,7 +579,7 @@ impl Positions<'_> {
 }
 
 /// The scaled Jacobian of a quad, a NaN one (a degenerate quad) counting as the worst.
-fn sj(p: [P2; 4]) -> f64 {
+pub(crate) fn sj(p: [P2; 4]) -> f64 {
     let s = quad_min_sj(p);
     if s.is_nan() {
         f64::NEG_INFINITY

@@ -16,13 +16,12 @@
 //! it may not stretch a quad past an edge ratio of 4 (`boundary_fit`, SLIDE_MAX_RATIO).
 
 use crate::mesh::geom::{self, P2};
-use crate::mesh::locate::{interpolate, Locator};
+use crate::mesh::locate::interpolate;
 use crate::mesh::quadmesh::QuadMesh;
 use crate::mesh::trimesh::TriMesh;
-use crate::quadcover::post::boundary_fit::{
-    edge_triangles, loop_point, EdgeTriangles, LoopParam, MUST_FIT,
-};
-use crate::quality::{edge_ratio, quad_min_sj};
+use crate::quadcover::post::boundary_fit::{loop_point, LoopParam, MUST_FIT};
+use crate::quadcover::post::refine::{sj, Context};
+use crate::quality::edge_ratio;
 
 /// Edge ratio above which a tip quad is split. A split costs two irregular vertices (C, and I's extra edge), so it is
 /// spent at 1.5 × the aim of 4: at 4 the shared shape sawtooth_20deg went from 10 to 30 irregular vertices for a
@@ -75,23 +74,6 @@ pub fn split_tips(q: &mut QuadMesh, tm: &TriMesh, steps: &[Vec<P2>]) -> usize {
         }
     }
     splits
-}
-
-/// What a split looks up in the triangulation.
-struct Context {
-    locator: Locator,
-    vertex_origin: Vec<Option<Origin>>,
-    tri_on: EdgeTriangles,
-}
-
-impl Context {
-    fn new(tm: &TriMesh) -> Self {
-        Context {
-            locator: Locator::new(tm),
-            vertex_origin: tm.vertex_origins(),
-            tri_on: edge_triangles(tm),
-        }
-    }
 }
 
 /// A tip quad: quad k = [t, x, i, y] (counter-clockwise from the tip), whose edges t-x and y-t are consecutive
@@ -268,14 +250,6 @@ fn best_split(
 /// The worst scaled Jacobian of quads (positions `at`, origins `origins`) at the initial geometry and every step; a
 /// NaN counts as the worst.
 fn worst_sj(tm: &TriMesh, steps: &[Vec<P2>], origins: &[[Origin; 4]], at: &[[P2; 4]]) -> f64 {
-    let sj = |p: [P2; 4]| {
-        let s = quad_min_sj(p);
-        if s.is_nan() {
-            f64::NEG_INFINITY
-        } else {
-            s
-        }
-    };
     let mut w = at.iter().map(|&p| sj(p)).fold(f64::INFINITY, f64::min);
     for s in steps {
         for o in origins {
@@ -375,6 +349,7 @@ fn commit(q: &mut QuadMesh, tip: &Tip, s: Split) {
 mod tests {
     use super::*;
     use crate::quadcover::post::boundary_fit::{self, test_support};
+    use crate::quality::quad_min_sj;
 
     fn worst_ratio(q: &QuadMesh) -> f64 {
         q.quads
