@@ -605,6 +605,15 @@ impl Fit<'_> {
         })
     }
 
+    /// `slider`, with the loop span from u to w and v's place in it, when v lies strictly between them.
+    fn slider_between(&self, q: &QuadMesh, lf: &LoopFit, k: usize) -> Option<(Slider, f64, f64)> {
+        let sl = self.slider(q, lf, k)?;
+        let n = lf.n as f64;
+        let span = (sl.sw - sl.su).rem_euclid(n);
+        let tv = (sl.sv - sl.su).rem_euclid(n);
+        (span > 0.0 && tv > 0.0 && tv < span).then_some((sl, span, tv))
+    }
+
     /// One equalizing slide of the k-th vertex of a loop (see `equalize_deviation`); whether it moved.
     fn equalize_vertex(
         &mut self,
@@ -614,22 +623,12 @@ impl Fit<'_> {
         k: usize,
     ) -> bool {
         let (tm, n) = (self.tm, lf.n as f64);
-        let Some(Slider {
-            u,
-            v,
-            w,
-            su,
-            sv,
-            sw,
-        }) = self.slider(q, lf, k)
-        else {
+        let Some((sl, span, tv)) = self.slider_between(q, lf, k) else {
             return false;
         };
-        let span = (sw - su).rem_euclid(n);
-        let tv = (sv - su).rem_euclid(n);
-        if span <= 0.0 || tv <= 0.0 || tv >= span {
-            return false;
-        }
+        let Slider {
+            u, v, w, su, sw, ..
+        } = sl;
         let (pu, pw) = (q.verts[u], q.verts[w]);
         // v at fraction t of the way from u to w along the polyline
         let at = |fit: &Self, q: &QuadMesh, t: f64| -> Option<Trial> {
@@ -716,22 +715,17 @@ impl Fit<'_> {
         k: usize,
     ) -> bool {
         let (tm, n) = (self.tm, lf.n as f64);
-        let Some(Slider {
+        let Some((sl, span, tv)) = self.slider_between(q, lf, k) else {
+            return false;
+        };
+        let Slider {
             u,
             v,
             w,
             su,
             sv,
             sw,
-        }) = self.slider(q, lf, k)
-        else {
-            return false;
-        };
-        let span = (sw - su).rem_euclid(n);
-        let tv = (sv - su).rem_euclid(n);
-        if span <= 0.0 || tv <= 0.0 || tv >= span {
-            return false;
-        }
+        } = sl;
         let (pu, pv, pw) = (q.verts[u], q.verts[v], q.verts[w]);
         let local = self
             .size_at(lf, su)
